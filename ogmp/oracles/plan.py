@@ -1,0 +1,377 @@
+"""Mode plans: the linear-interpolation demand Ξ_li, the contact schedule and the frozen orientation.
+
+:func:`build_plan` turns ``(state, mode, params, terrain)`` into a :class:`ModePlan` that every backend
+consumes. The demand is the paper's Ξ_li (Sec. III-B.1): piecewise-linear interpolation of the CoM
+position along the heading, of the CoM height (raised for jumps, ramped up and down for leaps, falling
+for dives) and of the rotation (levelled to upright; 0 → 2π about the flip axis for flips), with
+velocities by finite differences. Rotations are rotation vectors relative to the query orientation, so
+a flip's 2π never meets a singularity.
+
+Flip axes follow the right-hand rule about the heading frame (x forward, y left, z up): the axis is
+``z × direction``: front = +y, back = -y, left = -x, right = +x.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ogmp.models.srb import GRAVITY
+from ogmp.oracles.modes import ModeCommand
+from ogmp.oracles.terrain import FlatTerrain, Terrain
+from ogmp.rotations import (
+    cross,
+    quat_conjugate,
+    quat_from_rotvec,
+    quat_multiply,
+    quat_to_matrix,
+    rotate_by_rotvec,
+    rotvec_from_quat,
+)
+
+if TYPE_CHECKING:
+    from ogmp.models.robot import RobotModel
+    from ogmp.oracles.base import BaseState, Reference
+
+Array = NDArray[np.float64]
+
+__all__ = ["FLIP_VECTORS", "ModePlan", "ModeTiming", "build_plan"]
+
+#: direction of travel of each flip in the heading frame (x forward, y left)
+FLIP_VECTORS: dict[str, tuple[float, float]] = {
+    "front": (1.0, 0.0),
+    "back": (-1.0, 0.0),
+    "left": (0.0, 1.0),
+    "right": (0.0, -1.0),
+}
+
+
+@dataclass(frozen=True)
+class ModeTiming:
+    """Contact-schedule and interpolation constants of the modes (seconds, metres, m/s).
+
+    The defaults follow the paper's code where it gives them (pace hops on a 0.25 s cycle, a dive's
+    take-off stance and a nominal flip rate near 9 rad/s) and ballistics elsewhere: every flight time
+    is the time a body needs to fly the planned arc under gravity.
+    """
+
+    level_time: float = 0.3  # s, time to level the trunk to upright
+    pace_stance: float = 0.15  # s, double stance per hop
+    pace_flight: float = 0.10  # s, flight per hop
+    jump_stance: float = 0.25  # s, take-off stance
+    jump_clearance: float = 0.10  # m, apex above the higher of take-off and landing heights
+    leap_approach_speed: float = 1.2  # m/s, approach to the gap edge
+    leap_min_stance: float = 0.2  # s
+    leap_speed: float = 1.5  # m/s, horizontal speed over the gap
+    leap_takeoff_margin: float = 0.05  # m, CoM take-off point before the gap edge
+    leap_landing_margin: float = 0.15  # m, CoM landing point after the gap
+    flip_stance: float = 0.3  # s, take-off stance on the platform
+    flip_lead: float = 0.15  # s, rotation starts this long before take-off
+    flip_takeoff_speed: float = 1.0  # m/s, vertical CoM speed at take-off
+    flip_distance: float = 0.5  # m, horizontal travel during the flight
+    flip_landing: float = 0.3  # s, landing stance included in the flip's natural length
+    settle_time: float = 0.5  # s, time to stop and reach the nominal height
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"timing.{name}: must be a finite non-negative number, got {value!r}")
+        for name in ("level_time", "pace_stance", "jump_stance", "leap_approach_speed", "leap_speed", "settle_time"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"timing.{name}: must be positive, got {getattr(self, name)!r}")
+
+    def flip_flight_time(self, fall_height: float) -> float:
+        """Ballistic flight time [s] of a take-off at ``flip_takeoff_speed`` falling ``fall_height`` m."""
+        v = self.flip_takeoff_speed
+        return (v + math.sqrt(v * v + 2.0 * GRAVITY * fall_height)) / GRAVITY
+
+    def flip_duration(self, fall_height: float) -> float:
+        """Natural length [s] of a flip: take-off stance, flight, landing."""
+        return self.flip_stance + self.flip_flight_time(fall_height) + self.flip_landing
+
+
+@dataclass
+class ModePlan:
+    """What a backend needs for one query; ``m = n + 1 + extra`` samples at ``dt`` from the query.
+
+    Demand arrays (world frame): ``com (m, 3)``, ``com_velocity (m, 3)``, ``rotation_vector (m, 3)``
+    (relative to ``quaternion0``), ``angular_velocity (m, 3)``; ``contact (m, n_feet)``,
+    ``foot_positions (m, n_feet, 3)``, ``phase (m,)``. The start: ``com0``, ``com_velocity0``,
+    ``angular_velocity0`` (3,), ``quaternion0`` (4,). ``R_bar (3, 3)`` is the frozen orientation
+    (Markley average of the demand over its contact samples within the horizon), ``yaw`` the heading.
+    """
+
+    mode: ModeCommand
+    n: int
+    dt: float
+    t: Array
+    com: Array
+    com_velocity: Array
+    rotation_vector: Array
+    angular_velocity: Array
+    contact: NDArray[np.bool_]
+    foot_positions: Array
+    phase: Array
+    com0: Array
+    com_velocity0: Array
+    angular_velocity0: Array
+    quaternion0: Array
+    R_bar: Array
+    yaw: float
+    com_offset_base: Array
+    duration: float
+
+    @property
+    def com_offset_world0(self) -> Array:
+        """CoM offset from the base origin at the query orientation, world axes (3,)."""
+        return quat_to_matrix(self.quaternion0) @ self.com_offset_base
+
+    def segments(self) -> list[tuple[int, int, bool]]:
+        """Maximal runs ``(k0, k1, in_contact)`` of intervals ``k0 ≤ k < k1`` within the horizon."""
+        stance = self.contact[: self.n].any(axis=1)
+        edges = np.flatnonzero(np.diff(stance.astype(np.int8))) + 1
+        bounds = [0, *edges.tolist(), self.n]
+        return [(a, b, bool(stance[a])) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+    def make_reference(
+        self,
+        oracle: str,
+        com: Array,
+        com_velocity: Array,
+        rotation_vector: Array,
+        angular_velocity: Array,
+        foot_forces: Array | None = None,
+        foot_moments: Array | None = None,
+        info: Mapping[str, Any] | None = None,
+    ) -> Reference:
+        """Package an SRB trajectory ``(n+1, 3)`` arrays into a :class:`Reference` of the base."""
+        from ogmp.oracles.base import Reference
+
+        n1 = self.n + 1
+        quat = quat_multiply(quat_from_rotvec(rotation_vector), self.quaternion0)
+        offset = rotate_by_rotvec(rotation_vector, self.com_offset_world0)
+        return Reference(
+            t=self.t[:n1].copy(),
+            dt=self.dt,
+            position=com - offset,
+            quaternion=quat,
+            linear_velocity=com_velocity - cross(angular_velocity, offset),
+            angular_velocity=angular_velocity,
+            com_position=com,
+            com_velocity=com_velocity,
+            rotation_vector=rotation_vector,
+            contact=self.contact[:n1].copy(),
+            foot_positions=self.foot_positions[:n1].copy(),
+            phase=self.phase[:n1].copy(),
+            mode=self.mode,
+            oracle=oracle,
+            foot_forces=foot_forces,
+            foot_moments=foot_moments,
+            info=dict(info or {}),
+        )
+
+
+def _derivative(x: Array, dt: float) -> Array:
+    """Central differences along axis 0 (one-sided at the ends), like ``np.gradient`` but cheaper."""
+    out = np.empty_like(x)
+    if len(x) < 2:
+        out[:] = 0.0
+        return out
+    out[1:-1] = (x[2:] - x[:-2]) / (2.0 * dt)
+    out[0] = (x[1] - x[0]) / dt
+    out[-1] = (x[-1] - x[-2]) / dt
+    return out
+
+
+def _interp(t: Array, knots: list[tuple[float, float]]) -> Array:
+    kt, kv = zip(*knots, strict=True)
+    return np.interp(t, np.asarray(kt), np.asarray(kv))
+
+
+def build_plan(
+    robot: RobotModel,
+    base: BaseState,
+    mode: str,
+    params: dict[str, Any],
+    terrain: Terrain | None,
+    *,
+    dt: float,
+    default_horizon: int,
+    horizon: int | None,
+    timing: ModeTiming,
+    extra_steps: int = 0,
+) -> ModePlan:
+    """Build the Ξ_li demand and contact schedule of ``mode`` from ``base`` (validated inputs)."""
+    g = GRAVITY
+    terrain = terrain if terrain is not None else FlatTerrain(0.0)
+    q0 = base.quaternion
+    R0 = quat_to_matrix(q0)
+    offset_world = R0 @ robot.com_offset_base
+    com0 = base.position + offset_world
+    vcom0 = base.linear_velocity + cross(base.angular_velocity, offset_world)
+    # heading: body x projected on the ground (body z where x is vertical)
+    fx, fy = (R0[0, 0], R0[1, 0]) if math.hypot(R0[0, 0], R0[1, 0]) > 1e-6 else (R0[0, 2], R0[1, 2])
+    yaw = math.atan2(fy, fx)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    Rh = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    q_heading = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    ex, ey = Rh[:, 0], Rh[:, 1]
+    z_nom = float(robot.nominal_com_height)
+    z0 = float(com0[2])
+    ground0 = float(terrain.height_at(com0[:1])[0])
+
+    if mode == "flip":
+        fall = float(params["h"])
+        if horizon is None:
+            horizon = int(math.ceil(timing.flip_duration(fall) / dt - 1e-9))
+    n = int(horizon if horizon is not None else default_horizon)
+    m = n + 1 + int(extra_steps)
+    t = np.arange(m) * dt
+    t_far = t[-1] + 1.0
+    T_h = n * dt
+
+    fwd: list[tuple[float, float]] = [(0.0, 0.0)]
+    lat: list[tuple[float, float]] = [(0.0, 0.0)]
+    z_knots: list[tuple[float, float]] = [(0.0, z0)]
+    phi: list[tuple[float, float]] = [(0.0, 0.0)]
+    axis = np.zeros(3)
+    # contact phases: (start time, in contact, surface height)
+    phases: list[tuple[float, bool, float]] = [(0.0, True, ground0)]
+    duration = T_h
+
+    if mode == "pace":
+        v = float(params["v"])
+        fwd.append((t_far, v * t_far))
+        z_knots.append((timing.level_time, ground0 + z_nom))
+        cycle = timing.pace_stance + timing.pace_flight
+        phases = []
+        k = 0
+        while k * cycle <= t_far:
+            phases.append((k * cycle, True, ground0))
+            if timing.pace_flight > 0:
+                phases.append((k * cycle + timing.pace_stance, False, ground0))
+            k += 1
+    elif mode == "jump":
+        w, h = float(params["w"]), float(params["h"])
+        z_to, z_land = ground0 + z_nom, ground0 + h + z_nom
+        z_apex = max(z_to, z_land) + timing.jump_clearance
+        t_up = math.sqrt(2.0 * (z_apex - z_to) / g)
+        t_fl = t_up + math.sqrt(2.0 * (z_apex - z_land) / g)
+        T_s = timing.jump_stance
+        fwd += [(T_s, 0.0), (T_s + t_fl, w)]
+        z_knots += [(T_s, z_to), (T_s + t_up, z_apex), (T_s + t_fl, z_land)]
+        phases += [(T_s, False, ground0), (T_s + t_fl, True, ground0 + h)]
+    elif mode == "leap":
+        w, d = float(params["w"]), float(params["d"])
+        x_to = max(0.0, w - timing.leap_takeoff_margin)
+        T_a = max(timing.leap_min_stance, x_to / timing.leap_approach_speed)
+        span = w + d + timing.leap_landing_margin - x_to
+        t_fl = span / timing.leap_speed
+        apex = g * t_fl**2 / 8.0
+        z_lvl = ground0 + z_nom
+        fwd += [(T_a, x_to), (T_a + t_fl, x_to + span)]
+        z_knots += [(T_a, z_lvl), (T_a + t_fl / 2, z_lvl + apex), (T_a + t_fl, z_lvl)]
+        phases += [(T_a, False, ground0), (T_a + t_fl, True, ground0)]
+    elif mode == "flip":
+        fall = float(params["h"])
+        dx, dy = FLIP_VECTORS[str(params["direction"])]
+        direction = dx * ex + dy * ey
+        axis = np.cross(np.array([0.0, 0.0, 1.0]), direction)
+        t_fl = timing.flip_flight_time(fall)
+        T_s = timing.flip_stance
+        v_up = timing.flip_takeoff_speed
+        land_xy = com0[:2] + timing.flip_distance * direction[:2]
+        ground_land = float(terrain.height_at(np.array([land_xy[0]]))[0])
+        start_surface = ground_land + fall  # the platform top
+        z_to = start_surface + z_nom
+        D = timing.flip_distance
+        fwd += [(T_s, 0.0), (T_s + t_fl, dx * D)]
+        lat += [(T_s, 0.0), (T_s + t_fl, dy * D)]
+        z_knots += [(T_s, z_to), (T_s + v_up / g, z_to + v_up**2 / (2 * g)), (T_s + t_fl, ground_land + z_nom)]
+        phi += [(max(T_s - timing.flip_lead, 0.0), 0.0), (T_s + t_fl, 2.0 * math.pi)]
+        phases = [(0.0, True, start_surface), (T_s, False, start_surface), (T_s + t_fl, True, ground_land)]
+        duration = timing.flip_duration(fall)
+    elif mode == "settle":
+        v = float(params["v"])
+        if not math.isfinite(v):
+            v = float(vcom0 @ ex)
+            params = {**params, "v": v}
+        v_lat = float(vcom0 @ ey)
+        T = timing.settle_time
+        fwd.append((T, v * T / 2.0))
+        lat.append((T, v_lat * T / 2.0))
+        z_knots.append((T, ground0 + z_nom))
+    else:  # pragma: no cover - validated upstream
+        raise ValueError(f"mode: unknown mode {mode!r}")
+
+    # --- positions
+    xf, yl, zz = _interp(t, fwd), _interp(t, lat), _interp(t, z_knots)
+    com = np.empty((m, 3))
+    com[:, :2] = com0[:2] + np.outer(xf, ex[:2]) + np.outer(yl, ey[:2])
+    com[:, 2] = zz
+    # --- rotation: level to upright heading, plus the flip angle about the flip axis
+    level = rotvec_from_quat(quat_multiply(q_heading, quat_conjugate(q0)))
+    s = np.clip(t / timing.level_time, 0.0, 1.0)
+    rotvec = np.outer(s, level) + np.outer(_interp(t, phi), axis)
+    com_velocity = _derivative(com, dt)
+    angular_velocity = _derivative(rotvec, dt)
+    # the demand starts from the measured state
+    com_velocity[0] = vcom0
+    angular_velocity[0] = base.angular_velocity
+
+    # --- contact schedule and planned foot points: a stance foot stays where it touched down
+    starts = np.array([p[0] for p in phases])
+    phase_idx = np.searchsorted(starts, t + 1e-9, side="right") - 1
+    in_contact = np.array([p[1] for p in phases])[phase_idx]
+    surfaces = np.array([p[2] for p in phases])
+    n_feet = len(robot.foot_names)
+    contact = np.repeat(in_contact[:, None], n_feet, axis=1)
+    offsets = (Rh @ np.asarray(robot.foot_offsets_com).T).T  # (n_feet, 3) heading-aligned
+    first = np.minimum(np.searchsorted(phase_idx, np.arange(len(phases))), m - 1)
+    anchors = com[first, :2]
+    anchors[starts <= 0.0] = com0[:2]
+    anchor_xy = np.where(in_contact[:, None], anchors[phase_idx], com[:, :2])
+    feet = np.empty((m, n_feet, 3))
+    feet[:, :, :2] = anchor_xy[:, None, :] + offsets[None, :, :2]
+    feet[:, :, 2] = surfaces[phase_idx][:, None]
+    # --- frozen orientation: average of the demand where inputs act (inertia matters only there),
+    # taken as the mean of the rotation vectors wrapped to angles in (-π, π]: exact for rotations
+    # about one axis (a flip's take-off near 0 and landing near 2π average to near 0, not π).
+    active = in_contact[: n + 1]
+    if active.any():
+        act = rotvec[: n + 1][active]
+        ang = np.sqrt(np.sum(act * act, axis=1))
+        turns = np.round(ang / (2.0 * math.pi))
+        scale = np.where(ang > 1e-12, 1.0 - 2.0 * math.pi * turns / np.where(ang > 1e-12, ang, 1.0), 1.0)
+        theta_bar = (act * scale[:, None]).mean(axis=0)
+    else:
+        theta_bar = np.zeros(3)
+    R_bar = quat_to_matrix(quat_from_rotvec(theta_bar)) @ R0
+    phase = np.clip(t / duration, 0.0, 1.0) if duration > 0 else np.ones(m)
+
+    return ModePlan(
+        mode=ModeCommand(mode, dict(params)),
+        n=n,
+        dt=dt,
+        t=t,
+        com=com,
+        com_velocity=com_velocity,
+        rotation_vector=rotvec,
+        angular_velocity=angular_velocity,
+        contact=contact,
+        foot_positions=feet,
+        phase=phase,
+        com0=com0,
+        com_velocity0=vcom0,
+        angular_velocity0=np.asarray(base.angular_velocity, dtype=float),
+        quaternion0=q0,
+        R_bar=R_bar,
+        yaw=yaw,
+        com_offset_base=np.asarray(robot.com_offset_base, dtype=float),
+        duration=float(duration),
+    )

@@ -1,0 +1,228 @@
+"""Ξ_prev: Katayama's analytic preview control tracking Ξ_li on the SRB model (paper Sec. III-B.1).
+
+Preview servo (Katayama et al. 1985; Kajita et al. 2003 for walking). With the phase-frame SRB
+``x⁺ = A x + B u + d``, outputs ``y = C x = [θ', p]`` and the demand ``r``, the augmented error system
+on ``X_k = [e_k, Δx_k]`` (``e = y − r``, ``Δx_k = x_k − x_{k−1}``, ``Δu_k = u_k − u_{k−1}``) is::
+
+    X_{k+1} = Ã X_k + B̃ Δu_k − Ĩ Δr_{k+1},   Ã = [[I, CA], [0, A]],  B̃ = [CB; B],  Ĩ = [I; 0]
+
+Minimising ``Σ eᵀQ_e e + Δxᵀ Q_x Δx + Δuᵀ R Δu`` with the demand known ``N_L`` steps ahead gives::
+
+    Δu_k = −K̃ X_k + Σ_{j=1..N_L} G_j Δr_{k+j},    G_j = (R + B̃ᵀPB̃)⁻¹ B̃ᵀ (Ã_cᵀ)^{j−1} P Ĩ
+
+with ``P`` from one DARE (residual checked) and ``Ã_c = Ã − B̃K̃``. The preview gains decay
+geometrically; ``N_L`` is where ``‖G_j‖ < preview_tol · ‖G_1‖``. Gravity cancels in the incremental
+form; each contact phase starts from the gravity-compensating input. In flight ``u = 0``.
+
+Inside a contact phase the closed loop is LTI, so a whole phase is computed without a Python loop per
+step: the feed-forward of every step is one matrix product over a sliding window of the demand, and
+the state recursion is a parallel prefix scan (``⌈log₂ L⌉`` batched products with precomputed powers
+of ``Ã_c``). :meth:`PreviewOracle.solve_stepwise` is the same law written as a per-step loop, kept as
+the benchmark baseline and as a test oracle for the fast path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import NDArray
+
+from ogmp.oracles.base import Oracle, Reference
+from ogmp.oracles.plan import ModePlan
+from ogmp.oracles.srb_common import (
+    _as_weight,
+    dare,
+    phase_frame_demand,
+    split_wrench,
+    start_state,
+    to_world_trajectory,
+)
+
+Array = NDArray[np.float64]
+
+__all__ = ["PreviewOracle"]
+
+#: default output-error weights over [θ' (3) rad, p (3) m]
+DEFAULT_QE = (300.0, 300.0, 300.0, 1000.0, 1000.0, 3000.0)
+#: default weights on the state increments Δx over [θ', p, ω', v]
+DEFAULT_QX = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+#: default weights on the input increments Δu over [F (3) N, τ̄' (3) N·m]
+DEFAULT_R = (1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3)
+
+NY = 6  # outputs [θ', p]
+NX = 12
+
+
+class PreviewOracle(Oracle):
+    """Ξ_prev: analytic preview control (Katayama 1985) tracking Ξ_li.
+
+    Parameters
+    ----------
+    robot, dt, horizon, strict, timing
+        See :class:`~ogmp.oracles.base.Oracle`.
+    Qe : 6 weights on the output error ``[θ' (rad), p (m)]``.
+    Qx : 12 weights on the state increments ``Δx``.
+    R : 6 weights on the input increments ``Δu = [ΔF (N), Δτ̄' (N·m)]``.
+    preview_tol : float
+        Truncate the preview where ``‖G_j‖ / ‖G_1‖`` falls below it.
+    max_preview : int
+        Upper bound on the preview length ``N_L`` [control steps].
+
+    Examples
+    --------
+    >>> from ogmp.oracles import PreviewOracle
+    >>> oracle = PreviewOracle()                       # the packaged biped, dt = 0.03 s, 30 steps
+    >>> ref = oracle.query(state, "flip", {"direction": "back", "h": 1.5})   # doctest: +SKIP
+    """
+
+    name = "prev"
+
+    def __init__(
+        self,
+        robot=None,
+        *,
+        Qe: Sequence[float] = DEFAULT_QE,
+        Qx: Sequence[float] = DEFAULT_QX,
+        R: Sequence[float] = DEFAULT_R,
+        preview_tol: float = 1e-3,
+        max_preview: int = 200,
+        **kwargs,
+    ) -> None:
+        super().__init__(robot, **kwargs)
+        self.Qe = _as_weight("Qe", Qe, NY)
+        self.Qx = _as_weight("Qx", Qx, NX)
+        self.R = _as_weight("R", R, 6)
+        if np.any(self.R <= 0):
+            raise ValueError(f"R: input weights must be positive, got {self.R.tolist()}")
+        if not (0 < preview_tol < 1):
+            raise ValueError(f"preview_tol: must lie in (0, 1), got {preview_tol!r}")
+        if not (isinstance(max_preview, int) and max_preview >= 1):
+            raise ValueError(f"max_preview: must be a positive integer, got {max_preview!r}")
+        model = self.srb.discretize(self.dt, n_feet=1)
+        self.A, self.B, self.d = model.A, model.B, model.d
+        self.A_inv = np.linalg.inv(self.A)
+        self.u_bar = self.srb.gravity_compensation(1)
+        C = np.zeros((NY, NX))
+        C[:, :NY] = np.eye(NY)
+        self.C = C
+        At = np.zeros((NY + NX, NY + NX))
+        At[:NY, :NY] = np.eye(NY)
+        At[:NY, NY:] = C @ self.A
+        At[NY:, NY:] = self.A
+        Bt = np.vstack([C @ self.B, self.B])
+        It = np.vstack([np.eye(NY), np.zeros((NX, NY))])
+        self.A_aug, self.B_aug, self.I_aug = At, Bt, It
+        self.gains = dare(At, Bt, np.diag(np.concatenate([self.Qe, self.Qx])), np.diag(self.R),
+                          name="preview DARE")
+        P = self.gains.P
+        self.K = self.gains.K  # (6, 18): Δu = −K X + ...
+        self.A_cl = At - Bt @ self.K
+        S_inv_Bt = np.linalg.solve(self.R_mat + Bt.T @ P @ Bt, Bt.T)  # (6, 18)
+        G = []
+        M = P @ It  # (18, 6): (Ã_cᵀ)^{j−1} P Ĩ
+        for _ in range(max_preview):
+            G.append(S_inv_Bt @ M)
+            if np.linalg.norm(G[-1]) < preview_tol * np.linalg.norm(G[0]):
+                break
+            M = self.A_cl.T @ M
+        self.preview_gains = np.array(G)  # (N_L, 6 inputs, 6 outputs)
+        self.lookahead_steps = len(G)
+        # flattened for the sliding-window product: FF = window (L, N_L·NY) @ G_flat (N_L·NY, 6)
+        self._G_flat = self.preview_gains.transpose(0, 2, 1).reshape(-1, 6)
+        self._powers: list[Array] = [np.eye(NY + NX)]
+        self._A_powers: list[Array] = [np.eye(NX)]
+        self._drift: list[Array] = [np.zeros(NX)]
+
+    @property
+    def R_mat(self) -> Array:
+        return np.diag(self.R)
+
+    @property
+    def preview_length(self) -> int:
+        """``N_L``: control steps of look-ahead after truncation."""
+        return self.lookahead_steps
+
+    # ----------------------------------------------------------------- powers
+    def _closed_loop_powers(self, L: int) -> Array:
+        while len(self._powers) <= L:
+            self._powers.append(self.A_cl @ self._powers[-1])
+        return np.asarray(self._powers[: L + 1])
+
+    def _flight_powers(self, L: int) -> tuple[Array, Array]:
+        while len(self._A_powers) <= L:
+            self._drift.append(self.A @ self._drift[-1] + self.d)
+            self._A_powers.append(self.A @ self._A_powers[-1])
+        return np.asarray(self._A_powers[: L + 1]), np.asarray(self._drift[: L + 1])
+
+    # ------------------------------------------------------------------ solve
+    def _solve(self, plan: ModePlan) -> Reference:
+        X_ref = phase_frame_demand(plan)
+        r = X_ref[:, :NY]
+        dr = np.zeros_like(r)
+        dr[1:] = r[1:] - r[:-1]
+        n, NL = plan.n, self.lookahead_steps
+        x = np.empty((n + 1, NX))
+        U = np.zeros((n, 6))
+        x[0] = start_state(plan)
+        windows = sliding_window_view(dr[1:], NL, axis=0)  # windows[k] = dr[k+1 .. k+NL], (·, NY, NL)
+        for k0, k1, stance in plan.segments():
+            L = k1 - k0
+            if not stance:
+                Ap, drift = self._flight_powers(L)
+                x[k0 + 1 : k1 + 1] = Ap[1:] @ x[k0] + drift[1:]
+                continue
+            x_prev = self.A_inv @ (x[k0] - self.B @ self.u_bar - self.d)
+            X0 = np.concatenate([x[k0, :NY] - r[k0], x[k0] - x_prev])
+            FF = windows[k0:k1].transpose(0, 2, 1).reshape(L, -1) @ self._G_flat  # (L, 6)
+            w = FF @ self.B_aug.T - dr[k0 + 1 : k1 + 1] @ self.I_aug.T  # (L, 18)
+            # parallel prefix scan: S_i = Σ_{l<i} Ã_c^{i-1-l} w_l for i = 1..L
+            powers = self._closed_loop_powers(L)
+            S = w.copy()
+            shift = 1
+            while shift < L:
+                S[shift:] = S[shift:] + S[:-shift] @ powers[shift].T
+                shift *= 2
+            X = np.empty((L + 1, NY + NX))
+            X[0] = X0
+            X[1:] = powers[1:] @ X0 + S
+            dU = FF - X[:L] @ self.K.T
+            U[k0:k1] = self.u_bar + np.cumsum(dU, axis=0)
+            x[k0 + 1 : k1 + 1] = x[k0] + np.cumsum(X[1:, NY:], axis=0)
+        return self._reference(plan, x, U)
+
+    def solve_stepwise(self, plan: ModePlan) -> Reference:
+        """The same preview law as a plain per-step loop (the benchmark baseline)."""
+        X_ref = phase_frame_demand(plan)
+        r = X_ref[:, :NY]
+        n, NL = plan.n, self.lookahead_steps
+        x = np.empty((n + 1, NX))
+        U = np.zeros((n, 6))
+        x[0] = start_state(plan)
+        stance = plan.contact[:n].any(axis=1)
+        u_prev = self.u_bar
+        x_prev = x[0]
+        for k in range(n):
+            if not stance[k]:
+                x[k + 1] = self.A @ x[k] + self.d
+                continue
+            if k == 0 or not stance[k - 1]:  # a contact phase begins: start from ū
+                u_prev = self.u_bar
+                x_prev = self.A_inv @ (x[k] - self.B @ self.u_bar - self.d)
+            X = np.concatenate([x[k, :NY] - r[k], x[k] - x_prev])
+            du = -self.K @ X
+            for j in range(1, NL + 1):
+                du = du + self.preview_gains[j - 1] @ (r[k + j] - r[k + j - 1])
+            U[k] = u_prev + du
+            x[k + 1] = self.A @ x[k] + self.B @ U[k] + self.d
+            u_prev, x_prev = U[k], x[k]
+        return self._reference(plan, x, U)
+
+    def _reference(self, plan: ModePlan, x: Array, U: Array) -> Reference:
+        com, vel, rotvec, omega = to_world_trajectory(plan, x)
+        forces, moments = split_wrench(plan, U, com)
+        return plan.make_reference(
+            self.name, com, vel, rotvec, omega, forces, moments,
+            info={"dare_residual": self.gains.residual, "preview_length": self.lookahead_steps},
+        )

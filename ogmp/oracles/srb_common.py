@@ -1,0 +1,116 @@
+"""Shared machinery of the SRB backends: the phase-frame LTI model, weights, the checked DARE,
+and turning an LTI trajectory back into world-frame references with per-foot wrenches.
+
+Phase frame
+-----------
+Rotational coordinates are expressed in the axes of the frozen orientation ``R̄`` of the plan:
+``θ' = R̄ᵀ θ``, ``ω' = R̄ᵀ ω``, ``τ̄' = R̄ᵀ τ̄``. There the inertia is the body inertia, so the
+discrete model, the DARE and every gain are computed once per robot and reused for every query,
+every orientation and every flip angle. Rotation weights are per body axis (roll, pitch, yaw).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import solve_discrete_are
+
+from ogmp.oracles.plan import ModePlan
+from ogmp.rotations import cross
+
+Array = NDArray[np.float64]
+
+__all__ = ["dare", "phase_frame_demand", "split_wrench", "to_world_trajectory"]
+
+
+def _as_weight(name: str, value: ArrayLike, size: int) -> Array:
+    w = np.asarray(value, dtype=float)
+    if w.shape == ():
+        w = np.full(size, float(w))
+    if w.shape != (size,):
+        raise ValueError(f"{name}: expected {size} diagonal weights, got shape {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"{name}: weights must be finite and non-negative, got {w.tolist()}")
+    return w
+
+
+@dataclass(frozen=True)
+class DareSolution:
+    """``P`` the stabilising solution, ``K = (R + BᵀPB)⁻¹ BᵀPA``, ``residual`` relative to ``‖P‖``."""
+
+    P: Array
+    K: Array
+    residual: float
+    spectral_radius: float
+
+
+def dare(A: Array, B: Array, Q: Array, R: Array, *, name: str = "DARE", tol: float = 1e-8) -> DareSolution:
+    """Solve ``P = AᵀPA − AᵀPB (R + BᵀPB)⁻¹ BᵀPA + Q`` and check it.
+
+    The solution is accepted after checking its residual (relative to ``‖P‖``) and that the closed
+    loop ``A − BK`` is stable; a residual above ``tol`` warns, an unstable loop raises ``ValueError``.
+    Never a fixed iteration count.
+    """
+    try:
+        P = solve_discrete_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ValueError(
+            f"{name}: no stabilising solution for these weights (is the system stabilisable and "
+            f"the state weight detectable?): {exc}"
+        ) from exc
+    S = R + B.T @ P @ B
+    K = np.linalg.solve(S, B.T @ P @ A)
+    res = A.T @ P @ A - P - A.T @ P @ B @ K + Q
+    residual = float(np.linalg.norm(res) / max(np.linalg.norm(P), 1e-300))
+    rho = float(np.max(np.abs(np.linalg.eigvals(A - B @ K))))
+    if residual > tol:
+        warnings.warn(f"{name}: Riccati residual {residual:.2e} exceeds {tol:.0e}", RuntimeWarning, stacklevel=2)
+    if rho >= 1.0:
+        raise ValueError(f"{name}: closed loop not stable (spectral radius {rho:.6f})")
+    return DareSolution(P=P, K=K, residual=residual, spectral_radius=rho)
+
+
+def phase_frame_demand(plan: ModePlan) -> Array:
+    """The demand as phase-frame LTI states ``(m, 12)`` = ``[θ', p, ω', v]``."""
+    Rt = plan.R_bar.T
+    X = np.empty((len(plan.t), 12))
+    X[:, 0:3] = plan.rotation_vector @ Rt.T
+    X[:, 3:6] = plan.com
+    X[:, 6:9] = plan.angular_velocity @ Rt.T
+    X[:, 9:12] = plan.com_velocity
+    return X
+
+
+def start_state(plan: ModePlan) -> Array:
+    """The query state as a phase-frame LTI state (12,) (θ' = 0: rotations are relative to it)."""
+    x0 = np.zeros(12)
+    x0[3:6] = plan.com0
+    x0[6:9] = plan.R_bar.T @ plan.angular_velocity0
+    x0[9:12] = plan.com_velocity0
+    return x0
+
+
+def to_world_trajectory(plan: ModePlan, X: Array) -> tuple[Array, Array, Array, Array]:
+    """Phase-frame states ``(n+1, 12)`` → world ``com, com_velocity, rotation_vector, angular_velocity``."""
+    R = plan.R_bar
+    return X[:, 3:6], X[:, 9:12], X[:, 0:3] @ R.T, X[:, 6:9] @ R.T
+
+
+def split_wrench(plan: ModePlan, U: Array, com: Array) -> tuple[Array, Array]:
+    """Total wrenches ``U (n, 6)`` = ``[F world, τ̄' phase frame]`` → per-foot ``forces, moments``.
+
+    The total is shared equally by the feet in contact at each interval (zero for the others); the
+    foot moment is ``τ_i = τ̄_i − r_i × f_i`` with ``r_i`` from the planned foot point to the CoM.
+    Returns ``(n, n_feet, 3)`` arrays, world frame.
+    """
+    n = plan.n
+    contact = plan.contact[:n].astype(float)  # (n, n_feet)
+    count = contact.sum(axis=1, keepdims=True)
+    share = np.divide(contact, count, out=np.zeros_like(contact), where=count > 0)
+    forces = share[:, :, None] * U[:, None, 0:3]
+    tau_bar = share[:, :, None] * (U[:, 3:6] @ plan.R_bar.T)[:, None, :]
+    r = plan.foot_positions[:n] - com[:n, None, :]
+    return forces, tau_bar - cross(r, forces)

@@ -1,0 +1,161 @@
+"""Terrain profiles along the heading (world x) and the parkour mode selector.
+
+A terrain is anything with ``height_at(x: ndarray) -> ndarray`` giving the ground height [m] at
+world x positions [m]. :class:`Track` is the parkour track of paper Sec. III-A: a sequence of flat,
+block (h > 0) and gap (h < 0, a pit) elements along x. :func:`select_mode` turns the track ahead of
+the robot into the ``(mode, params)`` of the next oracle horizon.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ELEMENT_KINDS", "FlatTerrain", "Terrain", "Track", "TrackElement", "select_mode"]
+
+ELEMENT_KINDS = ("flat", "block", "gap")
+
+
+@runtime_checkable
+class Terrain(Protocol):
+    def height_at(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Ground height [m] at world x [m], same shape as ``x``."""
+        ...
+
+
+@dataclass(frozen=True)
+class FlatTerrain:
+    """Flat ground at ``height`` [m]."""
+
+    height: float = 0.0
+
+    def height_at(self, x: ArrayLike) -> NDArray[np.float64]:
+        return np.full(np.shape(x), float(self.height))
+
+
+@dataclass(frozen=True)
+class TrackElement:
+    """One track element: ``kind`` ∈ {flat, block, gap}, ``length`` [m] along x, ``height`` [m]
+    (block: > 0, gap: < 0 the pit depth, flat: 0)."""
+
+    kind: str
+    length: float
+    height: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ELEMENT_KINDS:
+            raise ValueError(f"kind: {self.kind!r} is not one of {ELEMENT_KINDS}")
+        if not (np.isfinite(self.length) and self.length > 0):
+            raise ValueError(f"length: must be a finite positive number of metres, got {self.length!r}")
+        if not np.isfinite(self.height):
+            raise ValueError(f"height: must be finite, got {self.height!r}")
+        if self.kind == "flat" and self.height != 0.0:
+            raise ValueError(f"height: a flat element has height 0, got {self.height!r}")
+        if self.kind == "block" and self.height <= 0:
+            raise ValueError(f"height: a block must be higher than 0, got {self.height!r}")
+        if self.kind == "gap" and self.height >= 0:
+            raise ValueError(f"height: a gap is a pit with height < 0, got {self.height!r}")
+
+
+@dataclass(frozen=True)
+class Track:
+    """A parkour track starting at world ``x0`` [m]; ground at 0 before it and after its end."""
+
+    elements: tuple[TrackElement, ...]
+    x0: float = 0.0
+    _edges: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _heights: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "elements", tuple(self.elements))
+        lengths = np.array([e.length for e in self.elements])
+        object.__setattr__(self, "_edges", self.x0 + np.concatenate([[0.0], np.cumsum(lengths)]))
+        object.__setattr__(self, "_heights", np.array([e.height for e in self.elements]))
+
+    @property
+    def length(self) -> float:
+        return float(self._edges[-1] - self.x0)
+
+    @property
+    def edges(self) -> NDArray[np.float64]:
+        """Element boundaries ``(n_elements + 1,)`` [m, world x]."""
+        return self._edges.copy()
+
+    def height_at(self, x: ArrayLike) -> NDArray[np.float64]:
+        x = np.asarray(x, dtype=float)
+        idx = np.searchsorted(self._edges, x, side="right") - 1
+        inside = (idx >= 0) & (idx < len(self.elements))
+        heights = np.zeros_like(x)
+        heights[inside] = self._heights[idx[inside]]
+        return heights
+
+    @classmethod
+    def random(
+        cls,
+        rng: np.random.Generator,
+        length: float = 3.0,
+        *,
+        flat_length: tuple[float, float] = (0.3, 0.6),
+        gap_length: tuple[float, float] = (0.2, 0.35),
+        gap_depth: float = 0.5,
+        block_length: tuple[float, float] = (0.3, 0.5),
+        block_height: tuple[float, float] = (0.2, 0.35),
+        start_flat: float = 0.45,
+        kinds: Sequence[str] = ELEMENT_KINDS,
+    ) -> Track:
+        """A random track of about ``length`` m (facts.md §3 ranges): flat run-ups between blocks and gaps."""
+        elements = [TrackElement("flat", start_flat)]
+        total = start_flat
+        while total < length:
+            kind = str(rng.choice(list(kinds)))
+            if kind == "flat":
+                el = TrackElement("flat", float(rng.uniform(*flat_length)))
+            elif kind == "gap":
+                el = TrackElement("gap", float(rng.uniform(*gap_length)), -gap_depth)
+            else:
+                el = TrackElement("block", float(rng.uniform(*block_length)), float(rng.uniform(*block_height)))
+            elements.append(el)
+            total += el.length
+            if kind != "flat":
+                run_up = TrackElement("flat", float(rng.uniform(*flat_length)))
+                elements.append(run_up)
+                total += run_up.length
+        return cls(tuple(elements))
+
+
+def select_mode(
+    terrain: Terrain,
+    x: float,
+    *,
+    pace_speed: float = 1.0,
+    lookahead: float = 0.6,
+    landing_margin: float = 0.15,
+    resolution: float = 0.01,
+) -> tuple[str, dict[str, float]]:
+    """The ``(mode, params)`` for the next horizon from CoM position ``x`` [m, world] on ``terrain``.
+
+    Scans ``lookahead`` m ahead: the first pit (ground below the current level by more than 0.1 m
+    after a drop) gives ``leap`` with ``w`` = distance to its edge and ``d`` = its length; the first
+    other height change gives ``jump`` with ``w`` = distance to the edge + ``landing_margin`` and
+    ``h`` = the height change; level terrain gives ``pace`` at ``pace_speed``.
+    """
+    xs = x + np.arange(0.0, lookahead + 2.0 + resolution, resolution)
+    heights = terrain.height_at(xs)
+    here = heights[0]
+    changes = np.flatnonzero(np.abs(np.diff(heights)) > 1e-6)
+    changes = changes[xs[changes] <= x + lookahead]
+    if len(changes) == 0:
+        return "pace", {"v": float(pace_speed)}
+    i = changes[0] + 1
+    edge = xs[i]
+    new = heights[i]
+    if new < here - 0.1:
+        # a drop: a gap if the ground comes back up to the current level within reach, else jump down
+        back = np.flatnonzero(heights[i:] >= here - 1e-6)
+        if len(back) > 0 and xs[i + back[0]] - edge <= 1.0:
+            return "leap", {"w": float(edge - x), "d": float(xs[i + back[0]] - edge)}
+    return "jump", {"w": float(edge - x + landing_margin), "h": float(new - here)}
