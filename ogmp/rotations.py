@@ -124,16 +124,12 @@ def rotate_by_rotvec(theta: ArrayLike, v: ArrayLike) -> Array:
 def skew(v: ArrayLike) -> Array:
     """Cross-product matrix ``[v]×`` of shape ``(..., 3, 3)`` with ``skew(a) @ b == cross(a, b)``."""
     v = np.asarray(v, dtype=float)
-    x, y, z = np.moveaxis(v, -1, 0)
-    zero = np.zeros_like(x)
-    return np.stack(
-        [
-            np.stack([zero, -z, y], axis=-1),
-            np.stack([z, zero, -x], axis=-1),
-            np.stack([-y, x, zero], axis=-1),
-        ],
-        axis=-2,
-    )
+    out = np.zeros((*v.shape[:-1], 3, 3))
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0, 1], out[..., 0, 2] = -z, y
+    out[..., 1, 0], out[..., 1, 2] = z, -x
+    out[..., 2, 0], out[..., 2, 1] = -y, x
+    return out
 
 
 def quat_to_matrix(q: ArrayLike) -> Array:

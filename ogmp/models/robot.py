@@ -199,6 +199,9 @@ class RobotModel:
     foot_half_length : float
         Half the length of a line foot along its x axis (m): how far toe and heel reach from the
         foot frame.
+    foot_half_width : float
+        Half the width of the foot across its x axis (m); it bounds the moment a foot can carry
+        about its own length axis (0 for an ideal line foot).
     nominal_q : numpy.ndarray, shape (nq,)
         The nominal configuration used, Pinocchio order ``[x, y, z, qx, qy, qz, qw, joints...]``.
     """
@@ -214,6 +217,7 @@ class RobotModel:
     nominal_com_height: float
     leg_length: float
     foot_half_length: float
+    foot_half_width: float
     nominal_q: np.ndarray
 
     @classmethod
@@ -225,6 +229,7 @@ class RobotModel:
         keyframe: str | None = "nominal",
         leg_length: float | None = None,
         foot_half_length: float = 0.075,
+        foot_half_width: float = 0.01,
         name: str | None = None,
     ) -> RobotModel:
         """Load a floating-base URDF (``.urdf``) or MJCF (``.xml``) and summarise it.
@@ -244,7 +249,9 @@ class RobotModel:
         leg_length : float, optional
             Froude-number leg length (m). Default: the straight-leg length, see the class docstring.
         foot_half_length : float
-            Half length of a line foot (m), stored as given.
+            Half length of a line foot (m), stored as given (default: the packaged biped's toe box).
+        foot_half_width : float
+            Half width of the foot (m), stored as given (default: the packaged biped's toe box).
         name : str, optional
             Name to store; default the model name in the file, else the file stem.
 
@@ -269,6 +276,8 @@ class RobotModel:
             raise ValueError(
                 f"foot_frames: frame(s) {missing} not found in {str(path)!r}; available frames: {available}"
             )
+        if not (math.isfinite(foot_half_width) and foot_half_width >= 0.0):
+            raise ValueError(f"foot_half_width: must be a non-negative length in metres, got {foot_half_width!r}")
         for label, value in (("leg_length", leg_length), ("foot_half_length", foot_half_length)):
             if value is not None and not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{label}: must be a positive finite length in metres, got {value!r}")
@@ -306,6 +315,7 @@ class RobotModel:
             nominal_com_height=float(com[2] - lowest),
             leg_length=float(leg_length),
             foot_half_length=float(foot_half_length),
+            foot_half_width=float(foot_half_width),
             nominal_q=_readonly(q),
         )
 

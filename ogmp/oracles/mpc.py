@@ -1,6 +1,316 @@
-from ogmp.oracles.base import Oracle
+"""Ξ_mpc: constrained MPC tracking Ξ_li on the SRB model, one QP per query.
+
+Decision variables: a wrench ``w_{b,i} = [f_i (3) N world, τ̄'_i (3) N·m phase frame]`` per foot ``i``
+and input block ``b`` (``input_block`` consecutive control steps share one wrench; 1 = a wrench per
+step). The wrench acts at the steps of its block where the foot is in contact and is zero elsewhere,
+so every flight is ballistic by construction. The state is condensed out (``x = x_free + Γ z``
+through the exact-ZOH phase-frame model), leaving a dense QP::
+
+    min  Σ_k ‖x_k − x_li,k‖²_Q + Σ_{k,i in contact} ‖w − ū_k,i‖²_R
+    s.t. per stance foot and step, with r_i from the CoM (interval midpoint) to the planned foot point:
+         |f_t1|, |f_t2| ≤ μ f_z   (friction pyramid, heading-aligned axes)
+         0 ≤ f_z ≤ f_max
+         τ_i = R̄ τ̄'_i − r_i × f_i in the foot frame: |τ_x| ≤ w f_z (a line foot of half-width w
+         carries almost no moment about its own axis), −l_toe f_z ≤ τ_y ≤ l_heel f_z,
+         |τ_z| ≤ μ (l/2) f_z
+
+``Γ``, the Hessian and the constraint pattern depend only on the contact pattern and are cached
+per pattern; a query computes the linear term and the constraint values. The QP goes to a persistent
+OSQP (default, warm-started), any :mod:`qpsolvers` backend by name, or CasADi's ``conic``.
+A failed solve degrades with an :class:`~ogmp.oracles.OracleWarning`: the solver's last finite
+iterate if it has one, else gravity compensation.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ogmp.oracles.base import Oracle, OracleWarning, Reference
+from ogmp.oracles.plan import ModePlan
+from ogmp.oracles.qp_backends import INF, make_qp_backend
+from ogmp.oracles.srb_common import (
+    _as_weight,
+    midpoints,
+    phase_frame_demand,
+    start_state,
+    to_world_trajectory,
+)
+from ogmp.rotations import cross, skew
+
+Array = NDArray[np.float64]
+
+__all__ = ["MPCOracle"]
+
+DEFAULT_MPC_Q = (200.0, 200.0, 200.0, 1000.0, 1000.0, 2000.0, 2.0, 2.0, 2.0, 20.0, 20.0, 20.0)
+DEFAULT_MPC_R = (1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3)
+FORCE_ROWS = 5  # friction pyramid (4), normal force bounds (1)
+MOMENT_ROWS = 6  # |τ_x|, τ_y, |τ_z| limits in the foot frame
+
+
+@dataclass
+class _Structure:
+    """Everything that depends only on the contact pattern (cached per pattern)."""
+
+    n: int
+    n_blocks: int
+    block_of: NDArray[np.int64]  # (n,) block of each step
+    count: Array  # (n_blocks, n_feet) contact steps per block and foot
+    used: NDArray[np.bool_]  # (n_blocks, n_feet) wrenches that act at all (the QP's variables)
+    pairs: tuple[NDArray[np.int64], NDArray[np.int64]]  # (step, foot) of every stance foot
+    var_of_pair: NDArray[np.int64]  # (p,) first variable index of each pair's wrench
+    gamma: Array  # (n*12, nz) states 1..n per variable
+    com_mid: Array  # (n, 3, nz) interval-midpoint CoM per variable
+    H: Array  # (nz, nz)
+    pattern: NDArray[np.bool_]  # (n_rows, nz) structural non-zeros of the constraint matrix
+    key: Any
+
+    @property
+    def nz(self) -> int:
+        return int(self.used.sum()) * 6
+
+    @property
+    def n_rows(self) -> int:
+        return self.pattern.shape[0]
 
 
 class MPCOracle(Oracle):
-    name='mpc'
-    def _solve(self, plan): raise NotImplementedError
+    """Ξ_mpc: constrained MPC tracking Ξ_li with friction, force and line-foot moment limits.
+
+    Parameters
+    ----------
+    robot, dt, horizon, strict, timing
+        See :class:`~ogmp.oracles.base.Oracle`.
+    solver : str
+        ``"osqp"`` (default, persistent with warm start), ``"casadi"`` / ``"casadi:<plugin>"``, or a
+        :mod:`qpsolvers` solver name (``"daqp"``, ``"proxqp"``, ``"piqp"``, ``"clarabel"``, ...).
+    solver_settings : dict, optional
+        Passed to the backend.
+    Q : 12 weights over ``[θ' (rad), p (m), ω' (rad/s), v (m/s)]``.
+    R : 6 weights over one foot's wrench ``[f (N), τ̄' (N·m)]``, about gravity compensation.
+    mu : float
+        Friction coefficient of the pyramid.
+    f_max : float, optional
+        Normal force limit per foot [N]; default four times the robot's weight.
+    input_block : int
+        Control steps sharing one wrench (move blocking); 1 gives a wrench per step.
+    iterations : int
+        QP solves per query. The moment constraints are linearised about a CoM path and foot points:
+        the first solve uses Ξ_li's, each further solve the previous solution's CoM with the feet
+        placed where that solution touches down (a sequential-QP refinement).
+    """
+
+    name = "mpc"
+
+    def __init__(
+        self,
+        robot=None,
+        *,
+        solver: str = "daqp",
+        solver_settings: dict[str, Any] | None = None,
+        Q: Sequence[float] = DEFAULT_MPC_Q,
+        R: Sequence[float] = DEFAULT_MPC_R,
+        mu: float = 0.5,
+        f_max: float | None = None,
+        input_block: int = 4,
+        iterations: int = 3,
+        sqp_tol: tuple[float, float] = (1e-3, 1.0),
+        cache_size: int = 64,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(robot, **kwargs)
+        self.Q = _as_weight("Q", Q, 12)
+        self.R = _as_weight("R", R, 6)
+        if np.any(self.R <= 0):
+            raise ValueError(f"R: input weights must be positive, got {self.R.tolist()}")
+        if not (np.isfinite(mu) and mu > 0):
+            raise ValueError(f"mu: must be a positive friction coefficient, got {mu!r}")
+        weight = self.srb.mass * self.srb.gravity
+        self.f_max = 4.0 * weight if f_max is None else float(f_max)
+        if not (np.isfinite(self.f_max) and self.f_max > 0):
+            raise ValueError(f"f_max: must be a positive force in N, got {f_max!r}")
+        if not (isinstance(input_block, int) and input_block >= 1):
+            raise ValueError(f"input_block: must be a positive integer number of steps, got {input_block!r}")
+        if not (isinstance(iterations, int) and iterations >= 1):
+            raise ValueError(f"iterations: must be a positive integer, got {iterations!r}")
+        self.iterations = iterations
+        self.sqp_tol = (float(sqp_tol[0]), float(sqp_tol[1]))
+        self.mu = float(mu)
+        self.input_block = input_block
+        self.solver_name = solver
+        self.backend = make_qp_backend(solver, **(solver_settings or {}))
+        model = self.srb.discretize(self.dt, n_feet=1)
+        self.A, self.B1, self.d = model.A, model.B, model.d
+        self.n_feet = len(self.robot.foot_names)
+        self.l_toe = self.l_heel = float(self.robot.foot_half_length)
+        self.mu_torsion = self.mu * self.l_toe / 2.0
+        self._cache: OrderedDict[Any, _Structure] = OrderedDict()
+        self._cache_size = cache_size
+        self._force_lower = np.array([-INF, -INF, -INF, -INF, 0.0])
+        self._force_upper = np.array([0.0, 0.0, 0.0, 0.0, self.f_max])
+        self.w_half = float(self.robot.foot_half_width)
+        self._A_pow: list[Array] = [np.eye(12)]
+        self._drift: list[Array] = [np.zeros(12)]
+
+    # ------------------------------------------------------------------ helpers
+    def _powers(self, n: int) -> tuple[Array, Array]:
+        while len(self._A_pow) <= n:
+            self._drift.append(self.A @ self._drift[-1] + self.d)
+            self._A_pow.append(self.A @ self._A_pow[-1])
+        return np.asarray(self._A_pow[: n + 1]), np.asarray(self._drift[: n + 1])
+
+    def _structure(self, plan: ModePlan) -> _Structure:
+        n, nf = plan.n, self.n_feet
+        contact = plan.contact[:n]
+        key = (n, self.input_block, contact.tobytes())
+        cached = self._cache.get(key)
+        if cached is not None:
+            self._cache.move_to_end(key)
+            return cached
+        nb = -(-n // self.input_block)
+        block_of = np.arange(n) // self.input_block
+        mask = np.zeros((n, nb, nf))
+        mask[np.arange(n), block_of, :] = contact
+        count = mask.sum(axis=0)
+        used = count > 0
+        nz = int(used.sum()) * 6
+        A_pow, _ = self._powers(n)
+        AB = A_pow[:n] @ self.B1  # (n, 12, 6): A^l B
+        lag = np.arange(n)[:, None] - np.arange(n)[None, :]  # state j+1 from the input of step k
+        T = AB[np.clip(lag, 0, n - 1)] * (lag >= 0)[:, :, None, None]  # (n, n, 12, 6)
+        gamma = np.einsum("jkxu,kbi->jxbiu", T, mask).reshape(n * 12, nb, nf, 6)[:, used].reshape(n * 12, -1)
+        com = gamma.reshape(n, 12, nz)[:, 3:6, :]
+        com_mid = 0.5 * com
+        com_mid[1:] += 0.5 * com[:-1]
+        Qv = np.tile(self.Q, n)
+        H = gamma.T @ (Qv[:, None] * gamma) + np.diag((count[used][:, None] * self.R).ravel())
+        H = 0.5 * (H + H.T)
+        # constraint pattern: 5 force rows per wrench (friction pyramid, normal force), 6 moment rows
+        # per stance (step, foot) on its block's wrench and on every wrench that moves the CoM
+        # before that step (the Gauss-Newton term of the moment arm)
+        n_used = int(used.sum())
+        var_of = np.full((nb, nf), -1)
+        var_of[used] = np.arange(n_used) * 6
+        steps, feet = np.nonzero(contact)
+        var_of_pair = var_of[block_of[steps], feet]
+        force_pattern = np.zeros((n_used, FORCE_ROWS, nz), dtype=bool)
+        force_pattern[np.arange(n_used)[:, None], :, (np.arange(n_used) * 6)[:, None] + np.arange(3)] = True
+        moment_pattern = np.zeros((len(steps), MOMENT_ROWS, nz), dtype=bool)
+        moment_pattern[np.arange(len(steps))[:, None], :, var_of_pair[:, None] + np.arange(6)] = True
+        moment_pattern |= (np.abs(com_mid[steps]).max(axis=1) > 0)[:, None, :]
+        pattern = np.vstack([force_pattern.reshape(-1, nz), moment_pattern.reshape(-1, nz)])
+        structure = _Structure(
+            n=n, n_blocks=nb, block_of=block_of, count=count, used=used, pairs=(steps, feet),
+            var_of_pair=var_of_pair, gamma=gamma, com_mid=com_mid, H=H, pattern=pattern, key=key,
+        )
+        self._cache[key] = structure
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return structure
+
+    def _constraints(
+        self, S: _Structure, yaw: float, R_bar: Array, feet: Array, c_bar: Array, f_bar: Array,
+        c_free: Array,
+    ) -> tuple[Array, Array, Array]:
+        """Constraint matrix and bounds, the moment rows linearised about the CoM midpoints
+        ``c_bar (n, 3)`` and foot forces ``f_bar (n, n_feet, 3)``; ``c_free (n, 3)`` is the midpoint
+        CoM with no wrench (so that ``c_mid = c_free + com_mid @ z``)."""
+        steps, fidx = S.pairs
+        p = len(steps)
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        t1, t2, ez = np.array([cy, sy, 0.0]), np.array([-sy, cy, 0.0]), np.array([0.0, 0.0, 1.0])
+        Rh = np.stack([t1, t2, ez], axis=1)
+        M_t = Rh.T @ R_bar  # (3, 3): phase-frame τ̄' to foot-frame moment
+        r = feet[steps, fidx] - c_bar[steps]  # (p, 3)
+        M_f = -(Rh.T @ skew(r))  # (p, 3, 3): force to foot-frame moment, −Rhᵀ [r]×
+        # foot moment τ_F = M_t τ̄' + M_f f + M_c (c_mid − c̄), M_c = −Rhᵀ [f̄]×, c_mid = c_free + G z
+        M_c = -(Rh.T @ skew(f_bar[steps, fidx]))  # (p, 3, 3)
+        G = np.einsum("pab,pbz->paz", M_c, S.com_mid[steps])  # (p, 3, nz)
+        shift = np.einsum("pab,pb->pa", M_c, c_free[steps] - c_bar[steps])  # (p, 3)
+        mu, l_toe, l_heel, mut = self.mu, self.l_toe, self.l_heel, self.mu_torsion
+        n_used = S.nz // 6
+        Cf = np.zeros((n_used, FORCE_ROWS, S.nz))
+        rows_f = np.stack([t1 - mu * ez, -t1 - mu * ez, t2 - mu * ez, -t2 - mu * ez, ez])  # (5, 3)
+        Cf[np.arange(n_used)[:, None, None], np.arange(FORCE_ROWS)[None, :, None],
+           (np.arange(n_used) * 6)[:, None, None] + np.arange(3)] = rows_f
+        sign = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+        comp = np.array([0, 0, 1, 1, 2, 2])
+        lim = np.array([self.w_half, self.w_half, l_heel, l_toe, mut, mut])
+        own = np.empty((p, MOMENT_ROWS, 6))
+        own[:, :, :3] = sign[None, :, None] * M_f[:, comp, :] - lim[None, :, None] * ez
+        own[:, :, 3:] = sign[:, None] * M_t[comp]
+        Cm = sign[None, :, None] * G[:, comp, :]  # (p, 6, nz)
+        cols = S.var_of_pair[:, None] + np.arange(6)
+        Cm[np.arange(p)[:, None, None], np.arange(MOMENT_ROWS)[None, :, None], cols[:, None, :]] += own
+        hi_m = -sign[None, :] * shift[:, comp]
+        C = np.vstack([Cf.reshape(-1, S.nz), Cm.reshape(-1, S.nz)])
+        lo = np.concatenate([np.tile(self._force_lower, n_used), np.full(p * MOMENT_ROWS, -INF)])
+        hi = np.concatenate([np.tile(self._force_upper, n_used), hi_m.ravel()])
+        return C, lo, hi
+
+    # ------------------------------------------------------------------- solve
+    def _solve(self, plan: ModePlan) -> Reference:
+        S = self._structure(plan)
+        n, nf = plan.n, self.n_feet
+        x0 = start_state(plan)
+        X_ref = phase_frame_demand(plan)
+        A_pow, drift = self._powers(n)
+        x_free = A_pow[1:] @ x0 + drift[1:]  # (n, 12) states 1..n with no wrench
+        c_free = midpoints(np.vstack([x0[3:6], x_free[:, 3:6]]))
+        contact = plan.contact[:n].astype(float)
+        n_c = contact.sum(axis=1, keepdims=True)
+        fz_bar = np.divide(self.srb.mass * self.srb.gravity * contact, n_c, out=np.zeros_like(contact),
+                           where=n_c > 0)
+        # Σ_{k in b} c_ki ū_ki: the gravity share (only f_z is non-zero) for the input cost
+        u_ref = np.zeros((S.n_blocks, nf, 6))
+        np.add.at(u_ref[:, :, 2], S.block_of, fz_bar)
+        u_ref = u_ref[S.used]
+        q = S.gamma.T @ ((x_free - X_ref[1 : n + 1]).ravel() * np.tile(self.Q, n)) - (u_ref * self.R).ravel()
+        # linearisation point: Ξ_li's CoM and gravity-compensating forces, then each solution in turn
+        feet = plan.foot_positions[: n + 1].copy()
+        c_bar = midpoints(plan.com[: n + 1])
+        f_bar = np.zeros((n, nf, 3))
+        f_bar[:, :, 2] = fz_bar
+        touchdowns = [(k0, k1) for k0, k1, stance in plan.segments() if stance and k0 > 0]
+        info: dict[str, Any] = {"solver": self.backend.name, "iterations": []}
+        for it in range(self.iterations):
+            A, lo, hi = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free)
+            result = self.backend.solve(S.key, S.H, q, A, lo, hi, S.pattern)
+            info["solver_status"] = result.status
+            info["iterations"].append(result.iterations)
+            z = result.x
+            if not result.ok:
+                fallback = "last iterate" if z is not None else "gravity compensation"
+                warnings.warn(
+                    f"MPCOracle: QP solver {self.backend.name!r} failed ({result.status}) for mode "
+                    f"{plan.mode.mode!r}; using its {fallback}", OracleWarning, stacklevel=3,
+                )
+                info["fallback"] = fallback
+                if z is None:
+                    z = (u_ref / S.count[S.used][:, None]).ravel()
+            per_block = np.zeros((S.n_blocks, nf, 6))
+            per_block[S.used] = z.reshape(-1, 6)
+            w = per_block[S.block_of] * contact[:, :, None]  # (n, nf, 6), zero off contact
+            x = np.vstack([x0, x_free + (S.gamma @ z).reshape(n, 12)])
+            c_new, f_new = midpoints(x[:, 3:6]), w[:, :, :3]
+            converged = (np.abs(c_new - c_bar).max() < self.sqp_tol[0]
+                         and np.abs(f_new - f_bar).max() < self.sqp_tol[1])
+            if converged or not result.ok:
+                break
+            if it + 1 < self.iterations:
+                c_bar, f_bar = c_new, f_new
+                if it == 0:  # place the feet where the first solution touches down, then keep them
+                    for k0, k1 in touchdowns:
+                        moved = x[k0, 3:5] - plan.com[k0, :2]
+                        feet[k0 : k1 + 1, :, :2] = plan.foot_positions[k0 : k1 + 1, :, :2] + moved
+        forces = w[:, :, :3]
+        moments = w[:, :, 3:] @ plan.R_bar.T - cross(feet[:n] - midpoints(x[:, 3:6])[:, None, :], forces)
+        com, vel, rotvec, omega = to_world_trajectory(plan, x)
+        return plan.make_reference(self.name, com, vel, rotvec, omega, forces, moments, info=info,
+                                   foot_positions=feet)

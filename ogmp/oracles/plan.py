@@ -148,6 +148,7 @@ class ModePlan:
         foot_forces: Array | None = None,
         foot_moments: Array | None = None,
         info: Mapping[str, Any] | None = None,
+        foot_positions: Array | None = None,
     ) -> Reference:
         """Package an SRB trajectory ``(n+1, 3)`` arrays into a :class:`Reference` of the base."""
         from ogmp.oracles.base import Reference
@@ -166,7 +167,7 @@ class ModePlan:
             com_velocity=com_velocity,
             rotation_vector=rotation_vector,
             contact=self.contact[:n1].copy(),
-            foot_positions=self.foot_positions[:n1].copy(),
+            foot_positions=self.foot_positions[:n1].copy() if foot_positions is None else foot_positions,
             phase=self.phase[:n1].copy(),
             mode=self.mode,
             oracle=oracle,

@@ -23,7 +23,7 @@ from ogmp.rotations import cross
 
 Array = NDArray[np.float64]
 
-__all__ = ["dare", "phase_frame_demand", "split_wrench", "to_world_trajectory"]
+__all__ = ["dare", "midpoints", "phase_frame_demand", "split_wrench", "to_world_trajectory"]
 
 
 def _as_weight(name: str, value: ArrayLike, size: int) -> Array:
@@ -103,7 +103,9 @@ def split_wrench(plan: ModePlan, U: Array, com: Array) -> tuple[Array, Array]:
     """Total wrenches ``U (n, 6)`` = ``[F world, τ̄' phase frame]`` → per-foot ``forces, moments``.
 
     The total is shared equally by the feet in contact at each interval (zero for the others); the
-    foot moment is ``τ_i = τ̄_i − r_i × f_i`` with ``r_i`` from the planned foot point to the CoM.
+    foot moment is ``τ_i = τ̄_i − r_i × f_i`` with ``r_i`` from the CoM at the interval's midpoint to the
+    planned foot point, so that held constant over the interval while the CoM moves, the foot wrench
+    gives the planned mean moment about the CoM.
     Returns ``(n, n_feet, 3)`` arrays, world frame.
     """
     n = plan.n
@@ -112,5 +114,10 @@ def split_wrench(plan: ModePlan, U: Array, com: Array) -> tuple[Array, Array]:
     share = np.divide(contact, count, out=np.zeros_like(contact), where=count > 0)
     forces = share[:, :, None] * U[:, None, 0:3]
     tau_bar = share[:, :, None] * (U[:, 3:6] @ plan.R_bar.T)[:, None, :]
-    r = plan.foot_positions[:n] - com[:n, None, :]
+    r = plan.foot_positions[:n] - midpoints(com)[:, None, :]
     return forces, tau_bar - cross(r, forces)
+
+
+def midpoints(x: Array) -> Array:
+    """Interval midpoints ``(n, ...)`` of samples ``(n+1, ...)``."""
+    return 0.5 * (x[1:] + x[:-1])

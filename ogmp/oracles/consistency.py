@@ -1,0 +1,143 @@
+"""How physical is a reference? Dynamic consistency and contact-constraint violations.
+
+* :func:`implied_wrenches`: a reference's own planned wrenches, or for a backend without any (Ξ_li) the
+  inverse-dynamics wrenches of its motion, shared by the stance feet and zero in flight.
+* :func:`dynamic_consistency`: re-integrate the reference through the *nonlinear* SRB (rotating
+  inertia, gyroscopic terms, moment arms from the integrated CoM) under those wrenches and measure the
+  drift from the reference: the dynamic-consistency residual.
+* :func:`constraint_violation`: how far the wrenches leave the friction pyramid, the normal-force
+  bounds, the line-foot moment limits and the zero-wrench-in-flight rule.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ogmp.models.robot import RobotModel
+from ogmp.models.srb import SRBModel
+from ogmp.oracles.base import Reference
+from ogmp.rotations import cross, quat_conjugate, quat_multiply, quat_to_matrix, rotvec_from_quat
+
+Array = NDArray[np.float64]
+
+__all__ = ["ConsistencyReport", "ViolationReport", "constraint_violation", "dynamic_consistency", "implied_wrenches"]
+
+
+def implied_wrenches(ref: Reference, robot: RobotModel) -> tuple[Array, Array, bool]:
+    """``(forces, moments, planned)``: ``(n, n_feet, 3)`` world-frame foot forces [N] and moments [N·m].
+
+    ``planned`` is True when the reference carries its own wrenches; otherwise they are computed by
+    inverse dynamics of the reference (finite differences) in contact and set to zero in flight.
+    """
+    if ref.foot_forces is not None and ref.foot_moments is not None:
+        return ref.foot_forces, ref.foot_moments, True
+    srb = SRBModel.from_robot(robot)
+    n = ref.horizon
+    dv = np.diff(ref.com_velocity, axis=0) / ref.dt
+    F = srb.mass * (dv + np.array([0.0, 0.0, srb.gravity]))
+    R = quat_to_matrix(ref.quaternion)
+    I_w = R @ srb.inertia_body @ np.swapaxes(R, 1, 2)
+    L = np.einsum("kij,kj->ki", I_w, ref.angular_velocity)
+    tau_bar = np.diff(L, axis=0) / ref.dt
+    contact = ref.contact[:n].astype(float)
+    count = contact.sum(axis=1, keepdims=True)
+    share = np.divide(contact, count, out=np.zeros_like(contact), where=count > 0)
+    forces = share[:, :, None] * F[:, None, :]
+    r = ref.foot_positions[:n] - 0.5 * (ref.com_position[1:] + ref.com_position[:-1])[:, None, :]
+    moments = share[:, :, None] * tau_bar[:, None, :] - cross(r, forces)
+    return forces, moments, False
+
+
+@dataclass(frozen=True)
+class ConsistencyReport:
+    """Drift of the nonlinear SRB from the reference under the reference's wrenches.
+
+    ``position_error (n+1,)`` CoM distance [m], ``rotation_error (n+1,)`` angle [rad];
+    ``max_position_error``, ``max_rotation_error`` their maxima; ``planned`` as in
+    :func:`implied_wrenches`.
+    """
+
+    position_error: Array
+    rotation_error: Array
+    planned: bool
+
+    @property
+    def max_position_error(self) -> float:
+        return float(self.position_error.max())
+
+    @property
+    def max_rotation_error(self) -> float:
+        return float(self.rotation_error.max())
+
+
+def dynamic_consistency(ref: Reference, robot: RobotModel, substeps: int = 10) -> ConsistencyReport:
+    """Re-integrate ``ref`` through the nonlinear SRB of ``robot`` with its own wrenches."""
+    forces, moments, planned = implied_wrenches(ref, robot)
+    srb = SRBModel.from_robot(robot)
+    sim = srb.simulate(
+        ref.com_position[0], ref.quaternion[0], ref.com_velocity[0], ref.angular_velocity[0],
+        forces, moments, ref.foot_positions[: ref.horizon], ref.dt, substeps=substeps,
+    )
+    pos_err = np.linalg.norm(sim.position - ref.com_position, axis=1)
+    dq = quat_multiply(sim.quaternion, quat_conjugate(ref.quaternion))
+    rot_err = np.linalg.norm(rotvec_from_quat(dq), axis=1)
+    return ConsistencyReport(position_error=pos_err, rotation_error=rot_err, planned=planned)
+
+
+@dataclass(frozen=True)
+class ViolationReport:
+    """Largest violation of each contact constraint over a reference (0 when satisfied).
+
+    ``friction`` [N]: max over stance feet of ``|f_t| − μ f_z`` per pyramid axis;
+    ``negative_normal`` [N]: max of ``−f_z``; ``normal_limit`` [N]: max of ``f_z − f_max``;
+    ``line_moment`` [N·m]: max excess of the foot-frame moments over the line-foot limits
+    (``|τ_x| ≤ w f_z``, ``−l f_z ≤ τ_y ≤ l f_z``, ``|τ_z| ≤ μ l f_z / 2``);
+    ``flight_wrench`` [N or N·m]: the largest wrench component on a foot that is not in contact.
+    """
+
+    friction: float
+    negative_normal: float
+    normal_limit: float
+    line_moment: float
+    flight_wrench: float
+    planned: bool
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in ("friction", "negative_normal", "normal_limit", "line_moment",
+                                               "flight_wrench")}
+
+
+def constraint_violation(
+    ref: Reference, robot: RobotModel, *, mu: float = 0.5, f_max: float | None = None
+) -> ViolationReport:
+    """Check ``ref``'s wrenches (or its implied ones) against the MPC's contact constraints."""
+    forces, moments, planned = implied_wrenches(ref, robot)
+    n = ref.horizon
+    f_max = 4.0 * robot.mass * 9.81 if f_max is None else f_max
+    contact = ref.contact[:n]
+    R0 = quat_to_matrix(ref.quaternion[0])
+    yaw = np.arctan2(R0[1, 0], R0[0, 0])
+    yaw_c, yaw_s = np.cos(yaw), np.sin(yaw)
+    Rh = np.array([[yaw_c, -yaw_s, 0.0], [yaw_s, yaw_c, 0.0], [0.0, 0.0, 1.0]])
+    fF = forces @ Rh  # foot-frame components (Rhᵀ f)
+    tF = moments @ Rh
+    l = float(robot.foot_half_length)
+    fz = fF[..., 2]
+    c = contact
+    zero = 0.0
+
+    def worst(values: Array) -> float:
+        return float(max(zero, values[c].max(initial=zero)))
+
+    friction = worst(np.maximum(np.abs(fF[..., 0]), np.abs(fF[..., 1])) - mu * fz)
+    negative = worst(-fz)
+    limit = worst(fz - f_max)
+    w = float(robot.foot_half_width)
+    line = worst(np.maximum.reduce([np.abs(tF[..., 0]) - w * fz, np.abs(tF[..., 1]) - l * fz,
+                                    np.abs(tF[..., 2]) - mu * l / 2 * fz]))
+    off = ~c
+    flight = float(max(np.abs(forces[off]).max(initial=0.0), np.abs(moments[off]).max(initial=0.0)))
+    return ViolationReport(friction, negative, limit, line, flight, planned)
