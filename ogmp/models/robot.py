@@ -55,8 +55,7 @@ def _build_pinocchio_model(path: pathlib.Path) -> pin.Model:
         model = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
     else:
         raise ValueError(
-            f"path: unknown model file extension {path.suffix!r} for {str(path)!r}; "
-            "expected '.xml' (MJCF) or '.urdf'"
+            f"path: unknown model file extension {path.suffix!r} for {str(path)!r}; expected '.xml' (MJCF) or '.urdf'"
         )
     root = model.joints[1].shortname() if model.njoints > 1 else "none"
     if root != "JointModelFreeFlyer":
@@ -343,9 +342,7 @@ def _scale_attr(elem: ET.Element, attr: str, scale: float) -> None:
     elem.set(attr, " ".join(repr(float(v) * scale) for v in value.split()))
 
 
-def scaled_variant(
-    src_path: str | pathlib.Path, dst_path: str | pathlib.Path, mass_scale: float
-) -> pathlib.Path:
+def scaled_variant(src_path: str | pathlib.Path, dst_path: str | pathlib.Path, mass_scale: float) -> pathlib.Path:
     """Write a copy of an MJCF with every mass and inertia multiplied by ``mass_scale``.
 
     Scales the ``mass``, ``diaginertia`` and ``fullinertia`` attributes of every ``<inertial>``

@@ -219,8 +219,16 @@ class Oracle(ABC):
         if terrain is not None and not hasattr(terrain, "height_at"):
             raise ValueError(f"terrain: must provide height_at(x), got {type(terrain).__name__}")
         plan = build_plan(
-            self.robot, base, mode, clean, terrain, dt=self.dt, default_horizon=self.horizon,
-            horizon=horizon, timing=self.timing, extra_steps=self.lookahead_steps,
+            self.robot,
+            base,
+            mode,
+            clean,
+            terrain,
+            dt=self.dt,
+            default_horizon=self.horizon,
+            horizon=horizon,
+            timing=self.timing,
+            extra_steps=self.lookahead_steps,
         )
         ref = self._solve(plan)
         ref.info["query_seconds"] = time.perf_counter() - start

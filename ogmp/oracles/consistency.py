@@ -78,8 +78,15 @@ def dynamic_consistency(ref: Reference, robot: RobotModel, substeps: int = 10) -
     forces, moments, planned = implied_wrenches(ref, robot)
     srb = SRBModel.from_robot(robot)
     sim = srb.simulate(
-        ref.com_position[0], ref.quaternion[0], ref.com_velocity[0], ref.angular_velocity[0],
-        forces, moments, ref.foot_positions[: ref.horizon], ref.dt, substeps=substeps,
+        ref.com_position[0],
+        ref.quaternion[0],
+        ref.com_velocity[0],
+        ref.angular_velocity[0],
+        forces,
+        moments,
+        ref.foot_positions[: ref.horizon],
+        ref.dt,
+        substeps=substeps,
     )
     pos_err = np.linalg.norm(sim.position - ref.com_position, axis=1)
     dq = quat_multiply(sim.quaternion, quat_conjugate(ref.quaternion))
@@ -106,8 +113,9 @@ class ViolationReport:
     planned: bool
 
     def as_dict(self) -> dict[str, float]:
-        return {k: getattr(self, k) for k in ("friction", "negative_normal", "normal_limit", "line_moment",
-                                               "flight_wrench")}
+        return {
+            k: getattr(self, k) for k in ("friction", "negative_normal", "normal_limit", "line_moment", "flight_wrench")
+        }
 
 
 def constraint_violation(
@@ -136,8 +144,11 @@ def constraint_violation(
     negative = worst(-fz)
     limit = worst(fz - f_max)
     w = float(robot.foot_half_width)
-    line = worst(np.maximum.reduce([np.abs(tF[..., 0]) - w * fz, np.abs(tF[..., 1]) - l * fz,
-                                    np.abs(tF[..., 2]) - mu * l / 2 * fz]))
+    line = worst(
+        np.maximum.reduce(
+            [np.abs(tF[..., 0]) - w * fz, np.abs(tF[..., 1]) - l * fz, np.abs(tF[..., 2]) - mu * l / 2 * fz]
+        )
+    )
     off = ~c
     flight = float(max(np.abs(forces[off]).max(initial=0.0), np.abs(moments[off]).max(initial=0.0)))
     return ViolationReport(friction, negative, limit, line, flight, planned)

@@ -44,8 +44,9 @@ class LQROracle(Oracle):
 
     name = "lqr"
 
-    def __init__(self, robot=None, *, Q: Sequence[float] = DEFAULT_LQR_Q, R: Sequence[float] = DEFAULT_LQR_R,
-                 **kwargs) -> None:
+    def __init__(
+        self, robot=None, *, Q: Sequence[float] = DEFAULT_LQR_Q, R: Sequence[float] = DEFAULT_LQR_R, **kwargs
+    ) -> None:
         super().__init__(robot, **kwargs)
         self.Q = _as_weight("Q", Q, 12)
         self.R = _as_weight("R", R, 6)
@@ -70,5 +71,6 @@ class LQROracle(Oracle):
             X[k + 1] = A @ X[k] + B @ U[k] + d
         com, vel, rotvec, omega = to_world_trajectory(plan, X)
         forces, moments = split_wrench(plan, U, com)
-        return plan.make_reference(self.name, com, vel, rotvec, omega, forces, moments,
-                                   info={"dare_residual": self.gains.residual})
+        return plan.make_reference(
+            self.name, com, vel, rotvec, omega, forces, moments, info={"dare_residual": self.gains.residual}
+        )

@@ -147,9 +147,7 @@ def get_mode(mode: str) -> ModeSpec:
     return MODES[mode]
 
 
-def validate_params(
-    mode: str, params: Mapping[str, object] | None, *, strict: bool = False
-) -> dict[str, float | str]:
+def validate_params(mode: str, params: Mapping[str, object] | None, *, strict: bool = False) -> dict[str, float | str]:
     """Check ``params`` for ``mode`` and return a clean dict.
 
     Raises ``ValueError`` naming the field and value for an unknown mode, a missing, unknown,
@@ -205,8 +203,14 @@ def discretize_mode(mode: str, n_variants: int = 9) -> list[dict[str, float | st
     per_axis = n_variants if len(continuous) <= 1 else max(1, round(n_variants ** (1 / len(continuous))))
     axes = [np.linspace(p.low, p.high, per_axis) if per_axis > 1 else [0.5 * (p.low + p.high)] for p in continuous]
     grids = np.meshgrid(*axes, indexing="ij") if axes else []
-    points = [dict(zip([p.name for p in continuous], map(float, vals), strict=True))
-              for vals in zip(*(g.ravel() for g in grids), strict=True)] if axes else [{}]
+    points = (
+        [
+            dict(zip([p.name for p in continuous], map(float, vals), strict=True))
+            for vals in zip(*(g.ravel() for g in grids), strict=True)
+        ]
+        if axes
+        else [{}]
+    )
     for p in discrete:
         points = [{**pt, p.name: c} for c in p.choices for pt in points]
     return points

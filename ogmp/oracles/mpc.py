@@ -206,8 +206,18 @@ class MPCOracle(Oracle):
         moment_pattern |= (np.abs(com_mid[steps]).max(axis=1) > 0)[:, None, :]
         pattern = np.vstack([force_pattern.reshape(-1, nz), moment_pattern.reshape(-1, nz)])
         structure = _Structure(
-            n=n, n_blocks=nb, block_of=block_of, count=count, used=used, pairs=(steps, feet),
-            var_of_pair=var_of_pair, gamma=gamma, com_mid=com_mid, H=H, pattern=pattern, key=key,
+            n=n,
+            n_blocks=nb,
+            block_of=block_of,
+            count=count,
+            used=used,
+            pairs=(steps, feet),
+            var_of_pair=var_of_pair,
+            gamma=gamma,
+            com_mid=com_mid,
+            H=H,
+            pattern=pattern,
+            key=key,
         )
         self._cache[key] = structure
         if len(self._cache) > self._cache_size:
@@ -215,7 +225,13 @@ class MPCOracle(Oracle):
         return structure
 
     def _constraints(
-        self, S: _Structure, yaw: float, R_bar: Array, feet: Array, c_bar: Array, f_bar: Array,
+        self,
+        S: _Structure,
+        yaw: float,
+        R_bar: Array,
+        feet: Array,
+        c_bar: Array,
+        f_bar: Array,
         c_free: Array,
     ) -> tuple[Array, Array, Array]:
         """Constraint matrix and bounds, the moment rows linearised about the CoM midpoints
@@ -237,8 +253,11 @@ class MPCOracle(Oracle):
         n_used = S.nz // 6
         Cf = np.zeros((n_used, FORCE_ROWS, S.nz))
         rows_f = np.stack([t1 - mu * ez, -t1 - mu * ez, t2 - mu * ez, -t2 - mu * ez, ez])  # (5, 3)
-        Cf[np.arange(n_used)[:, None, None], np.arange(FORCE_ROWS)[None, :, None],
-           (np.arange(n_used) * 6)[:, None, None] + np.arange(3)] = rows_f
+        Cf[
+            np.arange(n_used)[:, None, None],
+            np.arange(FORCE_ROWS)[None, :, None],
+            (np.arange(n_used) * 6)[:, None, None] + np.arange(3),
+        ] = rows_f
         sign = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
         comp = np.array([0, 0, 1, 1, 2, 2])
         lim = np.array([self.w_half, self.w_half, l_heel, l_toe, mut, mut])
@@ -265,8 +284,7 @@ class MPCOracle(Oracle):
         c_free = midpoints(np.vstack([x0[3:6], x_free[:, 3:6]]))
         contact = plan.contact[:n].astype(float)
         n_c = contact.sum(axis=1, keepdims=True)
-        fz_bar = np.divide(self.srb.mass * self.srb.gravity * contact, n_c, out=np.zeros_like(contact),
-                           where=n_c > 0)
+        fz_bar = np.divide(self.srb.mass * self.srb.gravity * contact, n_c, out=np.zeros_like(contact), where=n_c > 0)
         # Σ_{k in b} c_ki ū_ki: the gravity share (only f_z is non-zero) for the input cost
         u_ref = np.zeros((S.n_blocks, nf, 6))
         np.add.at(u_ref[:, :, 2], S.block_of, fz_bar)
@@ -289,7 +307,9 @@ class MPCOracle(Oracle):
                 fallback = "last iterate" if z is not None else "gravity compensation"
                 warnings.warn(
                     f"MPCOracle: QP solver {self.backend.name!r} failed ({result.status}) for mode "
-                    f"{plan.mode.mode!r}; using its {fallback}", OracleWarning, stacklevel=3,
+                    f"{plan.mode.mode!r}; using its {fallback}",
+                    OracleWarning,
+                    stacklevel=3,
                 )
                 info["fallback"] = fallback
                 if z is None:
@@ -299,8 +319,7 @@ class MPCOracle(Oracle):
             w = per_block[S.block_of] * contact[:, :, None]  # (n, nf, 6), zero off contact
             x = np.vstack([x0, x_free + (S.gamma @ z).reshape(n, 12)])
             c_new, f_new = midpoints(x[:, 3:6]), w[:, :, :3]
-            converged = (np.abs(c_new - c_bar).max() < self.sqp_tol[0]
-                         and np.abs(f_new - f_bar).max() < self.sqp_tol[1])
+            converged = np.abs(c_new - c_bar).max() < self.sqp_tol[0] and np.abs(f_new - f_bar).max() < self.sqp_tol[1]
             if converged or not result.ok:
                 break
             if it + 1 < self.iterations:
@@ -312,5 +331,4 @@ class MPCOracle(Oracle):
         forces = w[:, :, :3]
         moments = w[:, :, 3:] @ plan.R_bar.T - cross(feet[:n] - midpoints(x[:, 3:6])[:, None, :], forces)
         com, vel, rotvec, omega = to_world_trajectory(plan, x)
-        return plan.make_reference(self.name, com, vel, rotvec, omega, forces, moments, info=info,
-                                   foot_positions=feet)
+        return plan.make_reference(self.name, com, vel, rotvec, omega, forces, moments, info=info, foot_positions=feet)

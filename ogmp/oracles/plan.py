@@ -13,6 +13,7 @@ Flip axes follow the right-hand rule about the heading frame (x forward, y left,
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -136,7 +137,7 @@ class ModePlan:
         stance = self.contact[: self.n].any(axis=1)
         edges = np.flatnonzero(np.diff(stance.astype(np.int8))) + 1
         bounds = [0, *edges.tolist(), self.n]
-        return [(a, b, bool(stance[a])) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        return [(a, b, bool(stance[a])) for a, b in itertools.pairwise(bounds)]
 
     def make_reference(
         self,
@@ -229,7 +230,7 @@ def build_plan(
     if mode == "flip":
         fall = float(params["h"])
         if horizon is None:
-            horizon = int(math.ceil(timing.flip_duration(fall) / dt - 1e-9))
+            horizon = math.ceil(timing.flip_duration(fall) / dt - 1e-9)
     n = int(horizon if horizon is not None else default_horizon)
     m = n + 1 + int(extra_steps)
     t = np.arange(m) * dt

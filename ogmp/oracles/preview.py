@@ -114,8 +114,7 @@ class PreviewOracle(Oracle):
         Bt = np.vstack([C @ self.B, self.B])
         It = np.vstack([np.eye(NY), np.zeros((NX, NY))])
         self.A_aug, self.B_aug, self.I_aug = At, Bt, It
-        self.gains = dare(At, Bt, np.diag(np.concatenate([self.Qe, self.Qx])), np.diag(self.R),
-                          name="preview DARE")
+        self.gains = dare(At, Bt, np.diag(np.concatenate([self.Qe, self.Qx])), np.diag(self.R), name="preview DARE")
         P = self.gains.P
         self.K = self.gains.K  # (6, 18): Δu = −K X + ...
         self.A_cl = At - Bt @ self.K
@@ -223,6 +222,12 @@ class PreviewOracle(Oracle):
         com, vel, rotvec, omega = to_world_trajectory(plan, x)
         forces, moments = split_wrench(plan, U, com)
         return plan.make_reference(
-            self.name, com, vel, rotvec, omega, forces, moments,
+            self.name,
+            com,
+            vel,
+            rotvec,
+            omega,
+            forces,
+            moments,
             info={"dare_residual": self.gains.residual, "preview_length": self.lookahead_steps},
         )

@@ -43,8 +43,7 @@ class QPResult:
 class QPBackend:
     name = "qp"
 
-    def solve(self, key: Any, H: Array, q: Array, A: Array, l: Array, u: Array, pattern: NDArray[np.bool_]
-              ) -> QPResult:
+    def solve(self, key: Any, H: Array, q: Array, A: Array, l: Array, u: Array, pattern: NDArray[np.bool_]) -> QPResult:
         """Solve one QP; ``key`` identifies ``pattern`` (the non-zeros of ``A``) and the fixed ``H``."""
         raise NotImplementedError
 
@@ -91,10 +90,22 @@ class DAQPBackend(QPBackend):
             self._start[key] = (x.copy(), np.asarray(info["lam"]).copy())
         else:
             self._start.pop(key, None)
-        status = {1: "solved", 2: "solved (soft)", -1: "infeasible", -2: "cycling", -3: "unbounded",
-                  -4: "iteration limit", -5: "not convex", -6: "initial working set overdetermined"}
-        return QPResult(x=x if np.all(np.isfinite(x)) else None, ok=ok, status=status.get(exitflag, str(exitflag)),
-                        iterations=int(info.get("iter", -1)))
+        status = {
+            1: "solved",
+            2: "solved (soft)",
+            -1: "infeasible",
+            -2: "cycling",
+            -3: "unbounded",
+            -4: "iteration limit",
+            -5: "not convex",
+            -6: "initial working set overdetermined",
+        }
+        return QPResult(
+            x=x if np.all(np.isfinite(x)) else None,
+            ok=ok,
+            status=status.get(exitflag, str(exitflag)),
+            iterations=int(info.get("iter", -1)),
+        )
 
 
 class OSQPBackend(QPBackend):
@@ -107,8 +118,14 @@ class OSQPBackend(QPBackend):
 
         self._osqp = osqp
         self.settings = {
-            "verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 4000, "polishing": False,
-            "warm_starting": True, "adaptive_rho": True, **settings,
+            "verbose": False,
+            "eps_abs": 1e-4,
+            "eps_rel": 1e-4,
+            "max_iter": 4000,
+            "polishing": False,
+            "warm_starting": True,
+            "adaptive_rho": True,
+            **settings,
         }
         self._solvers: dict[Any, Any] = {}
 
@@ -124,7 +141,7 @@ class OSQPBackend(QPBackend):
             self._solvers[key] = solver
         else:  # H is fixed per key (it depends only on the contact pattern): update vectors and A
             solver.update(q=q, l=l, u=u, Ax=A.data)
-        res = solver.solve()
+        res = solver.solve(raise_error=False)
         status = str(res.info.status)
         ok = res.info.status_val == 1
         x = None if res.x is None or not np.all(np.isfinite(res.x)) else np.asarray(res.x)
@@ -153,8 +170,12 @@ class QPSolversBackend(QPBackend):
         G = np.vstack([A[upper], -A[lower]])
         h = np.concatenate([u[upper], -l[lower]])
         problem = self._qpsolvers.Problem(
-            P=H, q=q, G=G if G.shape[0] else None, h=h if G.shape[0] else None,
-            A=A[eq] if eq.any() else None, b=u[eq] if eq.any() else None,
+            P=H,
+            q=q,
+            G=G if G.shape[0] else None,
+            h=h if G.shape[0] else None,
+            A=A[eq] if eq.any() else None,
+            b=u[eq] if eq.any() else None,
         )
         try:
             sol = self._qpsolvers.solve_problem(problem, solver=self.name, **self.settings)
@@ -193,8 +214,13 @@ class CasadiBackend(QPBackend):
             solver = ca.conic("mpc", self.plugin, {"h": ca.Sparsity.dense(*H.shape), "a": a_sparsity}, self.options)
             self._solvers[key] = solver
         try:
-            out = solver(h=ca.DM(H), g=ca.DM(q), a=ca.DM(a_sparsity, A.data), lba=ca.DM(np.maximum(l, -INF)),
-                         uba=ca.DM(np.minimum(u, INF)))
+            out = solver(
+                h=ca.DM(H),
+                g=ca.DM(q),
+                a=ca.DM(a_sparsity, A.data),
+                lba=ca.DM(np.maximum(l, -INF)),
+                uba=ca.DM(np.minimum(u, INF)),
+            )
         except RuntimeError as exc:
             return QPResult(x=None, ok=False, status=f"error: {exc}")
         stats = solver.stats()

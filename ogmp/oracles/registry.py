@@ -31,7 +31,9 @@ __all__ = ["available_oracles", "make_oracle", "register_oracle"]
 _REGISTRY: dict[str, type[Oracle]] = {}
 
 
-def register_oracle(name: str, cls: type[Oracle] | None = None) -> Callable[[type[Oracle]], type[Oracle]] | type[Oracle]:
+def register_oracle(
+    name: str, cls: type[Oracle] | None = None
+) -> Callable[[type[Oracle]], type[Oracle]] | type[Oracle]:
     """Register ``cls`` under ``name``; usable as ``register_oracle("x", Cls)`` or as a decorator."""
     if not isinstance(name, str) or not name or ":" in name:
         raise ValueError(f"name: must be a non-empty string without ':', got {name!r}")

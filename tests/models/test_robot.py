@@ -86,9 +86,7 @@ def test_dof_counts(mj) -> None:
     model, _ = mj
     pm = pin.buildModelFromMJCF(str(biped_mjcf_path()))
     assert (model.nq, model.nv, pm.nq, pm.nv) == (17, 16, 17, 16)
-    hinges = [
-        model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
-    ]
+    hinges = [model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
     assert hinges == JOINTS
     assert list(pm.names)[2:] == JOINTS
     assert pm.joints[1].shortname() == "JointModelFreeFlyer"

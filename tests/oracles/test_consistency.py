@@ -1,0 +1,47 @@
+"""Dynamic consistency and violation metrics on references whose answer is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from oracle_helpers import standing
+
+from ogmp.oracles.consistency import constraint_violation, dynamic_consistency, implied_wrenches
+
+
+def test_srb_backends_are_consistent_with_their_own_wrenches(oracles, robot):
+    for name in ("lqr", "prev", "mpc"):
+        for mode, params, z in [("jump", {"w": 0.5, "h": 0.3}, 0.0), ("flip", {"direction": "front", "h": 1.5}, 1.5)]:
+            report = dynamic_consistency(oracles[name].query(standing(robot, z), mode, params), robot)
+            assert report.planned
+            assert report.max_position_error < 1e-6  # translation is exact under ZOH forces
+            assert report.max_rotation_error < 0.15  # frozen inertia, gyroscopic terms neglected
+
+
+def test_linear_interpolation_is_not_ballistic(oracles, robot):
+    """Ξ_li flies straight lines: no wrench that is zero in flight explains it."""
+    ref = oracles["li"].query(standing(robot, 1.5), "flip", {"direction": "back", "h": 1.5})
+    report = dynamic_consistency(ref, robot)
+    assert not report.planned and report.max_position_error > 0.3
+    forces, _, planned = implied_wrenches(ref, robot)
+    assert not planned and np.all(forces[~ref.contact[:-1]] == 0.0)
+
+
+def test_standing_still_needs_exactly_the_weight(oracles, robot):
+    ref = oracles["li"].query(standing(robot), "settle", {"v": 0.0})
+    forces, _, _ = implied_wrenches(ref, robot)
+    np.testing.assert_allclose(forces[..., 2].sum(axis=1), robot.mass * 9.81, rtol=1e-12)
+    assert dynamic_consistency(ref, robot).max_position_error < 1e-9
+
+
+def test_violation_report_flags_what_was_broken(oracles, robot):
+    ref = oracles["mpc"].query(standing(robot), "jump", {"w": 0.5, "h": 0.3})
+    assert constraint_violation(ref, robot).negative_normal < 1e-6
+    ref.foot_forces = ref.foot_forces.copy()
+    stance_k = int(np.flatnonzero(ref.contact[:-1, 0])[0])
+    flight_k = int(np.flatnonzero(~ref.contact[:-1, 0])[0])
+    ref.foot_forces[stance_k, 0] = [0.0, 0.0, -25.0]  # a foot that pulls on the ground
+    ref.foot_forces[flight_k, 1] = [0.0, 3.0, 0.0]  # a wrench in flight
+    report = constraint_violation(ref, robot)
+    assert report.negative_normal == pytest.approx(25.0)
+    assert report.flight_wrench == pytest.approx(3.0)

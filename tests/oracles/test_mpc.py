@@ -1,0 +1,100 @@
+"""MPCOracle: constraints hold, a second solver agrees, failures degrade, robots swap."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from oracle_helpers import PARKOUR_QUERIES, standing
+
+from ogmp.models import RobotModel, load_biped, scaled_variant
+from ogmp.models.robot import biped_mjcf_path
+from ogmp.oracles import MPCOracle, OracleWarning, make_oracle
+from ogmp.oracles.consistency import constraint_violation, dynamic_consistency
+
+QUERIES = [*PARKOUR_QUERIES, *[("flip", {"direction": d, "h": 1.5}) for d in ("front", "back", "left", "right")]]
+
+
+def start(robot, mode):
+    return standing(robot, 1.5 if mode == "flip" else 0.0)
+
+
+@pytest.mark.parametrize(("mode", "params"), QUERIES)
+def test_wrenches_inside_friction_pyramid_and_bounds(oracles, robot, mode, params):
+    oracle = oracles["mpc"]
+    ref = oracle.query(start(robot, mode), mode, params)
+    f = ref.foot_forces
+    stance = ref.contact[:-1]
+    tol = 1e-6 * oracle.f_max
+    assert np.all(f[..., 2] >= -tol) and np.all(f[..., 2] <= oracle.f_max + tol)
+    assert np.all(np.abs(f[..., 0]) <= oracle.mu * f[..., 2] + tol)  # heading is +x here
+    assert np.all(np.abs(f[..., 1]) <= oracle.mu * f[..., 2] + tol)
+    assert np.all(f[~stance] == 0.0)
+    report = constraint_violation(ref, robot, mu=oracle.mu, f_max=oracle.f_max)
+    assert report.friction <= tol and report.negative_normal <= tol and report.normal_limit <= tol
+    # moment limits hold up to the residual of the Gauss-Newton linearisation of r × f
+    assert report.line_moment < 1.0
+    assert dynamic_consistency(ref, robot).max_position_error < 1e-6
+
+
+def test_mpc_is_more_physical_than_unconstrained_backends(oracles, robot):
+    """On a jump, only the MPC keeps the normal forces non-negative and within limits."""
+    jump = ("jump", {"w": 0.5, "h": 0.3})
+    for name in ("lqr", "prev"):
+        v = constraint_violation(oracles[name].query(standing(robot), *jump), robot)
+        assert v.negative_normal > 1.0 or v.normal_limit > 1.0 or v.friction > 1.0
+    v = constraint_violation(oracles["mpc"].query(standing(robot), *jump), robot)
+    assert v.negative_normal < 1e-3 and v.normal_limit < 1e-3 and v.friction < 1e-3
+
+
+FLIP = ("flip", {"direction": "back", "h": 1.2})
+JUMP = ("jump", {"w": 0.5, "h": 0.3})
+
+
+@pytest.mark.parametrize(
+    ("solver", "rel_tol", "queries"),
+    [("piqp", 2e-3, [JUMP, FLIP]), ("casadi", 2e-3, [JUMP, FLIP]), ("osqp", 3e-2, [JUMP])],
+)
+def test_a_second_solver_gives_the_same_plan(robot, solver, rel_tol, queries):
+    """The default DAQP against an interior-point method (PIQP), qpOASES through CasADi, and ADMM (OSQP,
+    first-order: to its looser tolerance, on the jump; its inexact solves steer the SQP elsewhere on flips)."""
+    reference, other = MPCOracle(robot), MPCOracle(robot, solver=solver)
+    for mode, params in queries:
+        state = standing(robot, 1.2 if mode == "flip" else 0.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", OracleWarning)
+            a, b = reference.query(state, mode, params), other.query(state, mode, params)
+        scale = np.abs(a.foot_forces).max()
+        np.testing.assert_allclose(b.foot_forces, a.foot_forces, atol=rel_tol * scale)
+        np.testing.assert_allclose(b.com_position, a.com_position, atol=rel_tol * 0.1)
+
+
+def test_solver_failure_degrades_with_a_warning(robot):
+    oracle = MPCOracle(robot, solver_settings={"iter_limit": 1})
+    with pytest.warns(OracleWarning, match="failed"):
+        ref = oracle.query(standing(robot), "jump", {"w": 0.5, "h": 0.3})
+    assert "fallback" in ref.info
+    assert np.all(np.isfinite(ref.position)) and np.all(np.isfinite(ref.foot_forces))
+
+
+def test_unknown_solver_is_named(robot):
+    with pytest.raises(ValueError, match="solver: 'gurobi9' is not an installed qpsolvers backend"):
+        MPCOracle(robot, solver="gurobi9")
+    with pytest.raises(ValueError, match="input_block"):
+        MPCOracle(robot, input_block=0)
+
+
+def test_heavier_robot_scales_mass_and_vertical_forces(tmp_path):
+    path = scaled_variant(biped_mjcf_path(), tmp_path / "biped_x1.5.xml", 1.5)
+    base = load_biped()
+    heavy = RobotModel.from_file(path, leg_length=base.leg_length)
+    assert heavy.mass == pytest.approx(1.5 * base.mass, rel=1e-12)
+    forces = {}
+    for name, robot in (("base", base), ("heavy", heavy)):
+        for backend in ("lqr", "prev", "mpc"):
+            assert make_oracle(backend, robot).srb.mass == pytest.approx(robot.mass)
+        ref = make_oracle("mpc", robot).query(standing(robot), "settle", {"v": 0.0})
+        forces[name] = ref.foot_forces[..., 2].sum(axis=1)  # total vertical force per step
+        assert forces[name].mean() == pytest.approx(robot.mass * 9.81, rel=2e-3)
+    assert forces["heavy"].mean() / forces["base"].mean() == pytest.approx(1.5, rel=1e-3)
