@@ -270,8 +270,9 @@ def plot_task(plt: Any, task: str, cases: list[Case], by_case: dict[str, list[Re
             for ax in axes[:, col]:
                 for a, b in contact_spans(shade.t, shade.contact[:, 0]):
                     ax.axvspan(a, b, color="0.9", zorder=0, lw=0)
-            axes[0, col].plot(shade.t, shade.foot_positions[:, 0, 2], color="k", lw=0.8, ls=":",
-                              label="planned foot z")
+            if case.mode in ("jump", "leap", "flip"):  # the surface the body must stay above
+                axes[0, col].plot(shade.t, shade.foot_positions[:, 0, 2], color="k", lw=0.8, ls=":",
+                                  label="planned foot z")
         for r in refs:
             ref = r.ref
             t = ref.t
@@ -296,11 +297,15 @@ def plot_task(plt: Any, task: str, cases: list[Case], by_case: dict[str, list[Re
     for ax in axes.ravel():
         ax.grid(True, lw=0.3)
         ax.tick_params(labelsize=8)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper right", ncol=len(labels), fontsize=9, frameon=False)
-    fig.suptitle(f"{task}: oracle references from the same start state (shaded: foot in contact)", x=0.02,
-                 ha="left", fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    legend: dict[str, Any] = {}
+    for ax in axes[0]:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            legend.setdefault(label, handle)
+    fig.suptitle(f"{task}: oracle references from the same start state (shaded: foot in contact)", fontsize=11,
+                 y=0.995)
+    fig.legend(legend.values(), legend.keys(), loc="upper center", bbox_to_anchor=(0.5, 0.97),
+               ncol=len(legend), fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
     return fig
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
-from ogmp.rotations import quat_from_rotvec, quat_multiply, quat_normalize, quat_to_matrix
+from ogmp.rotations import cross, quat_from_rotvec, quat_multiply, quat_normalize, quat_to_matrix
 
 Array = NDArray[np.float64]
 
@@ -228,7 +228,7 @@ class SRBModel:
 
             def deriv(p_, q_, v_, L_, fk=fk, rk=rk, f_tot=f_tot, tau_feet=tau_feet):
                 w_ = self._omega(q_, L_)
-                torque = np.cross(rk - p_, fk).sum(axis=0) + tau_feet
+                torque = cross(rk - p_, fk).sum(axis=0) + tau_feet
                 qdot = 0.5 * quat_multiply(np.concatenate([[0.0], w_]), q_)
                 return v_, qdot, f_tot / self.mass + g, torque
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -25,15 +25,7 @@ from numpy.typing import NDArray
 from ogmp.models.srb import GRAVITY
 from ogmp.oracles.modes import ModeCommand
 from ogmp.oracles.terrain import FlatTerrain, Terrain
-from ogmp.rotations import (
-    cross,
-    quat_conjugate,
-    quat_from_rotvec,
-    quat_multiply,
-    quat_to_matrix,
-    rotate_by_rotvec,
-    rotvec_from_quat,
-)
+from ogmp.rotations import cross, matrix_from_quat1, matrix_from_rotvec1, quat_to_matrix, rotvec_from_quat1
 
 if TYPE_CHECKING:
     from ogmp.models.robot import RobotModel
@@ -126,6 +118,7 @@ class ModePlan:
     yaw: float
     com_offset_base: Array
     duration: float
+    _segments: list[tuple[int, int, bool]] | None = field(default=None, repr=False)
 
     @property
     def com_offset_world0(self) -> Array:
@@ -134,10 +127,12 @@ class ModePlan:
 
     def segments(self) -> list[tuple[int, int, bool]]:
         """Maximal runs ``(k0, k1, in_contact)`` of intervals ``k0 ≤ k < k1`` within the horizon."""
-        stance = self.contact[: self.n].any(axis=1)
-        edges = np.flatnonzero(np.diff(stance.astype(np.int8))) + 1
-        bounds = [0, *edges.tolist(), self.n]
-        return [(a, b, bool(stance[a])) for a, b in itertools.pairwise(bounds)]
+        if self._segments is None:
+            stance = self.contact[: self.n].any(axis=1)
+            edges = np.flatnonzero(stance[1:] != stance[:-1]) + 1
+            bounds = [0, *edges.tolist(), self.n]
+            self._segments = [(a, b, bool(stance[a])) for a, b in itertools.pairwise(bounds)]
+        return self._segments
 
     def make_reference(
         self,
@@ -155,8 +150,7 @@ class ModePlan:
         from ogmp.oracles.base import Reference
 
         n1 = self.n + 1
-        quat = quat_multiply(quat_from_rotvec(rotation_vector), self.quaternion0)
-        offset = rotate_by_rotvec(rotation_vector, self.com_offset_world0)
+        quat, offset = _orientations(rotation_vector, self.quaternion0, self.com_offset_base)
         return Reference(
             t=self.t[:n1].copy(),
             dt=self.dt,
@@ -176,6 +170,31 @@ class ModePlan:
             foot_moments=foot_moments,
             info=dict(info or {}),
         )
+
+
+def _heading_times_inverse(yaw: float, q0: Array) -> tuple[float, float, float, float]:
+    """``q_yaw ⊗ q0⁻¹``: the rotation that levels ``q0`` to the upright heading ``yaw``."""
+    cw, sw = math.cos(yaw / 2), math.sin(yaw / 2)
+    w, x, y, z = float(q0[0]), -float(q0[1]), -float(q0[2]), -float(q0[3])
+    return (cw * w - sw * z, cw * x - sw * y, cw * y + sw * x, cw * z + sw * w)
+
+
+def _orientations(rotvec: Array, q0: Array, offset_body: Array) -> tuple[Array, Array]:
+    """Quaternions ``exp(θ_k) ⊗ q0`` ``(n, 4)`` and the body vector ``offset_body`` rotated by each."""
+    angle = np.sqrt(np.einsum("ij,ij->i", rotvec, rotvec))
+    half = 0.5 * angle
+    small = angle < 1e-8
+    scale = np.where(small, 0.5 - angle**2 / 48.0, np.sin(half) / np.where(small, 1.0, angle))
+    a = np.empty((len(rotvec), 4))
+    a[:, 0] = np.cos(half)
+    a[:, 1:] = rotvec * scale[:, None]
+    w2, x2, y2, z2 = (float(c) for c in q0)
+    b = np.array([[w2, -x2, -y2, -z2], [x2, w2, z2, -y2], [y2, -z2, w2, x2], [z2, y2, -x2, w2]])
+    quat = a @ b.T  # left multiplication by each a: (a ⊗ q0) = a @ L(q0)ᵀ with L the right-product matrix
+    # v' = v + w t + u × t with t = 2 u × v (unit quaternion rotation of a fixed body vector)
+    u = quat[:, 1:]
+    t = 2.0 * cross(u, offset_body)
+    return quat, offset_body + quat[:, :1] * t + cross(u, t)
 
 
 def _derivative(x: Array, dt: float) -> Array:
@@ -212,7 +231,7 @@ def build_plan(
     g = GRAVITY
     terrain = terrain if terrain is not None else FlatTerrain(0.0)
     q0 = base.quaternion
-    R0 = quat_to_matrix(q0)
+    R0 = matrix_from_quat1(q0)
     offset_world = R0 @ robot.com_offset_base
     com0 = base.position + offset_world
     vcom0 = base.linear_velocity + cross(base.angular_velocity, offset_world)
@@ -221,7 +240,6 @@ def build_plan(
     yaw = math.atan2(fy, fx)
     cy, sy = math.cos(yaw), math.sin(yaw)
     Rh = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    q_heading = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
     ex, ey = Rh[:, 0], Rh[:, 1]
     z_nom = float(robot.nominal_com_height)
     z0 = float(com0[2])
@@ -317,7 +335,7 @@ def build_plan(
     com[:, :2] = com0[:2] + np.outer(xf, ex[:2]) + np.outer(yl, ey[:2])
     com[:, 2] = zz
     # --- rotation: level to upright heading, plus the flip angle about the flip axis
-    level = rotvec_from_quat(quat_multiply(q_heading, quat_conjugate(q0)))
+    level = rotvec_from_quat1(_heading_times_inverse(yaw, q0))
     s = np.clip(t / timing.level_time, 0.0, 1.0)
     rotvec = np.outer(s, level) + np.outer(_interp(t, phi), axis)
     com_velocity = _derivative(com, dt)
@@ -353,7 +371,7 @@ def build_plan(
         theta_bar = (act * scale[:, None]).mean(axis=0)
     else:
         theta_bar = np.zeros(3)
-    R_bar = quat_to_matrix(quat_from_rotvec(theta_bar)) @ R0
+    R_bar = matrix_from_rotvec1(theta_bar) @ R0
     phase = np.clip(t / duration, 0.0, 1.0) if duration > 0 else np.ones(m)
 
     return ModePlan(

@@ -26,7 +26,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
 from ogmp.oracles.base import Oracle, Reference
@@ -130,9 +129,10 @@ class PreviewOracle(Oracle):
         self.lookahead_steps = len(G)
         # flattened for the sliding-window product: FF = window (L, N_L·NY) @ G_flat (N_L·NY, 6)
         self._G_flat = self.preview_gains.transpose(0, 2, 1).reshape(-1, 6)
-        self._powers: list[Array] = [np.eye(NY + NX)]
-        self._A_powers: list[Array] = [np.eye(NX)]
-        self._drift: list[Array] = [np.zeros(NX)]
+        self._powers = self._A_powers = self._drift = np.zeros((0,))
+        self._grow(64)
+        self._windows: dict[int, NDArray[np.int64]] = {}
+        self._u_bar_drift = self.B @ self.u_bar + self.d
 
     @property
     def R_mat(self) -> Array:
@@ -144,16 +144,33 @@ class PreviewOracle(Oracle):
         return self.lookahead_steps
 
     # ----------------------------------------------------------------- powers
+    def _grow(self, L: int) -> None:
+        """Extend the cached powers of Ã_c and A (and the flight drift) to at least ``L``."""
+        size = max(2 * len(self._powers), L + 1)
+        powers, A_powers, drift = [np.eye(NY + NX)], [np.eye(NX)], [np.zeros(NX)]
+        for _ in range(size - 1):
+            powers.append(self.A_cl @ powers[-1])
+            A_powers.append(self.A @ A_powers[-1])
+            drift.append(self.A @ drift[-1] + self.d)
+        self._powers, self._A_powers, self._drift = np.array(powers), np.array(A_powers), np.array(drift)
+
     def _closed_loop_powers(self, L: int) -> Array:
-        while len(self._powers) <= L:
-            self._powers.append(self.A_cl @ self._powers[-1])
-        return np.asarray(self._powers[: L + 1])
+        if len(self._powers) <= L:
+            self._grow(L)
+        return self._powers
 
     def _flight_powers(self, L: int) -> tuple[Array, Array]:
-        while len(self._A_powers) <= L:
-            self._drift.append(self.A @ self._drift[-1] + self.d)
-            self._A_powers.append(self.A @ self._A_powers[-1])
-        return np.asarray(self._A_powers[: L + 1]), np.asarray(self._drift[: L + 1])
+        if len(self._A_powers) <= L:
+            self._grow(L)
+        return self._A_powers, self._drift
+
+    def _window_index(self, n: int) -> NDArray[np.int64]:
+        """``(n, N_L)`` indices ``k + j`` for ``j = 1..N_L``: the previewed samples of step ``k``."""
+        index = self._windows.get(n)
+        if index is None:
+            index = np.arange(n)[:, None] + np.arange(1, self.lookahead_steps + 1)[None, :]
+            self._windows[n] = index
+        return index
 
     # ------------------------------------------------------------------ solve
     def _solve(self, plan: ModePlan) -> Reference:
@@ -161,20 +178,20 @@ class PreviewOracle(Oracle):
         r = X_ref[:, :NY]
         dr = np.zeros_like(r)
         dr[1:] = r[1:] - r[:-1]
-        n, NL = plan.n, self.lookahead_steps
+        n = plan.n
         x = np.empty((n + 1, NX))
         U = np.zeros((n, 6))
         x[0] = start_state(plan)
-        windows = sliding_window_view(dr[1:], NL, axis=0)  # windows[k] = dr[k+1 .. k+NL], (·, NY, NL)
+        window = self._window_index(n)  # window[k] = k+1 .. k+NL
         for k0, k1, stance in plan.segments():
             L = k1 - k0
             if not stance:
                 Ap, drift = self._flight_powers(L)
-                x[k0 + 1 : k1 + 1] = Ap[1:] @ x[k0] + drift[1:]
+                x[k0 + 1 : k1 + 1] = Ap[1 : L + 1] @ x[k0] + drift[1 : L + 1]
                 continue
-            x_prev = self.A_inv @ (x[k0] - self.B @ self.u_bar - self.d)
+            x_prev = self.A_inv @ (x[k0] - self._u_bar_drift)
             X0 = np.concatenate([x[k0, :NY] - r[k0], x[k0] - x_prev])
-            FF = windows[k0:k1].transpose(0, 2, 1).reshape(L, -1) @ self._G_flat  # (L, 6)
+            FF = dr[window[k0:k1]].reshape(L, -1) @ self._G_flat  # (L, 6): Σ_j G_j Δr_{k+j}
             w = FF @ self.B_aug.T - dr[k0 + 1 : k1 + 1] @ self.I_aug.T  # (L, 18)
             # parallel prefix scan: S_i = Σ_{l<i} Ã_c^{i-1-l} w_l for i = 1..L
             powers = self._closed_loop_powers(L)
@@ -185,7 +202,7 @@ class PreviewOracle(Oracle):
                 shift *= 2
             X = np.empty((L + 1, NY + NX))
             X[0] = X0
-            X[1:] = powers[1:] @ X0 + S
+            X[1:] = powers[1 : L + 1] @ X0 + S
             dU = FF - X[:L] @ self.K.T
             U[k0:k1] = self.u_bar + np.cumsum(dU, axis=0)
             x[k0 + 1 : k1 + 1] = x[k0] + np.cumsum(X[1:, NY:], axis=0)

@@ -109,9 +109,9 @@ def split_wrench(plan: ModePlan, U: Array, com: Array) -> tuple[Array, Array]:
     Returns ``(n, n_feet, 3)`` arrays, world frame.
     """
     n = plan.n
-    contact = plan.contact[:n].astype(float)  # (n, n_feet)
+    contact = plan.contact[:n]
     count = contact.sum(axis=1, keepdims=True)
-    share = np.divide(contact, count, out=np.zeros_like(contact), where=count > 0)
+    share = contact / np.maximum(count, 1)  # (n, n_feet)
     forces = share[:, :, None] * U[:, None, 0:3]
     tau_bar = share[:, :, None] * (U[:, 3:6] @ plan.R_bar.T)[:, None, :]
     r = plan.foot_positions[:n] - midpoints(com)[:, None, :]
