@@ -23,6 +23,7 @@ import argparse
 import contextlib
 import ctypes
 import gc
+import itertools
 import json
 import os
 import pathlib
@@ -75,6 +76,7 @@ class Timing:
     samples: list[float] = field(default_factory=list)
     oracle_warnings: int = 0
     other_warnings: dict[str, int] = field(default_factory=dict)
+    first_oracle_warning: str = ""
     error: str = ""
 
     @property
@@ -94,6 +96,7 @@ class Timing:
         for w in caught:
             if issubclass(w.category, OracleWarning):
                 self.oracle_warnings += 1
+                self.first_oracle_warning = self.first_oracle_warning or str(w.message)
             else:
                 others[w.category.__name__] += 1
         self.other_warnings = dict(others)
@@ -126,37 +129,46 @@ def start_states(robot: RobotModel, mode: str, repeats: int) -> tuple[Array, Arr
     return state, noisy
 
 
-def time_interleaved(calls: dict[str, Callable[[int], Any]], repeats: int, timings: dict[str, Timing],
-                     keep: frozenset[str] = frozenset()) -> dict[str, list[Any]]:
-    """Time ``call(i)`` of every entry for ``i < repeats``, round-robin, with the garbage collector off.
+def time_rounds(calls: dict[str, Callable[[int], Any]], repeats: int, timings: dict[str, Timing],
+                keep: frozenset[str] = frozenset()) -> dict[str, list[Any]]:
+    """Time ``call(i)`` of every entry for ``i < repeats`` with the garbage collector off.
 
-    Interleaving puts every compared configuration under the same machine load (this matters on a
-    small shared machine). Samples, warnings and errors go to ``timings[name]``; the results of the
+    The repeats are split into a few rounds; in each round every entry runs a block of consecutive
+    calls (hot caches, as in a control loop), preceded by an untimed replay of the state it saw last.
+    Rounds spread a change of machine load (a small shared machine) over all compared entries instead
+    of charging it to one. Samples, warnings and errors go to ``timings[name]``; the results of the
     names in ``keep`` are returned.
     """
     results: dict[str, list[Any]] = {name: [] for name in keep}
     live = dict(calls)
+    n_rounds = max(1, min(5, repeats // 5))
+    bounds = np.linspace(0, repeats, n_rounds + 1).astype(int)
     enabled = gc.isenabled()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gc.disable()
         try:
-            for i in range(repeats):
+            for lo, hi in itertools.pairwise(bounds.tolist()):
                 for name, call in list(live.items()):
                     seen = len(caught)
                     try:
-                        start = time.perf_counter()
-                        out = call(i)
-                        elapsed = time.perf_counter() - start
-                    except Exception as exc:  # a failing backend leaves the round-robin, the rest go on
+                        if lo > 0:
+                            call(lo - 1)  # untimed: the caches and the warm start as they were
+                        samples = []
+                        for i in range(lo, hi):
+                            start = time.perf_counter()
+                            out = call(i)
+                            samples.append(time.perf_counter() - start)
+                            if name in results:
+                                results[name].append(out)
+                    except Exception as exc:  # a failing backend leaves the benchmark, the rest go on
                         timings[name].error = f"{type(exc).__name__}: {exc}"
                         del live[name]
                         continue
-                    timings[name].samples.append(elapsed)
-                    if name in results:
-                        results[name].append(out)
-                    if len(caught) > seen:
-                        timings[name].add_warnings(caught[seen:])
+                    finally:
+                        if len(caught) > seen:
+                            timings[name].add_warnings(caught[seen:])
+                    timings[name].samples.extend(samples)
         finally:
             if enabled:
                 gc.enable()
@@ -222,7 +234,7 @@ def build_plans(oracle: Oracle, states: Array, mode: str, horizon: int) -> list[
 # ----------------------------------------------------------------------------- measurements
 def time_mode(backends: dict[str, Oracle], mode: str, horizon: int, nominal: Array, states: Array,
               keep: frozenset[str]) -> tuple[dict[str, Timing], dict[str, list[Any]]]:
-    """Warm every backend up once from the nominal state, then time them round-robin on the noisy states."""
+    """Warm every backend up once from the nominal state, then time them in rounds on the noisy states."""
     params = PARAMS[mode]
     timings = {name: Timing(name, mode, horizon) for name in backends}
     calls: dict[str, Callable[[int], Any]] = {}
@@ -239,7 +251,7 @@ def time_mode(backends: dict[str, Oracle], mode: str, horizon: int, nominal: Arr
             return oracle.query(states[i], mode, params, horizon=horizon)
 
         calls[name] = call
-    refs = time_interleaved(calls, len(states), timings, keep & set(calls))
+    refs = time_rounds(calls, len(states), timings, keep & set(calls))
     return timings, refs
 
 
@@ -262,7 +274,7 @@ def preview_baselines(oracle: PreviewOracle, mode: str, horizon: int, states: Ar
         "loop_query": loop_query,
     }
     timings = {name: Timing(f"prev:{name}", mode, horizon) for name in calls}
-    out = time_interleaved(calls, len(states), timings, frozenset({"fast_solve", "step_solve"}))
+    out = time_rounds(calls, len(states), timings, frozenset({"fast_solve", "step_solve"}))
     diff = max(max(np.abs(a.com_position - b.com_position).max(), np.abs(a.rotation_vector - b.rotation_vector).max(),
                    np.abs(a.foot_forces - b.foot_forces).max() / 100.0)
                for a, b in zip(out["fast_solve"], out["step_solve"], strict=True))
@@ -417,6 +429,10 @@ def main() -> None:
           + f"; failed configurations: {len(errors)}; constructors failed: {len(failures)}")
     for key, why in errors.items():
         print(f"  {key}: {why}")
+    for t in timings.values():
+        if t.oracle_warnings:
+            print(f"  {t.backend} {t.mode} H={t.horizon}: {t.oracle_warnings} OracleWarning, first: "
+                  f"{t.first_oracle_warning}")
     print(f"total {time.perf_counter() - wall:.1f} s, load average {os.getloadavg()[0]:.2f}")
 
     if args.out is not None:

@@ -17,13 +17,17 @@ form; each contact phase starts from the gravity-compensating input. In flight `
 Inside a contact phase the closed loop is LTI, so a whole phase is computed without a Python loop per
 step: the feed-forward of every step is one matrix product over a sliding window of the demand, and
 the state recursion is a parallel prefix scan (``⌈log₂ L⌉`` batched products with precomputed powers
-of ``Ã_c``). :meth:`PreviewOracle.solve_stepwise` is the same law written as a per-step loop, kept as
-the benchmark baseline and as a test oracle for the fast path.
+of ``Ã_c``). The whole horizon is then affine in the start state and the demand; for a contact
+pattern that recurs, that lifted map is computed once (by propagating a basis as one batch) and a
+query becomes one matrix product. :meth:`PreviewOracle.solve_stepwise` is the same law written as a
+per-step loop, kept as the benchmark baseline and as a test oracle for the fast paths.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,6 +72,9 @@ class PreviewOracle(Oracle):
         Truncate the preview where ``‖G_j‖ / ‖G_1‖`` falls below it.
     max_preview : int
         Upper bound on the preview length ``N_L`` [control steps].
+    lifted_cache_size : int
+        Contact patterns (horizon, phases) whose lifted map ``(x0, demand) → trajectory`` is kept;
+        a pattern seen twice gets one, and its queries are then a single matrix product.
 
     Examples
     --------
@@ -87,6 +94,7 @@ class PreviewOracle(Oracle):
         R: Sequence[float] = DEFAULT_R,
         preview_tol: float = 1e-3,
         max_preview: int = 200,
+        lifted_cache_size: int = 32,
         **kwargs,
     ) -> None:
         super().__init__(robot, **kwargs)
@@ -133,6 +141,9 @@ class PreviewOracle(Oracle):
         self._grow(64)
         self._windows: dict[int, NDArray[np.int64]] = {}
         self._u_bar_drift = self.B @ self.u_bar + self.d
+        self.lifted_cache_size = lifted_cache_size
+        self._lifted: OrderedDict[Any, tuple[Array, Array, Array]] = OrderedDict()
+        self._seen: dict[Any, int] = {}
 
     @property
     def R_mat(self) -> Array:
@@ -174,39 +185,81 @@ class PreviewOracle(Oracle):
 
     # ------------------------------------------------------------------ solve
     def _solve(self, plan: ModePlan) -> Reference:
-        X_ref = phase_frame_demand(plan)
-        r = X_ref[:, :NY]
+        r = phase_frame_demand(plan)[:, :NY]
+        x0 = start_state(plan)
+        n, m = plan.n, len(r)
+        segments = plan.segments()
+        key = (n, m, tuple(segments))
+        lifted = self._lifted.get(key)
+        if lifted is None:
+            seen = self._seen.get(key, 0) + 1
+            self._seen[key] = seen
+            if seen >= 2:  # a recurring contact pattern: precompute its lifted map
+                lifted = self._lift(n, m, segments)
+                self._lifted[key] = lifted
+                if len(self._lifted) > self.lifted_cache_size:
+                    self._lifted.popitem(last=False)
+        else:
+            self._lifted.move_to_end(key)
+        if lifted is None:
+            x, U = self._propagate(x0[None], r[None], segments, n)
+            return self._reference(plan, x[0], U[0])
+        offset, gain_x0, gain_r = lifted
+        y = offset + x0 @ gain_x0 + r.ravel() @ gain_r
+        n_x = (n + 1) * NX
+        return self._reference(plan, y[:n_x].reshape(n + 1, NX), y[n_x:].reshape(n, 6))
+
+    def _lift(self, n: int, m: int, segments: list[tuple[int, int, bool]]) -> tuple[Array, Array, Array]:
+        """The affine map ``(x0, r) → (x, U)`` of a contact pattern, by propagating a basis at once."""
+        B = 1 + NX + m * NY
+        x0 = np.zeros((B, NX))
+        r = np.zeros((B, m * NY))
+        x0[1 : 1 + NX] = np.eye(NX)
+        r[1 + NX :] = np.eye(m * NY)
+        x, U = self._propagate(x0, r.reshape(B, m, NY), segments, n)
+        Y = np.concatenate([x.reshape(B, -1), U.reshape(B, -1)], axis=1)
+        offset = Y[0]
+        gains = Y[1:] - offset
+        return offset, gains[:NX].copy(), gains[NX:].copy()
+
+    def _propagate(
+        self, x0: Array, r: Array, segments: list[tuple[int, int, bool]], n: int
+    ) -> tuple[Array, Array]:
+        """The preview law over the contact segments for a batch: ``x0 (B, 12)``, demand outputs
+        ``r (B, m, 6)`` → states ``(B, n+1, 12)`` and total wrenches ``(B, n, 6)``."""
+        B = x0.shape[0]
         dr = np.zeros_like(r)
-        dr[1:] = r[1:] - r[:-1]
-        n = plan.n
-        x = np.empty((n + 1, NX))
-        U = np.zeros((n, 6))
-        x[0] = start_state(plan)
+        dr[:, 1:] = r[:, 1:] - r[:, :-1]
+        x = np.empty((B, n + 1, NX))
+        U = np.zeros((B, n, 6))
+        x[:, 0] = x0
         window = self._window_index(n)  # window[k] = k+1 .. k+NL
-        for k0, k1, stance in plan.segments():
+        for k0, k1, stance in segments:
             L = k1 - k0
+            xk = x[:, k0]
             if not stance:
                 Ap, drift = self._flight_powers(L)
-                x[k0 + 1 : k1 + 1] = Ap[1 : L + 1] @ x[k0] + drift[1 : L + 1]
+                x[:, k0 + 1 : k1 + 1] = np.einsum("lij,bj->bli", Ap[1 : L + 1], xk) + drift[1 : L + 1]
                 continue
-            x_prev = self.A_inv @ (x[k0] - self._u_bar_drift)
-            X0 = np.concatenate([x[k0, :NY] - r[k0], x[k0] - x_prev])
-            FF = dr[window[k0:k1]].reshape(L, -1) @ self._G_flat  # (L, 6): Σ_j G_j Δr_{k+j}
-            w = FF @ self.B_aug.T - dr[k0 + 1 : k1 + 1] @ self.I_aug.T  # (L, 18)
+            # the phase starts from the gravity-compensating input: x_{k0-1} as if ū had acted
+            x_prev = (xk - self._u_bar_drift) @ self.A_inv.T
+            X0 = np.concatenate([xk[:, :NY] - r[:, k0], xk - x_prev], axis=1)  # (B, 18)
+            FF = dr[:, window[k0:k1]].reshape(B, L, -1) @ self._G_flat  # (B, L, 6): Σ_j G_j Δr_{k+j}
+            w = FF @ self.B_aug.T - dr[:, k0 + 1 : k1 + 1] @ self.I_aug.T  # (B, L, 18)
             # parallel prefix scan: S_i = Σ_{l<i} Ã_c^{i-1-l} w_l for i = 1..L
             powers = self._closed_loop_powers(L)
             S = w.copy()
             shift = 1
             while shift < L:
-                S[shift:] = S[shift:] + S[:-shift] @ powers[shift].T
+                S[:, shift:] = S[:, shift:] + S[:, :-shift] @ powers[shift].T
                 shift *= 2
-            X = np.empty((L + 1, NY + NX))
-            X[0] = X0
-            X[1:] = powers[1 : L + 1] @ X0 + S
-            dU = FF - X[:L] @ self.K.T
-            U[k0:k1] = self.u_bar + np.cumsum(dU, axis=0)
-            x[k0 + 1 : k1 + 1] = x[k0] + np.cumsum(X[1:, NY:], axis=0)
-        return self._reference(plan, x, U)
+            X = np.empty((B, L + 1, NY + NX))
+            X[:, 0] = X0
+            X[:, 1:] = np.einsum("lij,bj->bli", powers[1 : L + 1], X0) + S
+            dU = FF - X[:, :L] @ self.K.T
+            U[:, k0:k1] = self.u_bar + np.cumsum(dU, axis=1)
+            x[:, k0 + 1 : k1 + 1] = xk[:, None, :] + np.cumsum(X[:, 1:, NY:], axis=1)
+        return x, U
 
     def solve_stepwise(self, plan: ModePlan) -> Reference:
         """The same preview law as a plain per-step loop (the benchmark baseline)."""
