@@ -129,8 +129,9 @@ def start_states(robot: RobotModel, mode: str, repeats: int) -> tuple[Array, Arr
     return state, noisy
 
 
-def time_rounds(calls: dict[str, Callable[[int], Any]], repeats: int, timings: dict[str, Timing],
-                keep: frozenset[str] = frozenset()) -> dict[str, list[Any]]:
+def time_rounds(
+    calls: dict[str, Callable[[int], Any]], repeats: int, timings: dict[str, Timing], keep: frozenset[str] = frozenset()
+) -> dict[str, list[Any]]:
     """Time ``call(i)`` of every entry for ``i < repeats`` with the garbage collector off.
 
     The repeats are split into a few rounds; in each round every entry runs a block of consecutive
@@ -224,16 +225,26 @@ def build_plans(oracle: Oracle, states: Array, mode: str, horizon: int) -> list[
     """The plans ``oracle.query`` would build for ``states`` (same call as :meth:`Oracle.query`)."""
     params = validate_params(mode, PARAMS[mode])
     return [
-        build_plan(oracle.robot, BaseState.coerce(s), mode, params, None, dt=oracle.dt,
-                   default_horizon=oracle.horizon, horizon=horizon, timing=oracle.timing,
-                   extra_steps=oracle.lookahead_steps)
+        build_plan(
+            oracle.robot,
+            BaseState.coerce(s),
+            mode,
+            params,
+            None,
+            dt=oracle.dt,
+            default_horizon=oracle.horizon,
+            horizon=horizon,
+            timing=oracle.timing,
+            extra_steps=oracle.lookahead_steps,
+        )
         for s in states
     ]
 
 
 # ----------------------------------------------------------------------------- measurements
-def time_mode(backends: dict[str, Oracle], mode: str, horizon: int, nominal: Array, states: Array,
-              keep: frozenset[str]) -> tuple[dict[str, Timing], dict[str, list[Any]]]:
+def time_mode(
+    backends: dict[str, Oracle], mode: str, horizon: int, nominal: Array, states: Array, keep: frozenset[str]
+) -> tuple[dict[str, Timing], dict[str, list[Any]]]:
     """Warm every backend up once from the nominal state, then time them in rounds on the noisy states."""
     params = PARAMS[mode]
     timings = {name: Timing(name, mode, horizon) for name in backends}
@@ -275,14 +286,24 @@ def preview_baselines(oracle: PreviewOracle, mode: str, horizon: int, states: Ar
     }
     timings = {name: Timing(f"prev:{name}", mode, horizon) for name in calls}
     out = time_rounds(calls, len(states), timings, frozenset({"fast_solve", "step_solve"}))
-    diff = max(max(np.abs(a.com_position - b.com_position).max(), np.abs(a.rotation_vector - b.rotation_vector).max(),
-                   np.abs(a.foot_forces - b.foot_forces).max() / 100.0)
-               for a, b in zip(out["fast_solve"], out["step_solve"], strict=True))
+    diff = max(
+        max(
+            np.abs(a.com_position - b.com_position).max(),
+            np.abs(a.rotation_vector - b.rotation_vector).max(),
+            np.abs(a.foot_forces - b.foot_forces).max() / 100.0,
+        )
+        for a, b in zip(out["fast_solve"], out["step_solve"], strict=True)
+    )
     errors = {name: t.error for name, t in timings.items() if t.error}
     if errors:
         raise RuntimeError(f"PreviewOracle baseline failed for {mode} H={horizon}: {errors}")
-    return {"mode": mode, "horizon": horizon, "median_s": {name: t.median for name, t in timings.items()},
-            "max_difference": float(diff), "p95_query_s": timings["query"].p95}
+    return {
+        "mode": mode,
+        "horizon": horizon,
+        "median_s": {name: t.median for name, t in timings.items()},
+        "max_difference": float(diff),
+        "p95_query_s": timings["query"].p95,
+    }
 
 
 # ----------------------------------------------------------------------------- printing
@@ -308,26 +329,54 @@ def print_latency_table(timings: dict[tuple[str, str, int], Timing], backends: l
 
 def print_preview(rows: list[dict[str, Any]]) -> dict[str, Any]:
     print("\nPreviewOracle: fast path (_solve) vs per-step loop (solve_stepwise), same plans; medians")
-    head = ["mode", "H", "plan", "_solve", "stepwise", "speed-up", "query", "p95 query", "loop query",
-            "fast/loop", "max |Δ|"]
+    head = [
+        "mode",
+        "H",
+        "plan",
+        "_solve",
+        "stepwise",
+        "speed-up",
+        "query",
+        "p95 query",
+        "loop query",
+        "fast/loop",
+        "max |Δ|",
+    ]
     print("".join(f"{h:>11}" for h in head))
     print("-" * 11 * len(head))
     for r in rows:
         m = r["median_s"]
-        print("".join(f"{c:>11}" for c in (
-            r["mode"], str(r["horizon"]), fmt_time(m["plan"]), fmt_time(m["fast_solve"]), fmt_time(m["step_solve"]),
-            f"{m['step_solve'] / m['fast_solve']:.1f}×", fmt_time(m["query"]), fmt_time(r["p95_query_s"]),
-            fmt_time(m["loop_query"]), f"{m['query'] / m['loop_query']:.2f}", f"{r['max_difference']:.1e}")))
+        print(
+            "".join(
+                f"{c:>11}"
+                for c in (
+                    r["mode"],
+                    str(r["horizon"]),
+                    fmt_time(m["plan"]),
+                    fmt_time(m["fast_solve"]),
+                    fmt_time(m["step_solve"]),
+                    f"{m['step_solve'] / m['fast_solve']:.1f}×",
+                    fmt_time(m["query"]),
+                    fmt_time(r["p95_query_s"]),
+                    fmt_time(m["loop_query"]),
+                    f"{m['query'] / m['loop_query']:.2f}",
+                    f"{r['max_difference']:.1e}",
+                )
+            )
+        )
     at_goal = [r for r in rows if r["horizon"] == GOAL_HORIZON]
     worst = max(r["median_s"]["query"] for r in at_goal)
     passed = worst <= PREVIEW_GOAL_S
-    print(f"Goal: PreviewOracle query ≤ {fmt_time(PREVIEW_GOAL_S)} at a {GOAL_HORIZON}-step horizon: "
-          f"{'PASS' if passed else 'FAIL'} (slowest mode median {fmt_time(worst)})")
+    print(
+        f"Goal: PreviewOracle query ≤ {fmt_time(PREVIEW_GOAL_S)} at a {GOAL_HORIZON}-step horizon: "
+        f"{'PASS' if passed else 'FAIL'} (slowest mode median {fmt_time(worst)})"
+    )
     return {"goal_s": PREVIEW_GOAL_S, "worst_median_s": worst, "pass": passed}
 
 
-def print_mpc(timings: dict[tuple[str, str, int], Timing], solvers: list[str],
-              violations: dict[tuple[str, str, int], float]) -> dict[str, Any]:
+def print_mpc(
+    timings: dict[tuple[str, str, int], Timing], solvers: list[str], violations: dict[tuple[str, str, int], float]
+) -> dict[str, Any]:
     default, nan = f"mpc:{DEFAULT_SOLVER}", float("nan")
     print(f"\nMPCOracle: median latency of each solver relative to the default ({DEFAULT_SOLVER}); >1 = slower")
     cols = [(mode, h) for h in HORIZONS for mode in MODES]
@@ -351,24 +400,40 @@ def print_mpc(timings: dict[tuple[str, str, int], Timing], solvers: list[str],
             if one is None or full is None or not (one.ok and full.ok):
                 print(f"{mode:>13}{h:>13}{'failed':>13}")
                 continue
-            print("".join(f"{c:>13}" for c in (
-                mode, str(h), fmt_time(one.median), fmt_time(full.median), f"{full.median / one.median:.2f}×",
-                f"{violations.get(('mpc:iter1', mode, h), nan):.3g} N·m",
-                f"{violations.get((default, mode, h), nan):.3g} N·m")))
+            print(
+                "".join(
+                    f"{c:>13}"
+                    for c in (
+                        mode,
+                        str(h),
+                        fmt_time(one.median),
+                        fmt_time(full.median),
+                        f"{full.median / one.median:.2f}×",
+                        f"{violations.get(('mpc:iter1', mode, h), nan):.3g} N·m",
+                        f"{violations.get((default, mode, h), nan):.3g} N·m",
+                    )
+                )
+            )
     at_goal = [timings[(default, mode, GOAL_HORIZON)] for mode in MODES if (default, mode, GOAL_HORIZON) in timings]
     medians = [t.median for t in at_goal if t.ok]
     worst = max(medians) if medians else float("nan")
     passed = bool(medians) and len(medians) == len(MODES) and worst <= MPC_GOAL_S
-    print(f"Goal: MPCOracle ({DEFAULT_SOLVER}) median ≤ {fmt_time(MPC_GOAL_S)} at a {GOAL_HORIZON}-step horizon: "
-          f"{'PASS' if passed else 'FAIL'} (slowest mode median {fmt_time(worst)})")
+    print(
+        f"Goal: MPCOracle ({DEFAULT_SOLVER}) median ≤ {fmt_time(MPC_GOAL_S)} at a {GOAL_HORIZON}-step horizon: "
+        f"{'PASS' if passed else 'FAIL'} (slowest mode median {fmt_time(worst)})"
+    )
     return {"goal_s": MPC_GOAL_S, "worst_median_s": worst, "pass": passed}
 
 
 # ----------------------------------------------------------------------------- main
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeats", type=int, default=None,
-                        help=f"timed queries per configuration (default {DEFAULT_REPEATS}, --quick {QUICK_REPEATS})")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help=f"timed queries per configuration (default {DEFAULT_REPEATS}, --quick {QUICK_REPEATS})",
+    )
     parser.add_argument("--quick", action="store_true", help=f"{QUICK_REPEATS} repeats per configuration")
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write the results as JSON")
     args = parser.parse_args()
@@ -382,10 +447,14 @@ def parse_args() -> argparse.Namespace:
 def main() -> None:
     args = parse_args()
     wall = time.perf_counter()
-    print(f"oracle latency benchmark: {args.repeats} repeats per configuration, horizons {HORIZONS}, "
-          f"state noise σ = {POSITION_NOISE} m / {VELOCITY_NOISE} m/s (seed 0)")
-    print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
-          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} (other processes skew timings)")
+    print(
+        f"oracle latency benchmark: {args.repeats} repeats per configuration, horizons {HORIZONS}, "
+        f"state noise σ = {POSITION_NOISE} m / {VELOCITY_NOISE} m/s (seed 0)"
+    )
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
+        f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} (other processes skew timings)"
+    )
     failures: dict[str, str] = {}
     backends = make_backends(failures)
     robot = backends["li"].robot
@@ -406,8 +475,10 @@ def main() -> None:
     listed = [name for name in backends if name != "mpc:iter1"]
     for horizon in HORIZONS:
         print_latency_table(timings, listed, horizon)
-    print("batched: not supported by this backend (li, lqr, prev and mpc answer one state per query; "
-          "no batch-query API to time)")
+    print(
+        "batched: not supported by this backend (li, lqr, prev and mpc answer one state per query; "
+        "no batch-query API to time)"
+    )
     for name, why in failures.items():
         print(f"skipped {name}: {why}")
 
@@ -415,8 +486,10 @@ def main() -> None:
     assert isinstance(preview, PreviewOracle)
     preview_rows = [preview_baselines(preview, mode, h, states[mode][1]) for h in HORIZONS for mode in MODES]
     preview_goal = print_preview(preview_rows)
-    print(f"(preview length N_L = {preview.preview_length} steps; max |Δ| = largest difference between the two "
-          "solvers' CoM [m], rotation [rad] and forces [N/100])")
+    print(
+        f"(preview length N_L = {preview.preview_length} steps; max |Δ| = largest difference between the two "
+        "solvers' CoM [m], rotation [rad] and forces [N/100])"
+    )
     mpc_solvers = [name for name in listed if name.startswith("mpc:") and name != f"mpc:{DEFAULT_SOLVER}"]
     mpc_goal = print_mpc(timings, mpc_solvers, violations)
 
@@ -425,28 +498,42 @@ def main() -> None:
     for t in timings.values():
         other.update(t.other_warnings)
     errors = {f"{k[0]} {k[1]} H={k[2]}": t.error for k, t in timings.items() if t.error}
-    print(f"\nwarnings: OracleWarning×{n_oracle}" + "".join(f", {k}×{v}" for k, v in other.items())
-          + f"; failed configurations: {len(errors)}; constructors failed: {len(failures)}")
+    print(
+        f"\nwarnings: OracleWarning×{n_oracle}"
+        + "".join(f", {k}×{v}" for k, v in other.items())
+        + f"; failed configurations: {len(errors)}; constructors failed: {len(failures)}"
+    )
     for key, why in errors.items():
         print(f"  {key}: {why}")
     for t in timings.values():
         if t.oracle_warnings:
-            print(f"  {t.backend} {t.mode} H={t.horizon}: {t.oracle_warnings} OracleWarning, first: "
-                  f"{t.first_oracle_warning}")
+            print(
+                f"  {t.backend} {t.mode} H={t.horizon}: {t.oracle_warnings} OracleWarning, first: "
+                f"{t.first_oracle_warning}"
+            )
     print(f"total {time.perf_counter() - wall:.1f} s, load average {os.getloadavg()[0]:.2f}")
 
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         report = {
-            "repeats": args.repeats, "horizons": list(HORIZONS), "modes": {m: PARAMS[m] for m in MODES},
+            "repeats": args.repeats,
+            "horizons": list(HORIZONS),
+            "modes": {m: PARAMS[m] for m in MODES},
             "noise": {"position_m": POSITION_NOISE, "velocity_m_s": VELOCITY_NOISE, "seed": 0},
-            "platform": {"python": platform.python_version(), "numpy": np.__version__,
-                         "machine": platform.machine(), "cpus": os.cpu_count()},
+            "platform": {
+                "python": platform.python_version(),
+                "numpy": np.__version__,
+                "machine": platform.machine(),
+                "cpus": os.cpu_count(),
+            },
             "timings": [t.summary() for t in timings.values()],
-            "line_moment_violation": [{"backend": k[0], "mode": k[1], "horizon": k[2], "max_n_m": v}
-                                      for k, v in violations.items()],
+            "line_moment_violation": [
+                {"backend": k[0], "mode": k[1], "horizon": k[2], "max_n_m": v} for k, v in violations.items()
+            ],
             "preview": {"rows": preview_rows, "goal": preview_goal},
-            "mpc_goal": mpc_goal, "constructor_failures": failures, "batched": "not supported by this backend",
+            "mpc_goal": mpc_goal,
+            "constructor_failures": failures,
+            "batched": "not supported by this backend",
         }
         tmp = args.out.with_name(f".{args.out.name}.tmp")
         tmp.write_text(json.dumps(report, indent=2))

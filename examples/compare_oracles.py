@@ -109,8 +109,9 @@ def make_cases(robot: RobotModel, tasks: list[str]) -> list[Case]:
                     travel = np.array([dx, dy, 0.0])
                     axis = np.cross([0.0, 0.0, 1.0], travel)  # right-hand rule, as the plan defines it
                     params = {"direction": direction, "h": PLATFORM_HEIGHT}
-                    cases.append(Case(task, f"flip {direction} h={PLATFORM_HEIGHT}", mode, params, platform,
-                                      axis, travel))
+                    cases.append(
+                        Case(task, f"flip {direction} h={PLATFORM_HEIGHT}", mode, params, platform, axis, travel)
+                    )
             elif mode == "settle":
                 landed = stand.copy()
                 landed[7:10] = SETTLE_VELOCITY
@@ -188,8 +189,7 @@ def _row_values(r: Result) -> list[str]:
     return cells
 
 
-HEADER = ["mode", "H", "latency ms", "CoM err m", "rot err rad", "wrenches", *[h for _, h in VIOLATIONS],
-          "warn"]
+HEADER = ["mode", "H", "latency ms", "CoM err m", "rot err rad", "wrenches", *[h for _, h in VIOLATIONS], "warn"]
 
 
 def format_table(name: str, results: list[Result]) -> str:
@@ -210,25 +210,51 @@ def format_table(name: str, results: list[Result]) -> str:
 def table_csv(results: list[Result]) -> str:
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    writer.writerow(["oracle", "task", "mode", "params", "horizon", "latency_ms", "com_error_m",
-                     "rotation_error_rad", "wrenches", *[key for key, _ in VIOLATIONS], "oracle_warnings",
-                     "error"])
+    writer.writerow(
+        [
+            "oracle",
+            "task",
+            "mode",
+            "params",
+            "horizon",
+            "latency_ms",
+            "com_error_m",
+            "rotation_error_rad",
+            "wrenches",
+            *[key for key, _ in VIOLATIONS],
+            "oracle_warnings",
+            "error",
+        ]
+    )
     for r in results:
         ok = r.ref is not None
-        writer.writerow([
-            r.oracle, r.case.task, r.case.mode, repr(r.case.params), r.ref.horizon if ok else "",
-            f"{r.latency_s * 1e3:.4f}" if ok else "", f"{r.position_error:.6g}", f"{r.rotation_error:.6g}",
-            ("planned" if r.planned else "implied") if ok else "",
-            *[f"{r.violations[key]:.6g}" if ok else "" for key, _ in VIOLATIONS], r.warnings, r.error,
-        ])
+        writer.writerow(
+            [
+                r.oracle,
+                r.case.task,
+                r.case.mode,
+                repr(r.case.params),
+                r.ref.horizon if ok else "",
+                f"{r.latency_s * 1e3:.4f}" if ok else "",
+                f"{r.position_error:.6g}",
+                f"{r.rotation_error:.6g}",
+                ("planned" if r.planned else "implied") if ok else "",
+                *[f"{r.violations[key]:.6g}" if ok else "" for key, _ in VIOLATIONS],
+                r.warnings,
+                r.error,
+            ]
+        )
     return out.getvalue()
 
 
 def table_markdown(by_oracle: dict[str, list[Result]], repeats: int) -> str:
-    lines = ["# Oracle comparison", "",
-             f"Median latency over {repeats} repeated queries; dynamic-consistency residual = max drift of "
-             "the nonlinear SRB under the reference's wrenches; violations of the MPC's contact constraints.",
-             ""]
+    lines = [
+        "# Oracle comparison",
+        "",
+        f"Median latency over {repeats} repeated queries; dynamic-consistency residual = max drift of "
+        "the nonlinear SRB under the reference's wrenches; violations of the MPC's contact constraints.",
+        "",
+    ]
     for name, results in by_oracle.items():
         lines += [f"## {name}", "", "| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
         lines += ["| " + " | ".join(_row_values(r)) + " |" for r in results]
@@ -264,8 +290,9 @@ ROWS: tuple[str, ...] = (
 
 def plot_task(plt: Any, task: str, cases: list[Case], by_case: dict[str, list[Result]]) -> Any:
     """One column per mode; one line per oracle; contact phases shaded."""
-    fig, axes = plt.subplots(len(ROWS), len(cases), figsize=(3.3 * len(cases), 2.0 * len(ROWS)), sharex="col",
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(ROWS), len(cases), figsize=(3.3 * len(cases), 2.0 * len(ROWS)), sharex="col", squeeze=False
+    )
     for col, case in enumerate(cases):
         refs = [r for r in by_case[case.label] if r.ref is not None]
         if refs:
@@ -274,8 +301,9 @@ def plot_task(plt: Any, task: str, cases: list[Case], by_case: dict[str, list[Re
                 for a, b in contact_spans(shade.t, shade.contact[:, 0]):
                     ax.axvspan(a, b, color="0.9", zorder=0, lw=0)
             if case.mode in ("jump", "leap", "flip"):  # the surface the body must stay above
-                axes[0, col].plot(shade.t, shade.foot_positions[:, 0, 2], color="k", lw=0.8, ls=":",
-                                  label="planned foot z")
+                axes[0, col].plot(
+                    shade.t, shade.foot_positions[:, 0, 2], color="k", lw=0.8, ls=":", label="planned foot z"
+                )
         for r in refs:
             ref = r.ref
             t = ref.t
@@ -290,8 +318,7 @@ def plot_task(plt: Any, task: str, cases: list[Case], by_case: dict[str, list[Re
             axes[4, col].plot(t, ref.angular_velocity @ case.axis, **style)
         axes[0, col].set_title(case.label, fontsize=10)
         axis_name = "".join(f"{'+' if v > 0 else '-'}{n}" for v, n in zip(case.axis, "xyz", strict=True) if v)
-        axes[2, col].text(0.02, 0.95, f"about {axis_name}", transform=axes[2, col].transAxes, va="top",
-                          fontsize=8)
+        axes[2, col].text(0.02, 0.95, f"about {axis_name}", transform=axes[2, col].transAxes, va="top", fontsize=8)
         if case.mode == "flip":
             axes[2, col].axhline(360.0, color="k", lw=0.6, ls=":")
         axes[-1, col].set_xlabel("time [s]")
@@ -304,10 +331,16 @@ def plot_task(plt: Any, task: str, cases: list[Case], by_case: dict[str, list[Re
     for ax in axes[0]:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             legend.setdefault(label, handle)
-    fig.suptitle(f"{task}: oracle references from the same start state (shaded: foot in contact)", fontsize=11,
-                 y=0.995)
-    fig.legend(legend.values(), legend.keys(), loc="upper center", bbox_to_anchor=(0.5, 0.97),
-               ncol=len(legend), fontsize=9, frameon=False)
+    fig.suptitle(f"{task}: oracle references from the same start state (shaded: foot in contact)", fontsize=11, y=0.995)
+    fig.legend(
+        legend.values(),
+        legend.keys(),
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.97),
+        ncol=len(legend),
+        fontsize=9,
+        frameon=False,
+    )
     fig.tight_layout(rect=(0, 0, 1, 0.94))
     return fig
 
@@ -316,10 +349,15 @@ def plot_task(plt: Any, task: str, cases: list[Case], by_case: dict[str, list[Re
 def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--no-show", action="store_true", help="save the figures without opening a window")
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/compare_oracles"),
-                        help="output directory (created)")
-    parser.add_argument("--horizon", type=int, default=None,
-                        help="control steps per query (default: 30, a flip's natural length for flips)")
+    parser.add_argument(
+        "--out", type=pathlib.Path, default=pathlib.Path("out/compare_oracles"), help="output directory (created)"
+    )
+    parser.add_argument(
+        "--horizon",
+        type=int,
+        default=None,
+        help="control steps per query (default: 30, a flip's natural length for flips)",
+    )
     parser.add_argument("--task", choices=("parkour", "dive", "both"), default="both")
     args = parser.parse_args()
     if args.horizon is not None and args.horizon < 1:
@@ -357,9 +395,11 @@ def main() -> None:
     n_warn = sum(r.warnings for r in all_results)
     n_fail = sum(bool(r.error) for r in all_results)
     n_queries = len(all_results) * (LATENCY_REPEATS + 1)
-    print(f"OracleWarnings: {n_warn} over {n_queries} queries; failed queries: "
-          f"{n_fail}; CoM err / rot err: max drift of the nonlinear SRB re-integrated under the reference's "
-          f"wrenches ('implied' = inverse dynamics of a wrench-free reference)")
+    print(
+        f"OracleWarnings: {n_warn} over {n_queries} queries; failed queries: "
+        f"{n_fail}; CoM err / rot err: max drift of the nonlinear SRB re-integrated under the reference's "
+        f"wrenches ('implied' = inverse dynamics of a wrench-free reference)"
+    )
 
     _atomic_write(args.out / "oracle_table.csv", table_csv(all_results).encode())
     _atomic_write(args.out / "oracle_table.md", table_markdown(by_oracle, LATENCY_REPEATS).encode())
@@ -369,8 +409,10 @@ def main() -> None:
         save_figure(fig, args.out / f"{task}_oracles.png")
         if args.no_show:
             plt.close(fig)
-    print(f"wrote {args.out}/ (tables and {', '.join(f'{t}_oracles.png' for t in tasks)}) "
-          f"in {time.perf_counter() - wall:.1f} s")
+    print(
+        f"wrote {args.out}/ (tables and {', '.join(f'{t}_oracles.png' for t in tasks)}) "
+        f"in {time.perf_counter() - wall:.1f} s"
+    )
     if not args.no_show:
         plt.show()
 
