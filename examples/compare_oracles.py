@@ -52,6 +52,7 @@ VIOLATIONS: tuple[tuple[str, str], ...] = (
     ("normal_limit", "f_z>max N"),
     ("line_moment", "line tau N·m"),
     ("flight_wrench", "flight"),
+    ("ground_penetration", "below ground m"),
 )
 
 

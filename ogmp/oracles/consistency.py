@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from ogmp.models.robot import RobotModel
 from ogmp.models.srb import SRBModel
 from ogmp.oracles.base import Reference
+from ogmp.oracles.terrain import FlatTerrain, Terrain
 from ogmp.rotations import cross, quat_conjugate, quat_multiply, quat_to_matrix, rotvec_from_quat
 
 Array = NDArray[np.float64]
@@ -102,7 +103,8 @@ class ViolationReport:
     ``negative_normal`` [N]: max of ``−f_z``; ``normal_limit`` [N]: max of ``f_z − f_max``;
     ``line_moment`` [N·m]: max excess of the foot-frame moments over the line-foot limits
     (``|τ_x| ≤ w f_z``, ``−l f_z ≤ τ_y ≤ l f_z``, ``|τ_z| ≤ μ l f_z / 2``);
-    ``flight_wrench`` [N or N·m]: the largest wrench component on a foot that is not in contact.
+    ``flight_wrench`` [N or N·m]: the largest wrench component on a foot that is not in contact;
+    ``ground_penetration`` [m]: how far the base origin dips below the terrain under it.
     """
 
     friction: float
@@ -110,18 +112,33 @@ class ViolationReport:
     normal_limit: float
     line_moment: float
     flight_wrench: float
+    ground_penetration: float
     planned: bool
 
     def as_dict(self) -> dict[str, float]:
         return {
-            k: getattr(self, k) for k in ("friction", "negative_normal", "normal_limit", "line_moment", "flight_wrench")
+            k: getattr(self, k)
+            for k in (
+                "friction",
+                "negative_normal",
+                "normal_limit",
+                "line_moment",
+                "flight_wrench",
+                "ground_penetration",
+            )
         }
 
 
 def constraint_violation(
-    ref: Reference, robot: RobotModel, *, mu: float = 0.5, f_max: float | None = None
+    ref: Reference,
+    robot: RobotModel,
+    *,
+    mu: float = 0.5,
+    f_max: float | None = None,
+    terrain: Terrain | None = None,
 ) -> ViolationReport:
-    """Check ``ref``'s wrenches (or its implied ones) against the MPC's contact constraints."""
+    """Check ``ref``'s wrenches (or its implied ones) against the MPC's contact constraints, and its
+    base against ``terrain`` (default flat ground at 0)."""
     forces, moments, planned = implied_wrenches(ref, robot)
     n = ref.horizon
     f_max = 4.0 * robot.mass * 9.81 if f_max is None else f_max
@@ -151,4 +168,6 @@ def constraint_violation(
     )
     off = ~c
     flight = float(max(np.abs(forces[off]).max(initial=0.0), np.abs(moments[off]).max(initial=0.0)))
-    return ViolationReport(friction, negative, limit, line, flight, planned)
+    terrain = terrain if terrain is not None else FlatTerrain(0.0)
+    below = terrain.height_at(ref.position[:, 0]) - ref.position[:, 2]
+    return ViolationReport(friction, negative, limit, line, flight, float(max(0.0, below.max())), planned)

@@ -113,7 +113,7 @@ MODES: dict[str, ModeSpec] = {
         "settle",
         "dive",
         (ParamSpec("v", "touchdown heading speed to drive to zero", "m/s", -2.0, 2.0),),
-        "stop, level the body and return to the nominal stance",
+        "land with the feet at the capture point, stop above them, level the body, stand nominally",
     ),
 }
 

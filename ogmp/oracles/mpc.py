@@ -14,9 +14,18 @@ through the exact-ZOH phase-frame model), leaving a dense QP::
          carries almost no moment about its own axis), −l_toe f_z ≤ τ_y ≤ l_heel f_z,
          |τ_z| ≤ μ (l/2) f_z
 
+The moment ``r_i × f_i`` is bilinear in the CoM (which depends on the forces) and the force. Each
+query therefore runs a few Gauss-Newton SQP iterations: the moment rows are linearised about a CoM
+path and forces (first Ξ_li's CoM with gravity-compensating forces, then each solution), the CoM's
+dependence on the wrenches entering those rows exactly through the condensed dynamics. Feet are
+placed where the first solution touches down. At convergence the reported foot moments, computed
+with the solution's own moment arms, satisfy the line-foot limits; the rotation is consistent with
+the wrenches by construction.
+
 ``Γ``, the Hessian and the constraint pattern depend only on the contact pattern and are cached
-per pattern; a query computes the linear term and the constraint values. The QP goes to a persistent
-OSQP (default, warm-started), any :mod:`qpsolvers` backend by name, or CasADi's ``conic``.
+per pattern; a query computes the linear term and the constraint values. The QP goes to DAQP
+(default: a dual active-set method, exact and the fastest on these small dense QPs, warm-started),
+a persistent warm-started OSQP, any :mod:`qpsolvers` backend by name, or CasADi's ``conic``.
 A failed solve degrades with an :class:`~ogmp.oracles.OracleWarning`: the solver's last finite
 iterate if it has one, else gravity compensation.
 """
@@ -88,8 +97,8 @@ class MPCOracle(Oracle):
     robot, dt, horizon, strict, timing
         See :class:`~ogmp.oracles.base.Oracle`.
     solver : str
-        ``"osqp"`` (default, persistent with warm start), ``"casadi"`` / ``"casadi:<plugin>"``, or a
-        :mod:`qpsolvers` solver name (``"daqp"``, ``"proxqp"``, ``"piqp"``, ``"clarabel"``, ...).
+        ``"daqp"`` (default, warm-started), ``"osqp"`` (persistent, warm-started), ``"casadi"`` /
+        ``"casadi:<plugin>"``, or a :mod:`qpsolvers` solver name (``"proxqp"``, ``"piqp"``, ``"clarabel"``, ...).
     solver_settings : dict, optional
         Passed to the backend.
     Q : 12 weights over ``[θ' (rad), p (m), ω' (rad/s), v (m/s)]``.

@@ -263,6 +263,7 @@ def build_plan(
     # contact phases: (start time, in contact, surface height)
     phases: list[tuple[float, bool, float]] = [(0.0, True, ground0)]
     duration = T_h
+    stance_anchor: Array | None = None  # where the feet of the first stance are, if not under the CoM
 
     if mode == "pace":
         v = float(params["v"])
@@ -323,9 +324,12 @@ def build_plan(
             params = {**params, "v": v}
         v_lat = float(vcom0 @ ey)
         T = timing.settle_time
-        fwd.append((T, v * T / 2.0))
-        lat.append((T, v_lat * T / 2.0))
+        # the feet land at the capture point v·sqrt(z/g) ahead and the CoM comes to rest above them
+        reach = math.sqrt(z_nom / g)
+        fwd.append((T, v * reach))
+        lat.append((T, v_lat * reach))
         z_knots.append((T, ground0 + z_nom))
+        stance_anchor = com0[:2] + (v * ex[:2] + v_lat * ey[:2]) * reach
     else:  # pragma: no cover - validated upstream
         raise ValueError(f"mode: unknown mode {mode!r}")
 
@@ -354,7 +358,7 @@ def build_plan(
     offsets = (Rh @ np.asarray(robot.foot_offsets_com).T).T  # (n_feet, 3) heading-aligned
     first = np.minimum(np.searchsorted(phase_idx, np.arange(len(phases))), m - 1)
     anchors = com[first, :2]
-    anchors[starts <= 0.0] = com0[:2]
+    anchors[starts <= 0.0] = com0[:2] if stance_anchor is None else stance_anchor
     anchor_xy = np.where(in_contact[:, None], anchors[phase_idx], com[:, :2])
     feet = np.empty((m, n_feet, 3))
     feet[:, :, :2] = anchor_xy[:, None, :] + offsets[None, :, :2]

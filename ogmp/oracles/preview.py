@@ -222,9 +222,7 @@ class PreviewOracle(Oracle):
         gains = Y[1:] - offset
         return offset, gains[:NX].copy(), gains[NX:].copy()
 
-    def _propagate(
-        self, x0: Array, r: Array, segments: list[tuple[int, int, bool]], n: int
-    ) -> tuple[Array, Array]:
+    def _propagate(self, x0: Array, r: Array, segments: list[tuple[int, int, bool]], n: int) -> tuple[Array, Array]:
         """The preview law over the contact segments for a batch: ``x0 (B, 12)``, demand outputs
         ``r (B, m, 6)`` → states ``(B, n+1, 12)`` and total wrenches ``(B, n, 6)``."""
         B = x0.shape[0]

@@ -104,7 +104,7 @@ class DAQPBackend(QPBackend):
             x=x if np.all(np.isfinite(x)) else None,
             ok=ok,
             status=status.get(exitflag, str(exitflag)),
-            iterations=int(info.get("iter", -1)),
+            iterations=int(info.get("iterations", -1)),
         )
 
 
@@ -160,6 +160,7 @@ class QPSolversBackend(QPBackend):
                 f"{sorted(qpsolvers.available_solvers)} (or 'daqp', 'osqp', 'casadi', 'casadi:<plugin>')"
             )
         self._qpsolvers = qpsolvers
+        self._sparse = solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers
         self.name = solver
         self.settings = settings
 
@@ -169,12 +170,17 @@ class QPSolversBackend(QPBackend):
         lower = (~eq) & (l > -INF)
         G = np.vstack([A[upper], -A[lower]])
         h = np.concatenate([u[upper], -l[lower]])
+        A_eq = A[eq] if eq.any() else None
+        P = H
+        if self._sparse:  # a sparse-only solver: hand it CSC matrices
+            P, G = sp.csc_matrix(H), sp.csc_matrix(G)
+            A_eq = sp.csc_matrix(A_eq) if A_eq is not None else None
         problem = self._qpsolvers.Problem(
-            P=H,
+            P=P,
             q=q,
             G=G if G.shape[0] else None,
             h=h if G.shape[0] else None,
-            A=A[eq] if eq.any() else None,
+            A=A_eq,
             b=u[eq] if eq.any() else None,
         )
         try:

@@ -45,3 +45,12 @@ def test_violation_report_flags_what_was_broken(oracles, robot):
     report = constraint_violation(ref, robot)
     assert report.negative_normal == pytest.approx(25.0)
     assert report.flight_wrench == pytest.approx(3.0)
+
+
+def test_ground_penetration_is_reported(oracles, robot):
+    """LQR lags the jump's take-off, its ballistic arc falls short and sinks below the ground."""
+    ref = oracles["lqr"].query(standing(robot), "jump", {"w": 0.5, "h": 0.3})
+    assert constraint_violation(ref, robot).ground_penetration == pytest.approx(max(0.0, -ref.position[:, 2].min()))
+    assert constraint_violation(ref, robot).ground_penetration > 0.05
+    standing_ref = oracles["li"].query(standing(robot), "settle", {"v": 0.0})
+    assert constraint_violation(standing_ref, robot).ground_penetration == 0.0
