@@ -13,6 +13,7 @@ Flip axes follow the right-hand rule about the heading frame (x forward, y left,
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping
@@ -146,7 +147,9 @@ class ModePlan:
         info: Mapping[str, Any] | None = None,
         foot_positions: Array | None = None,
     ) -> Reference:
-        """Package an SRB trajectory ``(n+1, 3)`` arrays into a :class:`Reference` of the base."""
+        """Package an SRB trajectory ``(n+1, 3)`` arrays into a :class:`Reference` of the base.
+
+        The reference shares the plan's contact, foot and phase arrays (a plan belongs to one query)."""
         from ogmp.oracles.base import Reference
 
         n1 = self.n + 1
@@ -161,9 +164,9 @@ class ModePlan:
             com_position=com,
             com_velocity=com_velocity,
             rotation_vector=rotation_vector,
-            contact=self.contact[:n1].copy(),
-            foot_positions=self.foot_positions[:n1].copy() if foot_positions is None else foot_positions,
-            phase=self.phase[:n1].copy(),
+            contact=self.contact[:n1],
+            foot_positions=self.foot_positions[:n1] if foot_positions is None else foot_positions,
+            phase=self.phase[:n1],
             mode=self.mode,
             oracle=oracle,
             foot_forces=foot_forces,
@@ -195,6 +198,14 @@ def _orientations(rotvec: Array, q0: Array, offset_body: Array) -> tuple[Array, 
     u = quat[:, 1:]
     t = 2.0 * cross(u, offset_body)
     return quat, offset_body + quat[:, :1] * t + cross(u, t)
+
+
+@functools.lru_cache(maxsize=64)
+def _times(m: int, dt: float) -> Array:
+    """``k dt`` for ``k < m`` (read-only, shared)."""
+    t = np.arange(m) * dt
+    t.flags.writeable = False
+    return t
 
 
 def _derivative(x: Array, dt: float) -> Array:
@@ -251,7 +262,7 @@ def build_plan(
             horizon = math.ceil(timing.flip_duration(fall) / dt - 1e-9)
     n = int(horizon if horizon is not None else default_horizon)
     m = n + 1 + int(extra_steps)
-    t = np.arange(m) * dt
+    t = _times(m, dt)
     t_far = t[-1] + 1.0
     T_h = n * dt
 
@@ -333,50 +344,48 @@ def build_plan(
     else:  # pragma: no cover - validated upstream
         raise ValueError(f"mode: unknown mode {mode!r}")
 
-    # --- positions
-    xf, yl, zz = _interp(t, fwd), _interp(t, lat), _interp(t, z_knots)
-    com = np.empty((m, 3))
-    com[:, :2] = com0[:2] + np.outer(xf, ex[:2]) + np.outer(yl, ey[:2])
-    com[:, 2] = zz
-    # --- rotation: level to upright heading, plus the flip angle about the flip axis
+    # --- positions and rotation (level to upright heading, plus the flip angle about its axis),
+    # stacked as (m, 6) so that one finite difference gives both velocities
     level = rotvec_from_quat1(_heading_times_inverse(yaw, q0))
-    s = np.clip(t / timing.level_time, 0.0, 1.0)
-    rotvec = np.outer(s, level) + np.outer(_interp(t, phi), axis)
-    com_velocity = _derivative(com, dt)
-    angular_velocity = _derivative(rotvec, dt)
-    # the demand starts from the measured state
-    com_velocity[0] = vcom0
-    angular_velocity[0] = base.angular_velocity
+    rotating = bool(level.any() or axis.any())
+    pose = np.empty((m, 6))
+    pose[:, 0:2] = com0[:2] + np.outer(_interp(t, fwd), ex[:2]) + np.outer(_interp(t, lat), ey[:2])
+    pose[:, 2] = _interp(t, z_knots)
+    if rotating:
+        s = np.minimum(t * (1.0 / timing.level_time), 1.0)
+        pose[:, 3:6] = np.outer(s, level) + np.outer(_interp(t, phi), axis)
+    else:
+        pose[:, 3:6] = 0.0
+    rates = _derivative(pose, dt)
+    rates[0, 0:3] = vcom0  # the demand starts from the measured state
+    rates[0, 3:6] = base.angular_velocity
+    com, rotvec = pose[:, 0:3], pose[:, 3:6]
+    com_velocity, angular_velocity = rates[:, 0:3], rates[:, 3:6]
 
     # --- contact schedule and planned foot points: a stance foot stays where it touched down
     starts = np.array([p[0] for p in phases])
     phase_idx = np.searchsorted(starts, t + 1e-9, side="right") - 1
     in_contact = np.array([p[1] for p in phases])[phase_idx]
-    surfaces = np.array([p[2] for p in phases])
     n_feet = len(robot.foot_names)
     contact = np.repeat(in_contact[:, None], n_feet, axis=1)
-    offsets = (Rh @ np.asarray(robot.foot_offsets_com).T).T  # (n_feet, 3) heading-aligned
-    first = np.minimum(np.searchsorted(phase_idx, np.arange(len(phases))), m - 1)
-    anchors = com[first, :2]
+    offsets = (Rh @ robot.foot_offsets_com.T).T  # (n_feet, 3) heading-aligned
+    anchors = com[np.minimum(np.searchsorted(phase_idx, np.arange(len(phases))), m - 1), :2]
     anchors[starts <= 0.0] = com0[:2] if stance_anchor is None else stance_anchor
-    anchor_xy = np.where(in_contact[:, None], anchors[phase_idx], com[:, :2])
     feet = np.empty((m, n_feet, 3))
-    feet[:, :, :2] = anchor_xy[:, None, :] + offsets[None, :, :2]
-    feet[:, :, 2] = surfaces[phase_idx][:, None]
+    feet[:, :, :2] = np.where(in_contact[:, None], anchors[phase_idx], com[:, :2])[:, None, :] + offsets[:, :2]
+    feet[:, :, 2] = np.array([p[2] for p in phases])[phase_idx][:, None]
     # --- frozen orientation: average of the demand where inputs act (inertia matters only there),
     # taken as the mean of the rotation vectors wrapped to angles in (-π, π]: exact for rotations
     # about one axis (a flip's take-off near 0 and landing near 2π average to near 0, not π).
     active = in_contact[: n + 1]
-    if active.any():
+    R_bar = R0
+    if rotating and active.any():
         act = rotvec[: n + 1][active]
-        ang = np.sqrt(np.sum(act * act, axis=1))
-        turns = np.round(ang / (2.0 * math.pi))
-        scale = np.where(ang > 1e-12, 1.0 - 2.0 * math.pi * turns / np.where(ang > 1e-12, ang, 1.0), 1.0)
-        theta_bar = (act * scale[:, None]).mean(axis=0)
-    else:
-        theta_bar = np.zeros(3)
-    R_bar = matrix_from_rotvec1(theta_bar) @ R0
-    phase = np.clip(t / duration, 0.0, 1.0) if duration > 0 else np.ones(m)
+        ang = np.sqrt(np.einsum("ij,ij->i", act, act))
+        turns = np.round(ang * (0.5 / math.pi))
+        scale = np.where(ang > 1e-12, 1.0 - 2.0 * math.pi * turns / np.maximum(ang, 1e-12), 1.0)
+        R_bar = matrix_from_rotvec1(scale @ act / len(act)) @ R0
+    phase = np.minimum(t * (1.0 / duration), 1.0) if duration > 0 else np.ones(m)
 
     return ModePlan(
         mode=ModeCommand(mode, dict(params)),
