@@ -30,6 +30,7 @@ Array = NDArray[np.float64]
 __all__ = ["QPResult", "make_qp_backend"]
 
 INF = 1e20
+DAQP_INF = 1e30
 
 
 @dataclass
@@ -70,8 +71,8 @@ class DAQPBackend(QPBackend):
 
     def solve(self, key, H, q, A, l, u, pattern):
         sense = np.where((l == u), 5, 0).astype(np.int32)  # 5: equality constraint
-        lo = np.maximum(l, -INF)
-        hi = np.minimum(u, INF)
+        lo = np.where(l <= -INF, -DAQP_INF, l)  # DAQP reads ±1e30 as "no bound"
+        hi = np.where(u >= INF, DAQP_INF, u)
         start = self._start.get(key)
         kwargs = dict(self.settings)
         if start is not None and len(start[1]) == len(lo):
