@@ -306,9 +306,14 @@ def build_plan(
         t_fl = span / timing.leap_speed
         apex = g * t_fl**2 / 8.0
         z_lvl = ground0 + z_nom
+        # land on whatever is there (a leap from block to block may land higher or lower)
+        ground_land = float(terrain.height_at(np.array([com0[0] + (x_to + span) * ex[0]]))[0])
+        if ground_land < ground0 - 0.1:  # never plan a landing into the pit being leapt over
+            ground_land = ground0
+        z_land = ground_land + z_nom
         fwd += [(T_a, x_to), (T_a + t_fl, x_to + span)]
-        z_knots += [(T_a, z_lvl), (T_a + t_fl / 2, z_lvl + apex), (T_a + t_fl, z_lvl)]
-        phases += [(T_a, False, ground0), (T_a + t_fl, True, ground0)]
+        z_knots += [(T_a, z_lvl), (T_a + t_fl / 2, max(z_lvl, z_land) + apex), (T_a + t_fl, z_land)]
+        phases += [(T_a, False, ground0), (T_a + t_fl, True, ground_land)]
     elif mode == "flip":
         fall = float(params["h"])
         dx, dy = FLIP_VECTORS[str(params["direction"])]

@@ -132,26 +132,32 @@ def select_mode(
     x: float,
     *,
     pace_speed: float = 1.0,
+    horizon_time: float = 0.9,
     lookahead: float = 0.6,
+    approach: float = 0.45,
     landing_margin: float = 0.15,
     resolution: float = 0.01,
 ) -> tuple[str, dict[str, float]]:
     """The ``(mode, params)`` for the next horizon from CoM position ``x`` [m, world] on ``terrain``.
 
-    Scans ``lookahead`` m ahead: the first pit (ground below the current level by more than 0.1 m
-    after a drop) gives ``leap`` with ``w`` = distance to its edge and ``d`` = its length; the first
-    other height change gives ``jump`` with ``w`` = distance to the edge + ``landing_margin`` and
-    ``h`` = the height change; level terrain gives ``pace`` at ``pace_speed``.
+    The first height change within ``lookahead`` m decides: a pit (ground more than 0.1 m below the
+    current level that comes back up within 1 m) gives ``leap`` with ``w`` = distance to its edge
+    and ``d`` = its length; any other change gives ``jump`` with ``w`` = distance to the edge +
+    ``landing_margin`` and ``h`` = the height change. With nothing that close, ``pace``: at
+    ``pace_speed``, or slower if an edge further ahead would otherwise be overrun within the
+    horizon (``horizon_time`` s), so that the horizon ends ``approach`` m before that edge.
     """
-    xs = x + np.arange(0.0, lookahead + 2.0 + resolution, resolution)
+    reach = pace_speed * horizon_time + lookahead
+    xs = x + np.arange(0.0, reach + 1.0 + resolution, resolution)
     heights = terrain.height_at(xs)
     here = heights[0]
     changes = np.flatnonzero(np.abs(np.diff(heights)) > 1e-6)
-    changes = changes[xs[changes] <= x + lookahead]
-    if len(changes) == 0:
+    if len(changes) == 0 or xs[changes[0] + 1] - x > reach:
         return "pace", {"v": float(pace_speed)}
     i = changes[0] + 1
-    edge = xs[i]
+    edge = float(xs[i])
+    if edge - x > lookahead:  # an edge ahead, not yet in reach of a jump or leap: approach it
+        return "pace", {"v": float(np.clip((edge - x - approach) / horizon_time, 0.0, pace_speed))}
     new = heights[i]
     if new < here - 0.1:
         # a drop: a gap if the ground comes back up to the current level within reach, else jump down

@@ -95,3 +95,11 @@ def test_random_track_is_seeded():
     a = Track.random(np.random.default_rng(1), 3.0)
     b = Track.random(np.random.default_rng(1), 3.0)
     assert a == b and a.length >= 3.0
+
+
+def test_selector_slows_down_before_an_edge_out_of_reach():
+    block = Track((TrackElement("flat", 1.2), TrackElement("block", 0.5, 0.25), TrackElement("flat", 2.0)))
+    mode, params = select_mode(block, 0.0, pace_speed=1.0, horizon_time=0.9)
+    assert mode == "pace"
+    # the horizon ends `approach` (0.45 m) before the edge at 1.2 m, never past it
+    assert params["v"] * 0.9 == pytest.approx(1.2 - 0.45, abs=0.011)
