@@ -19,13 +19,19 @@ Usage::
 
 from __future__ import annotations
 
+import os
+
+# The oracles work on small matrices, where BLAS threads only add overhead and jitter (on this 2-vCPU
+# machine OpenBLAS threading made MPC queries up to 3x slower): one BLAS thread unless told otherwise.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 import contextlib
 import ctypes
 import gc
 import itertools
 import json
-import os
 import pathlib
 import platform
 import sys

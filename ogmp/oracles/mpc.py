@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import cholesky, solve_triangular
 
 from ogmp.oracles.base import Oracle, OracleWarning, Reference
 from ogmp.oracles.plan import ModePlan
@@ -76,6 +77,9 @@ class _Structure:
     var_of_pair: NDArray[np.int64]  # (p,) first variable index of each pair's wrench
     gamma: Array  # (n*12, nz) states 1..n per variable
     com_mid: Array  # (n, 3, nz) interval-midpoint CoM per variable
+    com_mid_w: Array  # (n, 3, nz) the same per whitened variable
+    W: Array  # (nz, nz) whitening z = W y, upper triangular, H = W⁻ᵀ W⁻¹
+    W_blocks: Array  # (n_used, 6, nz) rows of W per wrench
     H: Array  # (nz, nz)
     pattern: NDArray[np.bool_]  # (n_rows, nz) structural non-zeros of the constraint matrix
     key: Any
@@ -164,10 +168,17 @@ class MPCOracle(Oracle):
         self._force_lower = np.array([-INF, -INF, -INF, -INF, 0.0])
         self._force_upper = np.array([0.0, 0.0, 0.0, 0.0, self.f_max])
         self.w_half = float(self.robot.foot_half_width)
+        self._eyes: dict[int, Array] = {}
         self._A_pow: list[Array] = [np.eye(12)]
         self._drift: list[Array] = [np.zeros(12)]
 
     # ------------------------------------------------------------------ helpers
+    def _identity(self, nz: int) -> Array:
+        eye = self._eyes.get(nz)
+        if eye is None:
+            eye = self._eyes[nz] = np.eye(nz)
+        return eye
+
     def _powers(self, n: int) -> tuple[Array, Array]:
         while len(self._A_pow) <= n:
             self._drift.append(self.A @ self._drift[-1] + self.d)
@@ -200,6 +211,11 @@ class MPCOracle(Oracle):
         Qv = np.tile(self.Q, n)
         H = gamma.T @ (Qv[:, None] * gamma) + np.diag((count[used][:, None] * self.R).ravel())
         H = 0.5 * (H + H.T)
+        # whitening z = W y with H = W⁻ᵀ W⁻¹ (W = R⁻¹ of the Cholesky factor H = RᵀR): the QP in y
+        # has the identity Hessian (a least-distance problem), so no solver factorises H per query,
+        # and the constraint rows map through W cheaply because their structure is known here
+        W = solve_triangular(cholesky(H), np.eye(nz), lower=False)
+        com_mid_w = com_mid @ W  # (n, 3, nz)
         # constraint pattern: 5 force rows per wrench (friction pyramid, normal force), 6 moment rows
         # per stance (step, foot) on its block's wrench and on every wrench that moves the CoM
         # before that step (the Gauss-Newton term of the moment arm)
@@ -214,6 +230,7 @@ class MPCOracle(Oracle):
         moment_pattern[np.arange(len(steps))[:, None], :, var_of_pair[:, None] + np.arange(6)] = True
         moment_pattern |= (np.abs(com_mid[steps]).max(axis=1) > 0)[:, None, :]
         pattern = np.vstack([force_pattern.reshape(-1, nz), moment_pattern.reshape(-1, nz)])
+        pattern = (pattern.astype(float) @ (np.abs(W) > 0)) > 0  # the rows' support after whitening
         structure = _Structure(
             n=n,
             n_blocks=nb,
@@ -224,6 +241,9 @@ class MPCOracle(Oracle):
             var_of_pair=var_of_pair,
             gamma=gamma,
             com_mid=com_mid,
+            com_mid_w=com_mid_w,
+            W=W,
+            W_blocks=W.reshape(n_used, 6, nz),
             H=H,
             pattern=pattern,
             key=key,
@@ -243,9 +263,9 @@ class MPCOracle(Oracle):
         f_bar: Array,
         c_free: Array,
     ) -> tuple[Array, Array, Array]:
-        """Constraint matrix and bounds, the moment rows linearised about the CoM midpoints
-        ``c_bar (n, 3)`` and foot forces ``f_bar (n, n_feet, 3)``; ``c_free (n, 3)`` is the midpoint
-        CoM with no wrench (so that ``c_mid = c_free + com_mid @ z``)."""
+        """Constraint matrix (in the whitened variables ``y``, ``z = W y``) and bounds, the moment rows
+        linearised about the CoM midpoints ``c_bar (n, 3)`` and foot forces ``f_bar (n, n_feet, 3)``;
+        ``c_free (n, 3)`` is the midpoint CoM with no wrench (so that ``c_mid = c_free + com_mid @ z``)."""
         steps, fidx = S.pairs
         p = len(steps)
         cy, sy = np.cos(yaw), np.sin(yaw)
@@ -256,28 +276,21 @@ class MPCOracle(Oracle):
         M_f = -(Rh.T @ skew(r))  # (p, 3, 3): force to foot-frame moment, −Rhᵀ [r]×
         # foot moment τ_F = M_t τ̄' + M_f f + M_c (c_mid − c̄), M_c = −Rhᵀ [f̄]×, c_mid = c_free + G z
         M_c = -(Rh.T @ skew(f_bar[steps, fidx]))  # (p, 3, 3)
-        G = np.einsum("pab,pbz->paz", M_c, S.com_mid[steps])  # (p, 3, nz)
-        shift = np.einsum("pab,pb->pa", M_c, c_free[steps] - c_bar[steps])  # (p, 3)
+        G = M_c @ S.com_mid_w[steps]  # (p, 3, nz), whitened
+        shift = (M_c @ (c_free[steps] - c_bar[steps])[:, :, None])[:, :, 0]  # (p, 3)
         mu, l_toe, l_heel, mut = self.mu, self.l_toe, self.l_heel, self.mu_torsion
-        n_used = S.nz // 6
-        Cf = np.zeros((n_used, FORCE_ROWS, S.nz))
         rows_f = np.stack([t1 - mu * ez, -t1 - mu * ez, t2 - mu * ez, -t2 - mu * ez, ez])  # (5, 3)
-        Cf[
-            np.arange(n_used)[:, None, None],
-            np.arange(FORCE_ROWS)[None, :, None],
-            (np.arange(n_used) * 6)[:, None, None] + np.arange(3),
-        ] = rows_f
+        Cf = rows_f @ S.W_blocks[:, :3, :]  # (n_used, 5, nz)
         sign = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
         comp = np.array([0, 0, 1, 1, 2, 2])
         lim = np.array([self.w_half, self.w_half, l_heel, l_toe, mut, mut])
         own = np.empty((p, MOMENT_ROWS, 6))
         own[:, :, :3] = sign[None, :, None] * M_f[:, comp, :] - lim[None, :, None] * ez
         own[:, :, 3:] = sign[:, None] * M_t[comp]
-        Cm = sign[None, :, None] * G[:, comp, :]  # (p, 6, nz)
-        cols = S.var_of_pair[:, None] + np.arange(6)
-        Cm[np.arange(p)[:, None, None], np.arange(MOMENT_ROWS)[None, :, None], cols[:, None, :]] += own
+        Cm = sign[None, :, None] * G[:, comp, :] + own @ S.W_blocks[S.var_of_pair // 6]  # (p, 6, nz)
         hi_m = -sign[None, :] * shift[:, comp]
         C = np.vstack([Cf.reshape(-1, S.nz), Cm.reshape(-1, S.nz)])
+        n_used = S.nz // 6
         lo = np.concatenate([np.tile(self._force_lower, n_used), np.full(p * MOMENT_ROWS, -INF)])
         hi = np.concatenate([np.tile(self._force_upper, n_used), hi_m.ravel()])
         return C, lo, hi
@@ -299,6 +312,7 @@ class MPCOracle(Oracle):
         np.add.at(u_ref[:, :, 2], S.block_of, fz_bar)
         u_ref = u_ref[S.used]
         q = S.gamma.T @ ((x_free - X_ref[1 : n + 1]).ravel() * np.tile(self.Q, n)) - (u_ref * self.R).ravel()
+        q_w = S.W.T @ q  # the linear term in the whitened variables
         # linearisation point: Ξ_li's CoM and gravity-compensating forces, then each solution in turn
         feet = plan.foot_positions[: n + 1].copy()
         c_bar = midpoints(plan.com[: n + 1])
@@ -308,10 +322,10 @@ class MPCOracle(Oracle):
         info: dict[str, Any] = {"solver": self.backend.name, "iterations": []}
         for it in range(self.iterations):
             A, lo, hi = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free)
-            result = self.backend.solve(S.key, S.H, q, A, lo, hi, S.pattern)
+            result = self.backend.solve(S.key, self._identity(S.nz), q_w, A, lo, hi, S.pattern)
             info["solver_status"] = result.status
             info["iterations"].append(result.iterations)
-            z = result.x
+            z = None if result.x is None else S.W @ result.x
             if not result.ok:
                 fallback = "last iterate" if z is not None else "gravity compensation"
                 warnings.warn(
