@@ -46,9 +46,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.models.robot import RobotModel
-from ogmp.oracles import BaseState, MPCOracle, Oracle, OracleWarning, PreviewOracle, make_oracle, validate_params
+from ogmp.oracles import MPCOracle, Oracle, OracleWarning, PreviewOracle, make_oracle
 from ogmp.oracles.consistency import constraint_violation
-from ogmp.oracles.plan import ModePlan, build_plan
+from ogmp.oracles.plan import ModePlan
 
 Array = NDArray[np.float64]
 
@@ -228,23 +228,8 @@ def make_backends(failures: dict[str, str]) -> dict[str, Oracle]:
 
 
 def build_plans(oracle: Oracle, states: Array, mode: str, horizon: int) -> list[ModePlan]:
-    """The plans ``oracle.query`` would build for ``states`` (same call as :meth:`Oracle.query`)."""
-    params = validate_params(mode, PARAMS[mode])
-    return [
-        build_plan(
-            oracle.robot,
-            BaseState.coerce(s),
-            mode,
-            params,
-            None,
-            dt=oracle.dt,
-            default_horizon=oracle.horizon,
-            horizon=horizon,
-            timing=oracle.timing,
-            extra_steps=oracle.lookahead_steps,
-        )
-        for s in states
-    ]
+    """The plans ``oracle.query`` would build for ``states``."""
+    return [oracle.plan(s, mode, PARAMS[mode], horizon=horizon) for s in states]
 
 
 # ----------------------------------------------------------------------------- measurements

@@ -212,13 +212,28 @@ class Oracle(ABC):
         mode, bad parameters, or out-of-domain parameters when ``strict``.
         """
         start = time.perf_counter()
+        ref = self._solve(self.plan(state, mode, params, terrain, horizon=horizon))
+        ref.info["query_seconds"] = time.perf_counter() - start
+        return ref
+
+    def plan(
+        self,
+        state: BaseState | ArrayLike,
+        mode: str,
+        params: Mapping[str, object] | None = None,
+        terrain: Terrain | None = None,
+        *,
+        horizon: int | None = None,
+    ) -> ModePlan:
+        """The validated :class:`~ogmp.oracles.plan.ModePlan` a query solves: the Ξ_li demand (with
+        this backend's look-ahead), the contact schedule and the frozen orientation."""
         base = BaseState.coerce(state)
         clean = validate_params(mode, params, strict=self.strict)
         if horizon is not None and not (isinstance(horizon, int | np.integer) and horizon >= 1):
             raise ValueError(f"horizon: must be a positive integer number of control steps, got {horizon!r}")
         if terrain is not None and not hasattr(terrain, "height_at"):
             raise ValueError(f"terrain: must provide height_at(x), got {type(terrain).__name__}")
-        plan = build_plan(
+        return build_plan(
             self.robot,
             base,
             mode,
@@ -230,9 +245,6 @@ class Oracle(ABC):
             timing=self.timing,
             extra_steps=self.lookahead_steps,
         )
-        ref = self._solve(plan)
-        ref.info["query_seconds"] = time.perf_counter() - start
-        return ref
 
     @abstractmethod
     def _solve(self, plan: ModePlan) -> Reference:

@@ -49,9 +49,7 @@ class LQROracle(Oracle):
     ) -> None:
         super().__init__(robot, **kwargs)
         self.Q = _as_weight("Q", Q, 12)
-        self.R = _as_weight("R", R, 6)
-        if np.any(self.R <= 0):
-            raise ValueError(f"R: input weights must be positive, got {self.R.tolist()}")
+        self.R = _as_weight("R", R, 6, positive=True)
         self.model = self.srb.discretize(self.dt, n_feet=1)
         self.u_bar = self.srb.gravity_compensation(1)
         self.gains = dare(self.model.A, self.model.B, np.diag(self.Q), np.diag(self.R), name="LQR DARE")

@@ -139,9 +139,7 @@ class MPCOracle(Oracle):
     ) -> None:
         super().__init__(robot, **kwargs)
         self.Q = _as_weight("Q", Q, 12)
-        self.R = _as_weight("R", R, 6)
-        if np.any(self.R <= 0):
-            raise ValueError(f"R: input weights must be positive, got {self.R.tolist()}")
+        self.R = _as_weight("R", R, 6, positive=True)
         if not (np.isfinite(mu) and mu > 0):
             raise ValueError(f"mu: must be a positive friction coefficient, got {mu!r}")
         weight = self.srb.mass * self.srb.gravity

@@ -100,9 +100,7 @@ class PreviewOracle(Oracle):
         super().__init__(robot, **kwargs)
         self.Qe = _as_weight("Qe", Qe, NY)
         self.Qx = _as_weight("Qx", Qx, NX)
-        self.R = _as_weight("R", R, 6)
-        if np.any(self.R <= 0):
-            raise ValueError(f"R: input weights must be positive, got {self.R.tolist()}")
+        self.R = _as_weight("R", R, 6, positive=True)
         if not (0 < preview_tol < 1):
             raise ValueError(f"preview_tol: must lie in (0, 1), got {preview_tol!r}")
         if not (isinstance(max_preview, int) and max_preview >= 1):

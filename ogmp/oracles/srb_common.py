@@ -26,7 +26,8 @@ Array = NDArray[np.float64]
 __all__ = ["dare", "midpoints", "phase_frame_demand", "split_wrench", "to_world_trajectory"]
 
 
-def _as_weight(name: str, value: ArrayLike, size: int) -> Array:
+def _as_weight(name: str, value: ArrayLike, size: int, *, positive: bool = False) -> Array:
+    """``size`` diagonal weights (a scalar broadcasts); ``ValueError`` naming ``name`` otherwise."""
     w = np.asarray(value, dtype=float)
     if w.shape == ():
         w = np.full(size, float(w))
@@ -34,6 +35,8 @@ def _as_weight(name: str, value: ArrayLike, size: int) -> Array:
         raise ValueError(f"{name}: expected {size} diagonal weights, got shape {w.shape}")
     if not np.all(np.isfinite(w)) or np.any(w < 0):
         raise ValueError(f"{name}: weights must be finite and non-negative, got {w.tolist()}")
+    if positive and np.any(w <= 0):
+        raise ValueError(f"{name}: input weights must be positive, got {w.tolist()}")
     return w
 
 

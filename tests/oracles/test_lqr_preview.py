@@ -11,24 +11,10 @@ from scipy.linalg import solve_discrete_are
 from scipy.signal import cont2discrete
 
 from ogmp.oracles import LQROracle, PreviewOracle
-from ogmp.oracles.base import BaseState
-from ogmp.oracles.modes import validate_params
-from ogmp.oracles.plan import build_plan
 
 
-def make_plan(oracle, robot, state, mode, params, extra=0, horizon=None):
-    return build_plan(
-        robot,
-        BaseState.coerce(state),
-        mode,
-        validate_params(mode, params),
-        None,
-        dt=oracle.dt,
-        default_horizon=oracle.horizon,
-        horizon=horizon,
-        timing=oracle.timing,
-        extra_steps=extra,
-    )
+def make_plan(oracle, state, mode, params, horizon=None):
+    return oracle.plan(state, mode, params, horizon=horizon)
 
 
 def test_lqr_gain_equals_scipy(robot):
@@ -96,7 +82,7 @@ def test_preview_law_is_the_infinite_horizon_optimum(robot):
 
 def test_preview_reacts_before_a_step_and_lqr_does_not(robot):
     preview, lqr = PreviewOracle(robot), LQROracle(robot)
-    plan = make_plan(preview, robot, standing(robot), "settle", {"v": 0.0}, extra=preview.lookahead_steps)
+    plan = make_plan(preview, standing(robot), "settle", {"v": 0.0})
     k_step = 15
     plan.com[k_step:, 0] += 0.1  # the demand steps 10 cm forward at sample 15 (full stance)
     ref_p = preview._solve(plan)
@@ -124,7 +110,7 @@ def test_fast_preview_equals_the_stepwise_loop(robot_and_preview, mode, u, horiz
     state = standing(robot, 1.0 + 0.75 * u if mode == "flip" else 0.0)
     state[7:10] = [0.3 * u, -0.1, 0.2 * u - 0.1]
     state[10:13] = [0.5 * u, -0.2, 0.1]
-    plan = make_plan(preview, robot, state, mode, params, extra=preview.lookahead_steps, horizon=horizon)
+    plan = make_plan(preview, state, mode, params, horizon=horizon)
     fast, loop = preview._solve(plan), preview.solve_stepwise(plan)
     np.testing.assert_allclose(fast.com_position, loop.com_position, atol=1e-10)
     np.testing.assert_allclose(fast.rotation_vector, loop.rotation_vector, atol=1e-10)
@@ -140,7 +126,7 @@ def test_lifted_map_equals_the_stepwise_loop(robot):
         state = standing(robot)
         state[:3] += rng.normal(0, 0.02, 3)
         state[7:13] += rng.normal(0, 0.2, 6)
-        plan = make_plan(preview, robot, state, "leap", {"w": 0.5, "d": 0.3}, extra=preview.lookahead_steps)
+        plan = make_plan(preview, state, "leap", {"w": 0.5, "d": 0.3})
         fast, loop = preview._solve(plan), preview.solve_stepwise(plan)
         np.testing.assert_allclose(fast.com_position, loop.com_position, atol=1e-10)
         np.testing.assert_allclose(fast.angular_velocity, loop.angular_velocity, atol=1e-9)
