@@ -80,6 +80,7 @@ class _Structure:
     com_mid_w: Array  # (n, 3, nz) the same per whitened variable
     W: Array  # (nz, nz) whitening z = W y, upper triangular, H = W⁻ᵀ W⁻¹
     W_blocks: Array  # (n_used, 6, nz) rows of W per wrench
+    W_pairs: Array  # (p, 6, nz) rows of W of each stance (step, foot)'s wrench
     H: Array  # (nz, nz)
     pattern: NDArray[np.bool_]  # (n_rows, nz) structural non-zeros of the constraint matrix
     key: Any
@@ -156,6 +157,7 @@ class MPCOracle(Oracle):
         self.input_block = input_block
         self.solver_name = solver
         self.backend = make_qp_backend(solver, **(solver_settings or {}))
+        self.whiten = bool(self.backend.dense)
         model = self.srb.discretize(self.dt, n_feet=1)
         self.A, self.B1, self.d = model.A, model.B, model.d
         self.n_feet = len(self.robot.foot_names)
@@ -209,10 +211,11 @@ class MPCOracle(Oracle):
         Qv = np.tile(self.Q, n)
         H = gamma.T @ (Qv[:, None] * gamma) + np.diag((count[used][:, None] * self.R).ravel())
         H = 0.5 * (H + H.T)
-        # whitening z = W y with H = W⁻ᵀ W⁻¹ (W = R⁻¹ of the Cholesky factor H = RᵀR): the QP in y
-        # has the identity Hessian (a least-distance problem), so no solver factorises H per query,
-        # and the constraint rows map through W cheaply because their structure is known here
-        W = solve_triangular(cholesky(H), np.eye(nz), lower=False)
+        # for dense solvers, whitening z = W y with H = W⁻ᵀ W⁻¹ (W = R⁻¹ of the Cholesky factor
+        # H = RᵀR): the QP in y has the identity Hessian (a least-distance problem), so no solver
+        # factorises H per query, and the rows map through W cheaply as their structure is known here.
+        # Sparse solvers keep z (W = I): whitening would make every constraint row dense.
+        W = solve_triangular(cholesky(H), np.eye(nz), lower=False) if self.whiten else np.eye(nz)
         com_mid_w = com_mid @ W  # (n, 3, nz)
         # constraint pattern: 5 force rows per wrench (friction pyramid, normal force), 6 moment rows
         # per stance (step, foot) on its block's wrench and on every wrench that moves the CoM
@@ -228,7 +231,8 @@ class MPCOracle(Oracle):
         moment_pattern[np.arange(len(steps))[:, None], :, var_of_pair[:, None] + np.arange(6)] = True
         moment_pattern |= (np.abs(com_mid[steps]).max(axis=1) > 0)[:, None, :]
         pattern = np.vstack([force_pattern.reshape(-1, nz), moment_pattern.reshape(-1, nz)])
-        pattern = (pattern.astype(float) @ (np.abs(W) > 0)) > 0  # the rows' support after whitening
+        if self.whiten:
+            pattern = (pattern.astype(float) @ (np.abs(W) > 0)) > 0  # the rows' support after whitening
         structure = _Structure(
             n=n,
             n_blocks=nb,
@@ -242,6 +246,7 @@ class MPCOracle(Oracle):
             com_mid_w=com_mid_w,
             W=W,
             W_blocks=W.reshape(n_used, 6, nz),
+            W_pairs=W.reshape(n_used, 6, nz)[var_of_pair // 6],
             H=H,
             pattern=pattern,
             key=key,
@@ -285,7 +290,8 @@ class MPCOracle(Oracle):
         own = np.empty((p, MOMENT_ROWS, 6))
         own[:, :, :3] = sign[None, :, None] * M_f[:, comp, :] - lim[None, :, None] * ez
         own[:, :, 3:] = sign[:, None] * M_t[comp]
-        Cm = sign[None, :, None] * G[:, comp, :] + own @ S.W_blocks[S.var_of_pair // 6]  # (p, 6, nz)
+        Cm = own @ S.W_pairs  # (p, 6, nz)
+        Cm += sign[None, :, None] * G[:, comp, :]
         hi_m = -sign[None, :] * shift[:, comp]
         C = np.vstack([Cf.reshape(-1, S.nz), Cm.reshape(-1, S.nz)])
         n_used = S.nz // 6
@@ -320,7 +326,8 @@ class MPCOracle(Oracle):
         info: dict[str, Any] = {"solver": self.backend.name, "iterations": []}
         for it in range(self.iterations):
             A, lo, hi = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free)
-            result = self.backend.solve(S.key, self._identity(S.nz), q_w, A, lo, hi, S.pattern)
+            hessian = self._identity(S.nz) if self.whiten else S.H
+            result = self.backend.solve(S.key, hessian, q_w, A, lo, hi, S.pattern)
             info["solver_status"] = result.status
             info["iterations"].append(result.iterations)
             z = None if result.x is None else S.W @ result.x

@@ -43,6 +43,8 @@ class QPResult:
 
 class QPBackend:
     name = "qp"
+    #: a dense solver: it factorises the Hessian itself, so the MPC hands it an identity Hessian
+    dense = False
 
     def solve(self, key: Any, H: Array, q: Array, A: Array, l: Array, u: Array, pattern: NDArray[np.bool_]) -> QPResult:
         """Solve one QP; ``key`` identifies ``pattern`` (the non-zeros of ``A``) and the fixed ``H``."""
@@ -61,6 +63,7 @@ class DAQPBackend(QPBackend):
     """DAQP (dual active set) on the dense problem, warm-started per structure ``key``."""
 
     name = "daqp"
+    dense = True
 
     def __init__(self, **settings: Any) -> None:
         import daqp
@@ -162,6 +165,7 @@ class QPSolversBackend(QPBackend):
             )
         self._qpsolvers = qpsolvers
         self._sparse = solver in qpsolvers.sparse_solvers and solver not in qpsolvers.dense_solvers
+        self.dense = not self._sparse
         self.name = solver
         self.settings = settings
 
@@ -203,6 +207,7 @@ class CasadiBackend(QPBackend):
         self._ca = casadi
         self.plugin = plugin
         self.name = f"casadi:{plugin}"
+        self.dense = plugin in ("qpoases", "daqp", "qrqp")
         defaults: dict[str, Any] = {"error_on_fail": False}
         if plugin == "qpoases":
             defaults["printLevel"] = "none"
