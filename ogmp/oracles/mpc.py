@@ -115,9 +115,10 @@ class MPCOracle(Oracle):
     input_block : int
         Control steps sharing one wrench (move blocking); 1 gives a wrench per step.
     iterations : int
-        QP solves per query. The moment constraints are linearised about a CoM path and foot points:
-        the first solve uses Ξ_li's, each further solve the previous solution's CoM with the feet
-        placed where that solution touches down (a sequential-QP refinement).
+        Most QP solves per query (Gauss-Newton SQP on the moment arms, see the module docstring).
+    moment_tol : float
+        The SQP stops once the foot moments, taken with the solution's own moment arms, exceed the
+        line-foot limits by at most this much [N·m]; ``info["moment_excess"]`` reports the final value.
     """
 
     name = "mpc"
@@ -134,7 +135,7 @@ class MPCOracle(Oracle):
         f_max: float | None = None,
         input_block: int = 4,
         iterations: int = 3,
-        sqp_tol: tuple[float, float] = (1e-3, 1.0),
+        moment_tol: float = 0.1,
         cache_size: int = 64,
         **kwargs: Any,
     ) -> None:
@@ -152,7 +153,9 @@ class MPCOracle(Oracle):
         if not (isinstance(iterations, int) and iterations >= 1):
             raise ValueError(f"iterations: must be a positive integer, got {iterations!r}")
         self.iterations = iterations
-        self.sqp_tol = (float(sqp_tol[0]), float(sqp_tol[1]))
+        if not (np.isfinite(moment_tol) and moment_tol >= 0):
+            raise ValueError(f"moment_tol: must be a non-negative moment in N·m, got {moment_tol!r}")
+        self.moment_tol = float(moment_tol)
         self.mu = float(mu)
         self.input_block = input_block
         self.solver_name = solver
@@ -173,6 +176,16 @@ class MPCOracle(Oracle):
         self._drift: list[Array] = [np.zeros(12)]
 
     # ------------------------------------------------------------------ helpers
+    def _moment_excess(self, S: _Structure, yaw: float, forces: Array, moments: Array) -> float:
+        """Largest excess [N·m] of the stance feet's moments over the line-foot limits."""
+        steps, fidx = S.pairs
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        Rh = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        tau = moments[steps, fidx] @ Rh  # foot-frame components (Rhᵀ τ)
+        fz = forces[steps, fidx, 2]
+        excess = np.abs(tau) - fz[:, None] * np.array([self.w_half, self.l_toe, self.mu_torsion])
+        return float(max(0.0, excess.max(initial=0.0)))
+
     def _identity(self, nz: int) -> Array:
         eye = self._eyes.get(nz)
         if eye is None:
@@ -346,17 +359,17 @@ class MPCOracle(Oracle):
             per_block[S.used] = z.reshape(-1, 6)
             w = per_block[S.block_of] * contact[:, :, None]  # (n, nf, 6), zero off contact
             x = np.vstack([x0, x_free + (S.gamma @ z).reshape(n, 12)])
-            c_new, f_new = midpoints(x[:, 3:6]), w[:, :, :3]
-            converged = np.abs(c_new - c_bar).max() < self.sqp_tol[0] and np.abs(f_new - f_bar).max() < self.sqp_tol[1]
-            if converged or not result.ok:
+            c_new, forces = midpoints(x[:, 3:6]), w[:, :, :3]
+            # the foot moments with this solution's own moment arms, and how far they leave the limits
+            moments = w[:, :, 3:] @ plan.R_bar.T - cross(feet[:n] - c_new[:, None, :], forces)
+            excess = self._moment_excess(S, plan.yaw, forces, moments)
+            info["moment_excess"] = excess
+            if excess <= self.moment_tol or not result.ok or it + 1 == self.iterations:
                 break
-            if it + 1 < self.iterations:
-                c_bar, f_bar = c_new, f_new
-                if it == 0:  # place the feet where the first solution touches down, then keep them
-                    for k0, k1 in touchdowns:
-                        moved = x[k0, 3:5] - plan.com[k0, :2]
-                        feet[k0 : k1 + 1, :, :2] = plan.foot_positions[k0 : k1 + 1, :, :2] + moved
-        forces = w[:, :, :3]
-        moments = w[:, :, 3:] @ plan.R_bar.T - cross(feet[:n] - midpoints(x[:, 3:6])[:, None, :], forces)
+            c_bar, f_bar = c_new, forces
+            if it == 0:  # place the feet where the first solution touches down, then keep them
+                for k0, k1 in touchdowns:
+                    moved = x[k0, 3:5] - plan.com[k0, :2]
+                    feet[k0 : k1 + 1, :, :2] = plan.foot_positions[k0 : k1 + 1, :, :2] + moved
         com, vel, rotvec, omega = to_world_trajectory(plan, x)
         return plan.make_reference(self.name, com, vel, rotvec, omega, forces, moments, info=info, foot_positions=feet)
