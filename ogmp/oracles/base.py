@@ -216,6 +216,34 @@ class Oracle(ABC):
         ref.info["query_seconds"] = time.perf_counter() - start
         return ref
 
+    def query_batch(
+        self,
+        states: ArrayLike,
+        mode: str,
+        params: Mapping[str, object] | None = None,
+        terrain: Terrain | None = None,
+        *,
+        horizon: int | None = None,
+    ) -> list[Reference]:
+        """References for many start states ``(B, 13)`` with one mode and parameter set.
+
+        The default answers one state after another; backends that can solve many plans at once
+        (:class:`~ogmp.oracles.PreviewOracle`) override :meth:`_solve_many`.
+        """
+        states = np.asarray(states, dtype=float)
+        if states.ndim != 2 or states.shape[1] != 13:
+            raise ValueError(f"states: expected shape (B, 13), got {states.shape}")
+        start = time.perf_counter()
+        plans = [self.plan(s, mode, params, terrain, horizon=horizon) for s in states]
+        refs = self._solve_many(plans)
+        per_query = (time.perf_counter() - start) / max(len(plans), 1)
+        for ref in refs:
+            ref.info["query_seconds"] = per_query
+        return refs
+
+    def _solve_many(self, plans: list[ModePlan]) -> list[Reference]:
+        return [self._solve(plan) for plan in plans]
+
     def plan(
         self,
         state: BaseState | ArrayLike,

@@ -207,6 +207,20 @@ class PreviewOracle(Oracle):
         n_x = (n + 1) * NX
         return self._reference(plan, y[:n_x].reshape(n + 1, NX), y[n_x:].reshape(n, 6))
 
+    def _solve_many(self, plans: list[ModePlan]) -> list[Reference]:
+        """Plans sharing a contact pattern go through one batched propagation."""
+        groups: dict[Any, list[int]] = {}
+        for i, plan in enumerate(plans):
+            groups.setdefault((plan.n, len(plan.t), tuple(plan.segments())), []).append(i)
+        refs: list[Reference | None] = [None] * len(plans)
+        for (n, _, segments), members in groups.items():
+            r = np.stack([phase_frame_demand(plans[i])[:, :NY] for i in members])
+            x0 = np.stack([start_state(plans[i]) for i in members])
+            x, U = self._propagate(x0, r, list(segments), n)
+            for j, i in enumerate(members):
+                refs[i] = self._reference(plans[i], x[j], U[j])
+        return refs  # type: ignore[return-value]
+
     def _lift(self, n: int, m: int, segments: list[tuple[int, int, bool]]) -> tuple[Array, Array, Array]:
         """The affine map ``(x0, r) → (x, U)`` of a contact pattern, by propagating a basis at once."""
         B = 1 + NX + m * NY

@@ -146,3 +146,18 @@ def test_bad_weights_are_named(robot):
         LQROracle(robot, R=[0.0] * 6)
     with pytest.raises(ValueError, match="preview_tol"):
         PreviewOracle(robot, preview_tol=2.0)
+
+
+def test_batched_queries_equal_single_queries(robot):
+    preview = PreviewOracle(robot)
+    rng = np.random.default_rng(7)
+    states = np.repeat(standing(robot)[None], 6, axis=0)
+    states[:, :3] += rng.normal(0, 0.02, (6, 3))
+    states[:, 7:13] += rng.normal(0, 0.2, (6, 6))
+    batch = preview.query_batch(states, "jump", {"w": 0.5, "h": 0.3})
+    for state, ref in zip(states, batch, strict=True):
+        single = PreviewOracle(robot).query(state, "jump", {"w": 0.5, "h": 0.3})
+        np.testing.assert_allclose(ref.position, single.position, atol=1e-10)
+        np.testing.assert_allclose(ref.foot_forces, single.foot_forces, atol=1e-7)
+    with pytest.raises(ValueError, match=r"states: expected shape \(B, 13\)"):
+        preview.query_batch(np.zeros(13), "pace", {"v": 1.0})
