@@ -9,9 +9,11 @@ it lags every change of the demand (compare :class:`~ogmp.oracles.PreviewOracle`
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from ogmp.models.robot import RobotModel
 from ogmp.oracles.base import Oracle, Reference
 from ogmp.oracles.plan import ModePlan
 from ogmp.oracles.srb_common import (
@@ -45,7 +47,12 @@ class LQROracle(Oracle):
     name = "lqr"
 
     def __init__(
-        self, robot=None, *, Q: Sequence[float] = DEFAULT_LQR_Q, R: Sequence[float] = DEFAULT_LQR_R, **kwargs
+        self,
+        robot: RobotModel | None = None,
+        *,
+        Q: Sequence[float] = DEFAULT_LQR_Q,
+        R: Sequence[float] = DEFAULT_LQR_R,
+        **kwargs: Any,
     ) -> None:
         super().__init__(robot, **kwargs)
         self.Q = _as_weight("Q", Q, 12)

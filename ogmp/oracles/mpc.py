@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import cholesky, solve_triangular
 
+from ogmp.models.robot import RobotModel
 from ogmp.oracles.base import Oracle, OracleWarning, Reference
 from ogmp.oracles.plan import ModePlan
 from ogmp.oracles.qp_backends import INF, make_qp_backend
@@ -125,7 +126,7 @@ class MPCOracle(Oracle):
 
     def __init__(
         self,
-        robot=None,
+        robot: RobotModel | None = None,
         *,
         solver: str = "daqp",
         solver_settings: dict[str, Any] | None = None,

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ogmp.models.robot import RobotModel
 from ogmp.oracles.base import Oracle, Reference
 from ogmp.oracles.plan import ModePlan
 from ogmp.oracles.srb_common import (
@@ -87,7 +88,7 @@ class PreviewOracle(Oracle):
 
     def __init__(
         self,
-        robot=None,
+        robot: RobotModel | None = None,
         *,
         Qe: Sequence[float] = DEFAULT_QE,
         Qx: Sequence[float] = DEFAULT_QX,
@@ -95,7 +96,7 @@ class PreviewOracle(Oracle):
         preview_tol: float = 1e-3,
         max_preview: int = 200,
         lifted_cache_size: int = 32,
-        **kwargs,
+        **kwargs: Any,
     ) -> None:
         super().__init__(robot, **kwargs)
         self.Qe = _as_weight("Qe", Qe, NY)
