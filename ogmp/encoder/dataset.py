@@ -129,6 +129,10 @@ def build_dataset(
                 labels.append(label)
                 params_out.append({"mode": mode, **ref.mode.params})
     return ModeDataset(
-        features=np.stack(features), labels=np.array(labels), modes=modes, params=params_out, task=task,
+        features=np.stack(features),
+        labels=np.array(labels),
+        modes=modes,
+        params=params_out,
+        task=task,
         oracle=oracle.name,
     )

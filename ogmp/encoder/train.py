@@ -145,6 +145,11 @@ def load_encoder(path: str | os.PathLike) -> TrainedEncoder:
     model.load_state_dict(payload["state_dict"])
     model.eval()
     return TrainedEncoder(
-        model, np.asarray(payload["mean"]), np.asarray(payload["std"]), tuple(payload["modes"]), config,
-        payload.get("task", ""), payload.get("oracle", ""),
+        model,
+        np.asarray(payload["mean"]),
+        np.asarray(payload["std"]),
+        tuple(payload["modes"]),
+        config,
+        payload.get("task", ""),
+        payload.get("oracle", ""),
     )

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
-from ogmp.rotations import cross, quat_from_rotvec, quat_multiply, quat_normalize, quat_to_matrix
+from ogmp.rotations import cross, quat_multiply, quat_normalize, quat_to_matrix
 
 Array = NDArray[np.float64]
 
@@ -250,11 +250,3 @@ class SRBModel:
     def _omega(self, q: Array, L: Array) -> Array:
         R = quat_to_matrix(q)
         return R @ (self._inertia_inv @ (R.T @ L))
-
-    @staticmethod
-    def integrate_rotation(quaternion: ArrayLike, angular_velocity: ArrayLike, dt: float) -> Array:
-        """Orientations ``(n+1, 4)`` from piecewise-constant world angular velocities ``(n, 3)``."""
-        q = [quat_normalize(quaternion)]
-        for w in np.asarray(angular_velocity, dtype=float):
-            q.append(quat_multiply(quat_from_rotvec(w * dt), q[-1]))
-        return np.array(q)

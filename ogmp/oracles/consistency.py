@@ -20,7 +20,7 @@ from ogmp.models.robot import RobotModel
 from ogmp.models.srb import SRBModel
 from ogmp.oracles.base import Reference
 from ogmp.oracles.terrain import FlatTerrain, Terrain
-from ogmp.rotations import cross, quat_conjugate, quat_multiply, quat_to_matrix, rotvec_from_quat
+from ogmp.rotations import cross, heading_yaw, quat_conjugate, quat_multiply, quat_to_matrix, rotvec_from_quat
 
 Array = NDArray[np.float64]
 
@@ -143,8 +143,7 @@ def constraint_violation(
     n = ref.horizon
     f_max = 4.0 * robot.mass * 9.81 if f_max is None else f_max
     contact = ref.contact[:n]
-    R0 = quat_to_matrix(ref.quaternion[0])
-    yaw = np.arctan2(R0[1, 0], R0[0, 0])
+    yaw = float(heading_yaw(ref.quaternion[0]))
     yaw_c, yaw_s = np.cos(yaw), np.sin(yaw)
     Rh = np.array([[yaw_c, -yaw_s, 0.0], [yaw_s, yaw_c, 0.0], [0.0, 0.0, 1.0]])
     fF = forces @ Rh  # foot-frame components (Rhᵀ f)

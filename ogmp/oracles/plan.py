@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from ogmp.models.srb import GRAVITY
 from ogmp.oracles.modes import ModeCommand
 from ogmp.oracles.terrain import FlatTerrain, Terrain
-from ogmp.rotations import cross, matrix_from_quat1, matrix_from_rotvec1, quat_to_matrix, rotvec_from_quat1
+from ogmp.rotations import cross, matrix_from_quat1, matrix_from_rotvec1, rotvec_from_quat1
 
 if TYPE_CHECKING:
     from ogmp.models.robot import RobotModel
@@ -120,11 +120,6 @@ class ModePlan:
     com_offset_base: Array
     duration: float
     _segments: list[tuple[int, int, bool]] | None = field(default=None, repr=False)
-
-    @property
-    def com_offset_world0(self) -> Array:
-        """CoM offset from the base origin at the query orientation, world axes (3,)."""
-        return quat_to_matrix(self.quaternion0) @ self.com_offset_base
 
     def segments(self) -> list[tuple[int, int, bool]]:
         """Maximal runs ``(k0, k1, in_contact)`` of intervals ``k0 ≤ k < k1`` within the horizon."""
