@@ -1,0 +1,137 @@
+"""Scenes: the biped on parkour tracks and dive platforms, as MuJoCo models of one size signature.
+
+Every scene has the same geoms: the robot, a ground plane and ``max_boxes`` static terrain boxes.
+A terrain only moves and resizes boxes (unused ones are parked far below the ground), so the models of
+many worlds with different tracks or platforms share one size signature, as batched stepping
+(:mod:`mujoco.rollout`) requires, and a new episode's terrain needs no recompilation.
+
+* Parkour (:func:`track_boxes`): the ground plane lies at the pit depth; every flat or block element of
+  the :class:`~ogmp.oracles.Track` is a box whose top is the element's height, a gap is the absence of
+  a box. Flat run-outs extend the track before its start and after its end.
+* Dive (:func:`platform_boxes`): the ground plane at 0 and one box, the platform, whose top is at the
+  platform height and whose edge lies a given distance ahead of the start in the flip direction.
+
+The terrain's surface equals :meth:`Track.height_at` (checked by ray casts in the tests).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ogmp.models.robot import biped_mjcf_path
+from ogmp.oracles.terrain import Track
+
+Array = NDArray[np.float64]
+
+__all__ = ["PARKED", "Scene", "platform_boxes", "track_boxes"]
+
+#: centre height [m] of an unused terrain box
+PARKED = -100.0
+
+
+class Scene:
+    """The biped with a ground plane and ``max_boxes`` terrain boxes.
+
+    Parameters
+    ----------
+    max_boxes : int
+        Terrain boxes available to a terrain (a 10 m track needs about 30).
+    timestep : float
+        Physics step [s].
+    """
+
+    def __init__(self, max_boxes: int = 48, timestep: float = 0.002) -> None:
+        if not (isinstance(max_boxes, int) and max_boxes >= 1):
+            raise ValueError(f"max_boxes: must be a positive integer, got {max_boxes!r}")
+        if not (np.isfinite(timestep) and timestep > 0):
+            raise ValueError(f"timestep: must be a positive number of seconds, got {timestep!r}")
+        spec = mujoco.MjSpec.from_file(str(biped_mjcf_path()))
+        spec.option.timestep = timestep
+        # the terrain boxes move after compilation, so the world body's precomputed bounding-volume
+        # hierarchy would cull their contacts: collide with broad phase and narrow phase only
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE
+        for i in range(max_boxes):
+            box = spec.worldbody.add_geom()
+            box.name = f"terrain_{i}"
+            box.type = mujoco.mjtGeom.mjGEOM_BOX
+            box.size = [0.5, 0.5, 0.5]
+            box.pos = [0.0, 0.0, PARKED]
+            box.contype = 1
+            box.conaffinity = 1
+            box.rgba = [0.62, 0.6, 0.55, 1.0]
+        self.template = spec.compile()
+        self.max_boxes = max_boxes
+        self.floor_id = mujoco.mj_name2id(self.template, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self.box_ids = np.array(
+            [mujoco.mj_name2id(self.template, mujoco.mjtObj.mjOBJ_GEOM, f"terrain_{i}") for i in range(max_boxes)]
+        )
+        # terrain geoms move between episodes: their pose must be read from geom_pos, not assumed to
+        # coincide with the world frame (MuJoCo's "same frame" shortcut)
+        self.template.geom_sameframe[self.box_ids] = 0
+        self.template.geom_sameframe[self.floor_id] = 0
+
+    def model(self) -> mujoco.MjModel:
+        """A fresh copy of the scene's model (every box parked, the ground plane at 0)."""
+        return copy.deepcopy(self.template)
+
+    def set_terrain(self, model: mujoco.MjModel, boxes: ArrayLike, ground: float = 0.0) -> None:
+        """Place ``boxes (k, 6)`` = ``[cx, cy, cz, hx, hy, hz]`` (centre and half-sizes, m) in ``model``
+        and the ground plane at height ``ground``; the remaining boxes are parked."""
+        boxes = np.asarray(boxes, dtype=float).reshape(-1, 6)
+        if len(boxes) > self.max_boxes:
+            raise ValueError(f"boxes: {len(boxes)} terrain boxes exceed max_boxes={self.max_boxes}")
+        if not np.all(np.isfinite(boxes)) or np.any(boxes[:, 3:] <= 0):
+            raise ValueError("boxes: centres must be finite and half-sizes positive")
+        pos = np.zeros((self.max_boxes, 3))
+        size = np.full((self.max_boxes, 3), 0.5)
+        pos[:, 2] = PARKED
+        pos[: len(boxes)] = boxes[:, :3]
+        size[: len(boxes)] = boxes[:, 3:]
+        model.geom_pos[self.box_ids] = pos
+        model.geom_size[self.box_ids] = size
+        model.geom_rbound[self.box_ids] = np.linalg.norm(size, axis=1)
+        model.geom_aabb[self.box_ids] = np.hstack([np.zeros((self.max_boxes, 3)), size])
+        model.geom_pos[self.floor_id, 2] = ground
+
+
+def track_boxes(
+    track: Track, *, pit_depth: float = 0.5, half_width: float = 1.0, run_out: float = 3.0
+) -> tuple[Array, float]:
+    """Boxes ``(k, 6)`` and the ground height for a parkour ``track`` (module docstring)."""
+    if not (np.isfinite(pit_depth) and pit_depth > 0):
+        raise ValueError(f"pit_depth: must be a positive depth in m, got {pit_depth!r}")
+    edges = track.edges
+    spans = [(edges[0] - run_out, edges[0], 0.0)]
+    for element, (a, b) in zip(track.elements, itertools.pairwise(edges), strict=True):
+        if element.kind != "gap":
+            spans.append((a, b, element.height))
+        elif -element.height > pit_depth + 1e-9:
+            raise ValueError(f"track: gap depth {-element.height} m exceeds the pit depth {pit_depth} m")
+    spans.append((edges[-1], edges[-1] + run_out, 0.0))
+    boxes = np.array(
+        [
+            [(a + b) / 2, 0.0, (top - pit_depth) / 2, (b - a) / 2, half_width, (top + pit_depth) / 2]
+            for a, b, top in spans
+        ]
+    )
+    return boxes, -pit_depth
+
+
+def platform_boxes(
+    height: float, *, edge: float = 0.2, direction: ArrayLike = (1.0, 0.0), size: float = 2.0
+) -> tuple[Array, float]:
+    """The dive platform: a box of top ``height`` [m] whose edge is ``edge`` m ahead of the origin along
+    the horizontal unit ``direction``; the ground at 0."""
+    if not (np.isfinite(height) and height > 0):
+        raise ValueError(f"height: must be a positive platform height in m, got {height!r}")
+    d = np.asarray(direction, dtype=float)
+    if d.shape != (2,) or not np.isclose(np.linalg.norm(d), 1.0):
+        raise ValueError(f"direction: expected a horizontal unit vector (2,), got {d.tolist()}")
+    centre = (edge - size / 2) * d
+    half = [size / 2, size / 2, height / 2]
+    return np.array([[centre[0], centre[1], height / 2, *half]]), 0.0

@@ -1,0 +1,89 @@
+"""Batched stepping: thread pool = sequential loop, determinism, per-world terrain, frames."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from ogmp.envs import Scene, platform_boxes
+from ogmp.envs.sim import BatchedSim
+from ogmp.rotations import quat_from_rotvec, quat_to_matrix
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return Scene(max_boxes=4, timestep=0.002)
+
+
+def run(sim, ctrls):
+    for c in ctrls:
+        sim.step(c)
+    return sim.qpos, sim.qvel
+
+
+def test_thread_pool_equals_sequential_steps(scene):
+    ctrls = np.random.default_rng(0).normal(0.0, 0.2, (15, 3, 10))
+    q_pool, v_pool = run(BatchedSim(3, scene, nthread=2), ctrls)
+    q_loop, v_loop = run(BatchedSim(3, scene, nthread=0), ctrls)
+    np.testing.assert_allclose(q_pool, q_loop, atol=1e-6)
+    np.testing.assert_allclose(v_pool, v_loop, atol=1e-5)
+    # and the loop is what plain mj_step does
+    model = scene.model()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("nominal").id)
+    for c in ctrls[:, 1]:
+        data.ctrl[:] = c
+        for _ in range(15):
+            mujoco.mj_step(model, data)
+    np.testing.assert_array_equal(q_loop[1], data.qpos)
+
+
+@pytest.mark.parametrize("nthread", [0, 2])
+def test_same_actions_give_bitwise_identical_states(scene, nthread):
+    ctrls = np.random.default_rng(1).normal(0.0, 0.3, (10, 2, 10))
+    a = run(BatchedSim(2, scene, nthread=nthread), ctrls)
+    b = run(BatchedSim(2, scene, nthread=nthread), ctrls)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_each_world_has_its_own_terrain(scene):
+    sim = BatchedSim(2, scene, nthread=2)
+    sim.set_terrain(0, *platform_boxes(0.4, edge=1.0))
+    for world in (0, 1):
+        qpos = sim.qpos[world]
+        qpos[2] += 0.45  # dropped from 0.45 m above the ground plane
+        sim.reset(world, qpos=qpos)
+    for _ in range(20):  # 0.6 s: both have landed (world 1 after a 0.43 s fall)
+        sim.step(np.zeros((2, 10)))
+    # world 0's feet touch its platform top, world 1's the ground plane
+    heights = []
+    for model, data in zip(sim.models, sim.datas, strict=True):
+        touching = [c.pos[2] for c in data.contact[: data.ncon] if model.geom_bodyid[c.geom1] == 0]
+        assert touching, "the robot rests on its terrain"
+        heights.append(np.median(touching))
+    assert heights[0] == pytest.approx(0.4, abs=1e-3) and heights[1] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_base_state_angular_velocity_is_world_frame(scene):
+    sim = BatchedSim(1, scene, nthread=0)
+    q = quat_from_rotvec([0.3, -0.5, 1.1])
+    qpos = sim.qpos[0]
+    qpos[3:7] = q
+    qvel = np.zeros(sim.nv)
+    qvel[3:6] = [1.0, 2.0, -0.5]  # MuJoCo: body frame
+    sim.reset(0, qpos=qpos, qvel=qvel)
+    np.testing.assert_allclose(sim.base_states()[0, 10:13], quat_to_matrix(q) @ [1.0, 2.0, -0.5], atol=1e-12)
+
+
+def test_bad_inputs_are_named(scene):
+    with pytest.raises(ValueError, match="control_dt"):
+        BatchedSim(1, scene, control_dt=0.031)
+    sim = BatchedSim(2, scene, nthread=0)
+    with pytest.raises(ValueError, match=r"ctrl: expected shape \(2, 10\)"):
+        sim.step(np.zeros((3, 10)))
+    with pytest.raises(ValueError, match="world"):
+        sim.reset(5)
+    with pytest.raises(ValueError, match="qpos"):
+        sim.reset(0, qpos=np.zeros(3))
