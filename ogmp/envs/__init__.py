@@ -1,5 +1,31 @@
-"""Environments (in progress, issue 5): scenes of the biped on parkour tracks and dive platforms."""
+"""Environments (issue 5, in progress): the parkour and dive tasks of the biped with the oracle in the loop.
 
+Importing this package registers ``ogmp/Parkour-v0`` and ``ogmp/Dive-v0`` with Gymnasium.
+"""
+
+import gymnasium as gym
+
+from ogmp.envs.biped_env import BipedTaskEnv, DiveEnv, ParkourEnv
+from ogmp.envs.core import OBSERVATION_PARTS, TaskConfig, TaskCore
 from ogmp.envs.scene import Scene, platform_boxes, track_boxes
+from ogmp.envs.sim import BatchedSim
 
-__all__ = ["Scene", "platform_boxes", "track_boxes"]
+__all__ = [
+    "OBSERVATION_PARTS",
+    "BatchedSim",
+    "BipedTaskEnv",
+    "DiveEnv",
+    "ParkourEnv",
+    "Scene",
+    "TaskConfig",
+    "TaskCore",
+    "platform_boxes",
+    "track_boxes",
+]
+
+for _id, _entry in (
+    ("ogmp/Parkour-v0", "ogmp.envs.biped_env:ParkourEnv"),
+    ("ogmp/Dive-v0", "ogmp.envs.biped_env:DiveEnv"),
+):
+    if _id not in gym.registry:
+        gym.register(_id, entry_point=_entry)

@@ -1,0 +1,146 @@
+"""The task environments: Gymnasium's checker, the paper's reward and termination, determinism."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import ogmp.envs  # noqa: F401  (registers the environments)
+from ogmp.envs import DiveEnv, ParkourEnv, TaskConfig, TaskCore
+from ogmp.oracles import Track, TrackElement
+
+FLAT = Track((TrackElement("flat", 20.0),))
+
+
+@pytest.mark.parametrize("env_id", ["ogmp/Parkour-v0", "ogmp/Dive-v0"])
+def test_gymnasium_checker_passes(env_id):
+    env = gym.make(env_id)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+
+
+def test_observation_sizes_follow_the_configuration():
+    assert ParkourEnv().observation_space.shape == (31 + 2 + 5 + 13,)
+    assert DiveEnv().observation_space.shape == (31 + 2 + 4,)
+    assert DiveEnv(observations=()).observation_space.shape == (31,)
+    with pytest.raises(ValueError, match="observations: unknown part"):
+        DiveEnv(observations=("lidar",))
+
+
+def test_standing_against_a_settle_reference_lasts_100_steps():
+    env = ParkourEnv(episode_steps=100)
+    obs, _ = env.reset(seed=1, options={"track": FLAT, "mode": "settle", "params": {"v": 0.0}})
+    nominal = env.core.nominal_q[7:]
+    rewards = []
+    for step in range(100):
+        obs, reward, terminated, truncated, info = env.step(nominal)
+        assert not terminated, f"terminated at step {step}: {info}"
+        rewards.append(reward)
+    assert truncated  # the time limit, reported as truncation
+    assert np.mean(rewards) > 0.6 and min(rewards) > 0.5
+    assert obs[0] == pytest.approx(env.core.robot.nominal_base_height, abs=0.05)
+
+
+def test_zero_action_off_the_platform_terminates():
+    env = DiveEnv()
+    env.reset(seed=2, options={"height": 1.5, "direction": "front"})
+    for step in range(60):
+        _, _, terminated, truncated, info = env.step(np.zeros(10))
+        if terminated:
+            break
+    assert terminated and not truncated
+    assert info["weighted_error"] > env.config.rho or info["orientation"] + info["position"] < 0.5
+
+
+def test_a_fall_ends_the_test_episode():
+    env = DiveEnv(test=True)
+    qpos = env.core.nominal_q.copy()
+    qpos[0] = 0.6  # beyond the platform edge, at the platform's height: it falls
+    qpos[2] += 1.5
+    env.reset(seed=3, options={"height": 1.5, "direction": "front", "qpos": qpos})
+    heights = []
+    for _ in range(40):
+        obs, _, terminated, _, _ = env.step(env.core.nominal_q[7:])
+        heights.append(obs[0])
+        if terminated:
+            break
+    assert terminated and obs[0] < 0.3 and max(heights) > 0.3
+
+
+def hand_placed(core: TaskCore, offset: np.ndarray, rotvec: np.ndarray | None = None) -> None:
+    """Put world 0's base at its reference sample plus ``offset`` (and rotated), without stepping."""
+    from ogmp.rotations import quat_from_rotvec, quat_multiply
+
+    world = core.worlds[0]
+    j = core._ref_sample(0)
+    qpos = core.sim.qpos[0]
+    qpos[0:3] = world.ref.position[j] + offset
+    q = world.ref.quaternion[j]
+    qpos[3:7] = q if rotvec is None else quat_multiply(q, quat_from_rotvec(rotvec))
+    core.sim.reset(0, qpos=qpos)
+
+
+def test_reward_terms_are_equation_11():
+    core = TaskCore(TaskConfig.parkour(), 1, nthread=0)
+    core.reset_world(0, seed=0, options={"track": FLAT, "mode": "settle", "params": {"v": 0.0}})
+    hand_placed(core, np.array([0.0, 0.1, 0.0]), rotvec=np.array([0.0, 0.0, 0.2]))
+    reward, terms = core.reward(np.zeros((1, 10)))
+    torque = np.linalg.norm(core.sim.datas[0].actuator_force)
+    assert terms["position_error"][0] == pytest.approx(0.1)
+    assert terms["orientation_error"][0] == pytest.approx(0.2)
+    expected = 0.475 * np.exp(-5 * 0.2) + 0.475 * np.exp(-5 * 0.1) + 0.05 * np.exp(-0.01 * torque)
+    assert reward[0] == pytest.approx(expected, rel=1e-9)
+    # on the reference exactly, with no torque and no body contact, the reward is its maximum, 1
+    hand_placed(core, np.zeros(3))
+    reward, terms = core.reward(np.zeros((1, 10)))
+    assert reward[0] == pytest.approx(0.95 + 0.05 * np.exp(-0.01 * np.linalg.norm(core.sim.datas[0].actuator_force)))
+    assert reward[0] <= 1.0
+
+
+def test_termination_fires_exactly_at_rho():
+    config = TaskConfig.dive()
+    core = TaskCore(config, 1, nthread=0)
+    core.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
+    for offset, expected in ((config.rho - 1e-6, False), (config.rho + 1e-6, True)):
+        hand_placed(core, np.array([0.0, 0.0, offset]))
+        reward, terms = core.reward(np.zeros((1, 10)))
+        assert terms["weighted_error"][0] == pytest.approx(offset)
+        assert bool(core.terminated(np.ones(1), terms)[0]) is expected
+    # the x error does not count for the dive (W picks z)
+    hand_placed(core, np.array([0.5, 0.0, 0.0]))
+    _, terms = core.reward(np.zeros((1, 10)))
+    assert not core.terminated(np.ones(1), terms)[0]
+    assert core.terminated(np.array([0.49]), terms)[0]  # a reward below 0.5 ends it too
+
+
+@pytest.mark.parametrize("cls", [ParkourEnv, DiveEnv])
+def test_same_seed_and_actions_give_identical_observations(cls):
+    actions = np.random.default_rng(0).normal(0.0, 0.3, (25, 10))
+
+    def rollout():
+        env = cls()
+        obs = [env.reset(seed=11)[0]]
+        for a in actions:
+            o, _, terminated, truncated, _ = env.step(a)
+            obs.append(o)
+            if terminated or truncated:
+                break
+        return np.array(obs)
+
+    a, b = rollout(), rollout()
+    np.testing.assert_array_equal(a, b)
+
+
+def test_reference_is_indexed_by_env_time():
+    env = ParkourEnv()
+    env.reset(seed=5, options={"track": FLAT})
+    first = env.reference
+    for _ in range(env.config.horizon):
+        env.step(env.core.nominal_q[7:])
+        if env.reference is not first:
+            break
+    # the reference is replaced exactly when its samples are used up
+    assert env.core.worlds[0].ref_start in (0, env.config.horizon)
