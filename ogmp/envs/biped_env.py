@@ -45,7 +45,7 @@ Episode end
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -58,7 +58,7 @@ __all__ = ["BipedTaskEnv", "DiveEnv", "ParkourEnv"]
 class BipedTaskEnv(gym.Env):
     """One world of a :class:`TaskConfig` task (see the module docstring)."""
 
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, config: TaskConfig, **overrides: Any) -> None:
         super().__init__()

@@ -47,7 +47,7 @@ def test_standing_against_a_settle_reference_lasts_100_steps():
 def test_zero_action_off_the_platform_terminates():
     env = DiveEnv()
     env.reset(seed=2, options={"height": 1.5, "direction": "front"})
-    for step in range(60):
+    for _ in range(60):
         _, _, terminated, truncated, info = env.step(np.zeros(10))
         if terminated:
             break
@@ -106,7 +106,7 @@ def test_termination_fires_exactly_at_rho():
     core.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
     for offset, expected in ((config.rho - 1e-6, False), (config.rho + 1e-6, True)):
         hand_placed(core, np.array([0.0, 0.0, offset]))
-        reward, terms = core.reward(np.zeros((1, 10)))
+        _, terms = core.reward(np.zeros((1, 10)))
         assert terms["weighted_error"][0] == pytest.approx(offset)
         assert bool(core.terminated(np.ones(1), terms)[0]) is expected
     # the x error does not count for the dive (W picks z)
