@@ -56,14 +56,34 @@ __all__ = ["BipedTaskEnv", "DiveEnv", "ParkourEnv"]
 
 
 class BipedTaskEnv(gym.Env):
-    """One world of a :class:`TaskConfig` task (see the module docstring)."""
+    """One world of a :class:`TaskConfig` task (see the module docstring).
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    ``render_mode="rgb_array"`` renders ``(height, width, 3)`` frames offscreen (set ``MUJOCO_GL=egl``
+    on a machine without a display) from a camera that tracks the trunk, with a translucent ghost of
+    the robot at the oracle reference's base pose when ``ghost=True``.
+    """
 
-    def __init__(self, config: TaskConfig, **overrides: Any) -> None:
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 33}
+
+    def __init__(
+        self,
+        config: TaskConfig,
+        render_mode: str | None = None,
+        *,
+        width: int = 480,
+        height: int = 360,
+        ghost: bool = True,
+        **overrides: Any,
+    ) -> None:
         super().__init__()
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
         self.config = TaskConfig(**{**config.__dict__, **overrides}) if overrides else config
         self.core = TaskCore(self.config, 1, nthread=0)
+        self._render_size = (height, width)
+        self._ghost = ghost
+        self._renderer = None
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.core.obs_size,), dtype=np.float32)
         self.action_space = gym.spaces.Box(-np.pi, np.pi, (10,), dtype=np.float32)
 
@@ -79,6 +99,41 @@ class BipedTaskEnv(gym.Env):
         obs, reward, terminated, truncated, infos = self.core.step(action)
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
 
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        import mujoco
+
+        model, data = self.core.sim.models[0], self.core.sim.datas[0]
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(model, *self._render_size)
+            self._camera = mujoco.MjvCamera()
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            self._camera.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+            self._camera.distance, self._camera.elevation, self._camera.azimuth = 2.5, -15.0, 90.0
+            self._ghost_data = mujoco.MjData(model)
+            self._options = mujoco.MjvOption()
+        self._renderer.update_scene(data, self._camera)
+        if self._ghost:
+            world = self.core.worlds[0]
+            j = self.core._ref_sample(0)
+            ghost = self._ghost_data
+            ghost.qpos[:] = data.qpos
+            ghost.qpos[0:3] = world.ref.position[j]
+            ghost.qpos[3:7] = world.ref.quaternion[j]
+            mujoco.mj_kinematics(model, ghost)
+            scene = self._renderer.scene
+            first = scene.ngeom
+            mujoco.mjv_addGeoms(model, ghost, self._options, mujoco.MjvPerturb(), mujoco.mjtCatBit.mjCAT_DYNAMIC, scene)
+            for k in range(first, scene.ngeom):
+                scene.geoms[k].rgba[:] = (0.2, 0.8, 0.3, 0.35)
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
     @property
     def reference(self):
         """The oracle reference the current step is compared with."""
@@ -88,14 +143,14 @@ class BipedTaskEnv(gym.Env):
 class ParkourEnv(BipedTaskEnv):
     """``ogmp/Parkour-v0``: advance along a random track of flat ground, blocks and gaps."""
 
-    def __init__(self, test: bool = False, **overrides: Any) -> None:
+    def __init__(self, render_mode: str | None = None, test: bool = False, **overrides: Any) -> None:
         config = TaskConfig.parkour()
-        super().__init__(config.as_test() if test else config, **overrides)
+        super().__init__(config.as_test() if test else config, render_mode, **overrides)
 
 
 class DiveEnv(BipedTaskEnv):
     """``ogmp/Dive-v0``: flip off a platform (front, back, left or right), then settle."""
 
-    def __init__(self, test: bool = False, **overrides: Any) -> None:
+    def __init__(self, render_mode: str | None = None, test: bool = False, **overrides: Any) -> None:
         config = TaskConfig.dive()
-        super().__init__(config.as_test() if test else config, **overrides)
+        super().__init__(config.as_test() if test else config, render_mode, **overrides)

@@ -31,7 +31,7 @@ Array = NDArray[np.float64]
 __all__ = ["PARKED", "Scene", "platform_boxes", "track_boxes"]
 
 #: centre height [m] of an unused terrain box
-PARKED = -100.0
+PARKED = -20.0
 
 
 class Scene:
@@ -65,6 +65,9 @@ class Scene:
             box.conaffinity = 1
             box.rgba = [0.62, 0.6, 0.55, 1.0]
         self.template = spec.compile()
+        # the parked boxes would inflate the model's extent, which sets the renderer's clipping planes:
+        # keep the robot's scale (near plane 3 cm, far plane 150 m)
+        self.template.stat.extent = 3.0
         self.max_boxes = max_boxes
         self.floor_id = mujoco.mj_name2id(self.template, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self.box_ids = np.array(

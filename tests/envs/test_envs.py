@@ -144,3 +144,20 @@ def test_reference_is_indexed_by_env_time():
             break
     # the reference is replaced exactly when its samples are used up
     assert env.core.worlds[0].ref_start in (0, env.config.horizon)
+
+
+def test_rgb_array_frames_show_the_robot_and_its_ghost():
+    try:
+        env = DiveEnv(render_mode="rgb_array", width=160, height=120)
+        env.reset(seed=0, options={"height": 1.2, "direction": "front"})
+        frame = env.render()
+    except Exception as exc:  # no offscreen GL on this machine
+        pytest.skip(f"offscreen rendering unavailable: {exc}")
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    green = (frame[..., 1].astype(int) - frame[..., 0] > 40).sum()
+    assert green > 20  # the translucent green ghost is drawn
+    no_ghost = DiveEnv(render_mode="rgb_array", width=160, height=120, ghost=False)
+    no_ghost.reset(seed=0, options={"height": 1.2, "direction": "front"})
+    assert (no_ghost.render()[..., 1].astype(int) - no_ghost.render()[..., 0] > 40).sum() < green
+    env.close()
+    no_ghost.close()
