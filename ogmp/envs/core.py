@@ -130,7 +130,9 @@ class TaskCore:
         self.modes = TASK_MODES[config.task]
         self.worlds = [_World(np.random.default_rng()) for _ in range(n_worlds)]
         m0 = self.sim.models[0]
-        self.foot_geoms = {mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("L_foot", "R_foot")}
+        self._foot_geom_ids = np.array(
+            [mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("L_foot", "R_foot")]
+        )
         self.nominal_q = m0.key("nominal").qpos.copy()
         self.obs_size = 31 + 2 * ("clock" in config.observations) + self._mode_size() * ("mode" in config.observations)
         self.obs_size += config.heightmap_samples * ("heightmap" in config.observations)
@@ -240,24 +242,14 @@ class TaskCore:
         """Paper Eq. 11 (code weights): 0.475 e^{-5 e_o} + 0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 ·
         [a non-foot body touches the ground]; maximum 1."""
         states = self.sim.base_states()
-        e_p = np.empty(self.n_worlds)
-        e_o = np.empty(self.n_worlds)
-        torque = np.empty(self.n_worlds)
-        contact = np.zeros(self.n_worlds)
-        dx = np.empty((self.n_worlds, 3))
-        for i, (model, data) in enumerate(zip(self.sim.models, self.sim.datas, strict=True)):
-            ref, j = self.worlds[i].ref, self._ref_sample(i)
-            dx[i] = states[i, 0:3] - ref.position[j]
-            e_p[i] = np.linalg.norm(dx[i])
-            dq = quat_multiply(quat_conjugate(ref.quaternion[j]), states[i, 3:7])
-            e_o[i] = np.linalg.norm(rotvec_from_quat(dq))
-            torque[i] = np.linalg.norm(data.actuator_force)
-            for c in data.contact[: data.ncon]:
-                g1, g2 = c.geom1, c.geom2
-                robot_geom = g2 if model.geom_bodyid[g1] == 0 else g1 if model.geom_bodyid[g2] == 0 else -1
-                if robot_geom >= 0 and robot_geom not in self.foot_geoms:
-                    contact[i] = 1.0
-                    break
+        samples = [(w.ref, self._ref_sample(i)) for i, w in enumerate(self.worlds)]
+        ref_pos = np.array([ref.position[j] for ref, j in samples])
+        ref_quat = np.array([ref.quaternion[j] for ref, j in samples])
+        dx = states[:, 0:3] - ref_pos
+        e_p = np.sqrt(np.einsum("ij,ij->i", dx, dx))
+        e_o = np.linalg.norm(rotvec_from_quat(quat_multiply(quat_conjugate(ref_quat), states[:, 3:7])), axis=1)
+        torque = np.array([np.sqrt(d.actuator_force @ d.actuator_force) for d in self.sim.datas])
+        contact = np.array([self._body_contact(m, d) for m, d in zip(self.sim.models, self.sim.datas, strict=True)])
         terms = {
             "orientation": 0.475 * np.exp(-5.0 * e_o),
             "position": 0.475 * np.exp(-5.0 * e_p),
@@ -269,6 +261,16 @@ class TaskCore:
         }
         reward = terms["orientation"] + terms["position"] + terms["torque"] + terms["contact"]
         return reward, terms
+
+    def _body_contact(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        """1 if a robot geom other than a foot touches the terrain (a world-body geom), else 0."""
+        if data.ncon == 0:
+            return 0.0
+        pairs = data.contact.geom[: data.ncon]
+        on_terrain = model.geom_bodyid[pairs] == 0  # (ncon, 2)
+        robot = np.where(on_terrain[:, 0], pairs[:, 1], pairs[:, 0])[on_terrain.any(axis=1)]
+        feet = self._foot_geom_ids
+        return float(((robot != feet[0]) & (robot != feet[1])).any())
 
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:
         """Eq. 12 in training: reward < 0.5 or ‖x − x_ref‖_W > ρ; in the test environment a fall only."""
@@ -291,8 +293,15 @@ class TaskCore:
         cfg = self.config
         qpos, qvel = self.sim.qpos, self.sim.qvel
         R = quat_to_matrix(qpos[:, 3:7])
+        use_map = "heightmap" in cfg.observations
+        ahead = np.linspace(0.0, cfg.heightmap_length, cfg.heightmap_samples) if use_map else np.zeros(0)
+        ground = np.empty(self.n_worlds)
+        maps = np.empty((self.n_worlds, len(ahead)))
+        for i in range(self.n_worlds):  # one terrain lookup per world: under the base, then ahead
+            h = self._terrain_height(i, np.r_[qpos[i, 0], qpos[i, 0] + ahead], np.full(len(ahead) + 1, qpos[i, 1]))
+            ground[i], maps[i] = h[0], h[1:] - h[0]
         parts = [
-            self.base_height()[:, None],
+            (qpos[:, 2] - ground)[:, None],
             qpos[:, 3:7],
             qpos[:, 7:17],
             np.einsum("nji,nj->ni", R, qvel[:, 0:3]),  # Rᵀ v: world to body
@@ -304,13 +313,8 @@ class TaskCore:
             parts.append(np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], axis=1))
         if "mode" in cfg.observations:
             parts.append(np.stack([self.mode_encoding(w.ref) for w in self.worlds]))
-        if "heightmap" in cfg.observations:
-            ahead = np.linspace(0.0, cfg.heightmap_length, cfg.heightmap_samples)
-            maps = [
-                self._terrain_height(i, qpos[i, 0] + ahead) - self._terrain_height(i, qpos[i, :1])
-                for i in range(self.n_worlds)
-            ]
-            parts.append(np.stack(maps))
+        if use_map:
+            parts.append(maps)
         return np.concatenate(parts, axis=1).astype(np.float32)
 
     def mode_encoding(self, ref: Reference) -> Array:
