@@ -3,9 +3,10 @@
 For 1, 16 and 64 worlds of each task, with a fixed action (the nominal joint targets) and the preview
 oracle in the loop, the script measures env (control) steps per second of the batched environment
 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) and, in the same run, the bare
-physics ceiling: the same scene, model and substeps stepped by ``mj_step(..., nstep)`` per world, no
-env code at all. It prints the ratio, then the extra cost of each oracle backend in the loop (the same
-batched env with li, lqr, prev and mpc), and the speed-up over the paper's code, which stepped its
+physics ceiling: the same worlds (models, states, substeps) stepped by the same batched physics
+(:class:`~ogmp.envs.BatchedSim`, MuJoCo's rollout thread pool) with no env code at all. It prints the
+ratio, then the extra cost of each oracle backend in the loop (the same batched env with li, lqr, prev
+and mpc), and the speed-up over the paper's code, which stepped its
 parkour env at about 53 and its dive env at about 66 control steps per second on this machine
 (``shared/reference``; not re-measured here).
 
@@ -24,7 +25,6 @@ import argparse
 import time
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
 import ogmp.envs  # noqa: F401  (registers the environments)
@@ -56,18 +56,10 @@ def main() -> None:
                 env.reset(seed=0)
                 action = np.repeat(env.unwrapped.core.nominal_q[7:][None], n, axis=0)
                 rate = timed(lambda env=env, a=action: env.step(a), n, args.seconds)
+                # the ceiling: the same worlds (models, states, substeps) stepped by the same batched
+                # physics with no env code around it
                 sim = env.unwrapped.core.sim
-                models = sim.models
-                datas = [mujoco.MjData(m) for m in models]
-                for d, src in zip(datas, sim.datas, strict=True):
-                    d.qpos[:], d.qvel[:], d.ctrl[:] = src.qpos, src.qvel, action[0]
-                substeps = sim.substeps
-
-                def bare(models=models, datas=datas, substeps=substeps) -> None:
-                    for m, d in zip(models, datas, strict=True):
-                        mujoco.mj_step(m, d, nstep=substeps)
-
-                ceiling = timed(bare, n, args.seconds / 2)
+                ceiling = timed(lambda sim=sim, a=action: sim.step(a), n, args.seconds / 2)
                 print(
                     f"{env_id:<18} {oracle:<6} {n:>6} {rate:>12,.0f} {ceiling:>13,.0f} {rate / ceiling:>6.2f}"
                     f" {rate / PAPER_RATE[env_id]:>8.1f}×"
