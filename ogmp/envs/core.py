@@ -286,20 +286,23 @@ class TaskCore:
         )
 
     # ------------------------------------------------------------ observation
-    def observations(self) -> NDArray[np.float32]:
-        """``(N, obs_size)``: base height above terrain (1), quaternion (4), joint positions (10),
-        base linear (3) and angular (3) velocity in the body frame, joint velocities (10); then, as
-        configured, the clock (sin, cos of 2π·phase), the mode command, the height map ahead."""
+    def observations(self, worlds: NDArray[np.int64] | None = None) -> NDArray[np.float32]:
+        """``(n, obs_size)`` for ``worlds`` (default all): base height above terrain (1), quaternion (4),
+        joint positions (10), base linear (3) and angular (3) velocity in the body frame, joint
+        velocities (10); then, as configured, the clock (sin, cos of 2π·phase), the mode command, the
+        height map ahead."""
         cfg = self.config
-        qpos, qvel = self.sim.qpos, self.sim.qvel
+        idx = np.arange(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=int)
+        qpos = np.stack([self.sim.datas[i].qpos for i in idx])
+        qvel = np.stack([self.sim.datas[i].qvel for i in idx])
         R = quat_to_matrix(qpos[:, 3:7])
         use_map = "heightmap" in cfg.observations
         ahead = np.linspace(0.0, cfg.heightmap_length, cfg.heightmap_samples) if use_map else np.zeros(0)
-        ground = np.empty(self.n_worlds)
-        maps = np.empty((self.n_worlds, len(ahead)))
-        for i in range(self.n_worlds):  # one terrain lookup per world: under the base, then ahead
-            h = self._terrain_height(i, np.r_[qpos[i, 0], qpos[i, 0] + ahead], np.full(len(ahead) + 1, qpos[i, 1]))
-            ground[i], maps[i] = h[0], h[1:] - h[0]
+        ground = np.empty(len(idx))
+        maps = np.empty((len(idx), len(ahead)))
+        for k, i in enumerate(idx):  # one terrain lookup per world: under the base, then ahead
+            h = self._terrain_height(i, np.r_[qpos[k, 0], qpos[k, 0] + ahead], np.full(len(ahead) + 1, qpos[k, 1]))
+            ground[k], maps[k] = h[0], h[1:] - h[0]
         parts = [
             (qpos[:, 2] - ground)[:, None],
             qpos[:, 3:7],
@@ -309,10 +312,10 @@ class TaskCore:
             qvel[:, 6:16],
         ]
         if "clock" in cfg.observations:
-            phase = np.array([w.ref.phase[self._ref_sample(i)] for i, w in enumerate(self.worlds)])
+            phase = np.array([self.worlds[i].ref.phase[self._ref_sample(i)] for i in idx])
             parts.append(np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], axis=1))
         if "mode" in cfg.observations:
-            parts.append(np.stack([self.mode_encoding(w.ref) for w in self.worlds]))
+            parts.append(np.stack([self.mode_encoding(self.worlds[i].ref) for i in idx]))
         if use_map:
             parts.append(maps)
         return np.concatenate(parts, axis=1).astype(np.float32)

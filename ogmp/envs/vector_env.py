@@ -61,10 +61,12 @@ class BipedTaskVectorEnv(gym.vector.VectorEnv):
         if done.any():
             info["final_obs"] = np.where(done[:, None], obs, 0.0).astype(np.float32)
             info["_final_obs"] = done
-            for i in np.flatnonzero(done):
+            ended = np.flatnonzero(done)
+            for i in ended:
                 child = self._seeds.spawn(1)[0]
                 self.core.reset_world(int(i), seed=int(child.generate_state(1)[0]))
-            obs = self.core.observations()
+            obs = obs.copy()
+            obs[ended] = self.core.observations(ended)
         return obs, rewards, terminated, truncated, info
 
 
