@@ -96,8 +96,9 @@ class BipedTaskEnv(gym.Env):
 
     def step(self, action):
         action = np.asarray(action, dtype=float).reshape(1, 10)
-        obs, reward, terminated, truncated, infos = self.core.step(action)
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
+        obs, reward, terminated, truncated, info = self.core.step(action)
+        single = {k: (v[0].item() if isinstance(v, np.ndarray) and v.ndim == 1 else v[0]) for k, v in info.items()}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), single
 
     def render(self):
         if self.render_mode != "rgb_array":

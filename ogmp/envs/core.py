@@ -111,6 +111,7 @@ class _World:
     ref_start: int = 0
     start_x: float = 0.0
     command: tuple[str, dict[str, Any]] | None = None
+    mode_code: Array | None = None
 
 
 class TaskCore:
@@ -189,7 +190,7 @@ class TaskCore:
 
     def _replan(self, i: int) -> None:
         world = self.worlds[i]
-        state = self.sim.base_states()[i]
+        state = self.sim.base_state(i)
         if world.command is not None:
             ref = self.oracle.query(state, world.command[0], world.command[1], terrain=world.track)
         elif self.config.task == "parkour":
@@ -206,13 +207,16 @@ class TaskCore:
         else:
             ref = self.oracle.query(state, "settle", {})
         world.ref, world.ref_start = ref, world.step
+        world.mode_code = self.mode_encoding(ref)
 
     # ------------------------------------------------------------------- step
-    def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], list[dict]]:
+    def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Apply joint targets ``actions (N, 10)`` [rad] for one control period in every world.
 
-        Returns observations, rewards, terminated, truncated and per-world info dicts; finished worlds
-        are *not* reset here (the caller decides).
+        Returns observations, rewards, terminated, truncated and an info dict of ``(N,)`` arrays (the
+        reward terms and errors, ``displacement``, ``mode`` and ``params`` per world, and the reference
+        sample compared with: ``ref_position (N, 3)``, ``ref_quaternion (N, 4)``); finished worlds are
+        *not* reset here (the caller decides).
         """
         self.sim.step(actions)
         for world in self.worlds:
@@ -220,18 +224,19 @@ class TaskCore:
         rewards, terms = self.reward(actions)
         terminated = self.terminated(rewards, terms)
         truncated = np.array([w.step >= self.config.episode_steps for w in self.worlds]) & ~terminated
-        infos = [{k: float(v[i]) for k, v in terms.items()} for i in range(self.n_worlds)]
-        for i, world in enumerate(self.worlds):
-            infos[i].update(
-                mode=world.ref.mode.mode,
-                params=dict(world.ref.mode.params),
-                displacement=float(self.sim.datas[i].qpos[0] - world.start_x),
-            )
+        info: dict[str, Any] = dict(terms)
+        info["displacement"] = np.array([d.qpos[0] for d in self.sim.datas]) - np.array(
+            [w.start_x for w in self.worlds]
+        )
+        info["mode"] = [w.ref.mode.mode for w in self.worlds]
+        info["params"] = [dict(w.ref.mode.params) for w in self.worlds]
+        info["ref_position"] = self._last_ref[0]
+        info["ref_quaternion"] = self._last_ref[1]
         # a new reference once the current one is used up (parkour every Δt; dive: flip, then settle)
         for i, world in enumerate(self.worlds):
             if world.step - world.ref_start >= world.ref.horizon and not (terminated[i] or truncated[i]):
                 self._replan(i)
-        return self.observations(), rewards, terminated, truncated, infos
+        return self.observations(), rewards, terminated, truncated, info
 
     def _ref_sample(self, i: int) -> int:
         world = self.worlds[i]
@@ -245,6 +250,7 @@ class TaskCore:
         samples = [(w.ref, self._ref_sample(i)) for i, w in enumerate(self.worlds)]
         ref_pos = np.array([ref.position[j] for ref, j in samples])
         ref_quat = np.array([ref.quaternion[j] for ref, j in samples])
+        self._last_ref = (ref_pos, ref_quat)
         dx = states[:, 0:3] - ref_pos
         e_p = np.sqrt(np.einsum("ij,ij->i", dx, dx))
         e_o = np.linalg.norm(rotvec_from_quat(quat_multiply(quat_conjugate(ref_quat), states[:, 3:7])), axis=1)
@@ -315,7 +321,7 @@ class TaskCore:
             phase = np.array([self.worlds[i].ref.phase[self._ref_sample(i)] for i in idx])
             parts.append(np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], axis=1))
         if "mode" in cfg.observations:
-            parts.append(np.stack([self.mode_encoding(self.worlds[i].ref) for i in idx]))
+            parts.append(np.stack([self.worlds[i].mode_code for i in idx]))
         if use_map:
             parts.append(maps)
         return np.concatenate(parts, axis=1).astype(np.float32)

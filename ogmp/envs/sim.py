@@ -18,7 +18,7 @@ from mujoco import rollout
 from numpy.typing import ArrayLike, NDArray
 
 from ogmp.envs.scene import Scene
-from ogmp.rotations import quat_rotate
+from ogmp.rotations import quat_rotate, quat_to_matrix
 
 Array = NDArray[np.float64]
 
@@ -134,6 +134,15 @@ class BatchedSim:
     def qvel(self) -> Array:
         """``(N, nv)`` generalised velocities (copy)."""
         return np.stack([d.qvel for d in self.datas])
+
+    def base_state(self, world: int) -> Array:
+        """``(13,)`` base state of one world (see :meth:`base_states`)."""
+        data = self.datas[self._check(world)]
+        out = np.empty(13)
+        out[0:7] = data.qpos[0:7]
+        out[7:10] = data.qvel[0:3]
+        out[10:13] = quat_to_matrix(data.qpos[3:7]) @ data.qvel[3:6]
+        return out
 
     def base_states(self) -> Array:
         """``(N, 13)`` base states as :class:`~ogmp.oracles.BaseState` orders them: position,

@@ -44,19 +44,7 @@ class BipedTaskVectorEnv(gym.vector.VectorEnv):
 
     def step(self, actions):
         actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 10)
-        obs, rewards, terminated, truncated, infos = self.core.step(actions)
-        info: dict[str, Any] = {}
-        for key in (
-            "orientation",
-            "position",
-            "torque",
-            "contact",
-            "position_error",
-            "orientation_error",
-            "weighted_error",
-            "displacement",
-        ):
-            info[key] = np.array([d[key] for d in infos])
+        obs, rewards, terminated, truncated, info = self.core.step(actions)
         done = terminated | truncated
         if done.any():
             info["final_obs"] = np.where(done[:, None], obs, 0.0).astype(np.float32)

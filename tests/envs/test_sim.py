@@ -87,3 +87,10 @@ def test_bad_inputs_are_named(scene):
         sim.reset(5)
     with pytest.raises(ValueError, match="qpos"):
         sim.reset(0, qpos=np.zeros(3))
+
+
+def test_one_base_state_equals_the_batch(scene):
+    sim = BatchedSim(3, scene, nthread=0)
+    sim.step(np.random.default_rng(3).normal(0, 0.3, (3, 10)))
+    for world in range(3):
+        np.testing.assert_allclose(sim.base_state(world), sim.base_states()[world], atol=1e-14)
