@@ -40,7 +40,10 @@ class TaskConfig:
     ``‖x − x_ref‖_W`` with diagonal ``weights`` over (x, y, z); ``observations`` a subset of
     :data:`OBSERVATION_PARTS`; ``kp``, ``kv`` the joint PD gains [N·m/rad, N·m·s/rad]; ``test``
     switches to the paper's test environment (only a fall, terrain-relative base height below
-    ``fall_height``, or the time limit ends an episode).
+    ``fall_height``, or the time limit ends an episode). ``track_options`` are passed to
+    :meth:`Track.random` (element length, height and depth ranges); ``encoder`` is the path of a
+    :func:`~ogmp.encoder.save_encoder` file whose latent becomes the mode command (else the documented
+    one-hot + parameters encoding).
     """
 
     task: str = "dive"
@@ -58,6 +61,8 @@ class TaskConfig:
     kp: float = 200.0
     kv: float = 4.0
     track_length: float = 3.0
+    track_options: dict[str, Any] = field(default_factory=dict)
+    encoder: str | None = None
     pace_speed: float = 1.0
     platform_heights: tuple[float, float] = (1.0, 1.75)
     platform_edge: float = 0.15
@@ -135,11 +140,16 @@ class TaskCore:
             [mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("L_foot", "R_foot")]
         )
         self.nominal_q = m0.key("nominal").qpos.copy()
+        self.encoder = None
+        if config.encoder is not None:
+            from ogmp.encoder import load_encoder
+
+            self.encoder = load_encoder(config.encoder)
         self.obs_size = 31 + 2 * ("clock" in config.observations) + self._mode_size() * ("mode" in config.observations)
         self.obs_size += config.heightmap_samples * ("heightmap" in config.observations)
 
     def _mode_size(self) -> int:
-        return len(self.modes) + 2
+        return self.encoder.model.latent if self.encoder is not None else len(self.modes) + 2
 
     # ------------------------------------------------------------------ reset
     def reset_world(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
@@ -156,7 +166,7 @@ class TaskCore:
         cfg = self.config
         qpos = self.nominal_q.copy()
         if cfg.task == "parkour":
-            world.track = options.get("track") or Track.random(world.rng, cfg.track_length)
+            world.track = options.get("track") or Track.random(world.rng, cfg.track_length, **cfg.track_options)
             self.sim.set_terrain(i, *track_boxes(world.track))
             qpos[0] = world.track.x0
         else:
@@ -207,7 +217,7 @@ class TaskCore:
         else:
             ref = self.oracle.query(state, "settle", {})
         world.ref, world.ref_start = ref, world.step
-        world.mode_code = self.mode_encoding(ref)
+        world.mode_code = self.encoder.encode(ref) if self.encoder is not None else self.mode_encoding(ref)
 
     # ------------------------------------------------------------------- step
     def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:

@@ -161,3 +161,16 @@ def test_rgb_array_frames_show_the_robot_and_its_ghost():
     assert (no_ghost.render()[..., 1].astype(int) - no_ghost.render()[..., 0] > 40).sum() < green
     env.close()
     no_ghost.close()
+
+
+def test_an_encoder_latent_becomes_the_mode_command(tmp_path):
+    from ogmp.encoder import EncoderConfig, build_dataset, save_encoder, train_encoder
+    from ogmp.oracles import make_oracle
+
+    dataset = build_dataset("dive", make_oracle("prev"), n_variants=2, n_states=1)
+    trained, _ = train_encoder(dataset, EncoderConfig(epochs=2, latent=2))
+    path = save_encoder(tmp_path / "dive_encoder.pt", trained)
+    env = DiveEnv(encoder=str(path))
+    assert env.observation_space.shape == (31 + 2 + 2,)
+    obs, _ = env.reset(seed=0, options={"height": 1.3, "direction": "left"})
+    np.testing.assert_allclose(obs[-2:], trained.encode(env.reference), rtol=1e-6)
