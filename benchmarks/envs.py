@@ -22,24 +22,15 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import time
 
 import gymnasium as gym
 import numpy as np
+from common import steps_per_second
 
 import ogmp.envs  # noqa: F401  (registers the environments)
 
 PAPER_RATE = {"ogmp/Parkour-v0": 53.0, "ogmp/Dive-v0": 66.0}
 WORLDS = (1, 16, 64)
-
-
-def timed(step, n_worlds: int, seconds: float) -> float:
-    step()
-    count, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        step()
-        count += 1
-    return count * n_worlds / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -55,11 +46,11 @@ def main() -> None:
                 env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", oracle=oracle)
                 env.reset(seed=0)
                 action = np.repeat(env.unwrapped.core.nominal_q[7:][None], n, axis=0)
-                rate = timed(lambda env=env, a=action: env.step(a), n, args.seconds)
+                rate = steps_per_second(lambda env=env, a=action: env.step(a), n, args.seconds)
                 # the ceiling: the same worlds (models, states, substeps) stepped by the same batched
                 # physics with no env code around it
                 sim = env.unwrapped.core.sim
-                ceiling = timed(lambda sim=sim, a=action: sim.step(a), n, args.seconds / 2)
+                ceiling = steps_per_second(lambda sim=sim, a=action: sim.step(a), n, args.seconds / 2)
                 print(
                     f"{env_id:<18} {oracle:<6} {n:>6} {rate:>12,.0f} {ceiling:>13,.0f} {rate / ceiling:>6.2f}"
                     f" {rate / PAPER_RATE[env_id]:>8.1f}×"

@@ -24,10 +24,10 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import time
 
 import mujoco
 import numpy as np
+from common import steps_per_second
 
 from ogmp.envs import Scene
 from ogmp.envs.sim import BatchedSim
@@ -45,16 +45,6 @@ def scene_for(timestep: float, solver: int, integrator: int) -> Scene:
     scene.template.opt.solver = solver
     scene.template.opt.integrator = integrator
     return scene
-
-
-def rate(step, n_worlds: int, seconds: float) -> float:
-    """Control steps per second of ``step()`` (one control step of every world), timed for ~``seconds``."""
-    step()  # warm-up
-    count, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        step()
-        count += 1
-    return count * n_worlds / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -79,8 +69,8 @@ def main() -> None:
 
             sims = {k: BatchedSim(n, scene, nthread=t) for k, t in (("nstep", 0), ("pool", None))}
             zero = np.zeros((n, 10))
-            r_bare = rate(bare, n, args.seconds)
-            r = {k: rate(lambda s=s, z=zero: s.step(z), n, args.seconds) for k, s in sims.items()}
+            r_bare = steps_per_second(bare, n, args.seconds)
+            r = {k: steps_per_second(lambda s=s, z=zero: s.step(z), n, args.seconds) for k, s in sims.items()}
             probe = BatchedSim(1, scene, nthread=0)
             for _ in range(round(1.0 / 0.03)):
                 probe.step(np.zeros((1, 10)))
