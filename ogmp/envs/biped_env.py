@@ -30,7 +30,8 @@ Reward (paper Eq. 11)
 ``0.475 e^{-5 e_o} + 0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 [a non-foot geom touches the terrain]``,
 ``e_o`` the rotation angle [rad] and ``e_p`` the distance [m] of the base from the oracle reference
 at the same env step, ``τ`` the actuator torques [N·m]. Maximum 1. ``info`` carries every term, the
-errors, the mode and its parameters, and ``displacement`` (base x travelled, the parkour task objective).
+errors, the reference sample compared with (``ref_position``, ``ref_quaternion``), the mode and its
+parameters, and ``displacement`` (base x travelled, the parkour task objective).
 
 Episode end
 ===========
