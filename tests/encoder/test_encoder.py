@@ -84,3 +84,28 @@ def test_bad_inputs_are_named():
         ModeEncoder().encode(torch.zeros(2, 5, 4))
     with pytest.raises(ValueError, match="task: unknown task 'swim'"):
         build_dataset("swim", make_oracle("li"))
+
+
+def test_silhouette_of_separated_and_mixed_clusters():
+    from ogmp.encoder.cli import silhouette
+
+    rng = np.random.default_rng(0)
+    tight = np.concatenate([rng.normal(0, 0.01, (10, 2)), rng.normal(5, 0.01, (10, 2))])
+    labels = np.repeat([0, 1], 10)
+    assert silhouette(tight, labels) > 0.99
+    # by hand: points 0, 1 | 3 on a line: s(0) = (3 - 1) / 3, s(1) = (2 - 1) / 2, s(3) = 0 (a singleton)
+    line = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
+    assert silhouette(line, np.array([0, 0, 1])) == pytest.approx(((3 - 1) / 3 + (2 - 1) / 2 + 0) / 3)
+
+
+def test_cli_writes_encoder_figures_and_summary(tmp_path):
+    import json
+
+    from ogmp.encoder.cli import main
+
+    main(["--task", "dive", "--variants", "2", "--states", "1", "--epochs", "3", "--out", str(tmp_path)])
+    for name in ("encoder.pt", "latent.png", "reconstruction.png", "summary.json"):
+        assert (tmp_path / name).is_file(), name
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["n_references"] == 2 * 4 + 2 and np.isfinite(summary["loss_final"])
+    assert load_encoder(tmp_path / "encoder.pt").modes == ("flip", "settle")
