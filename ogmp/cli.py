@@ -1,0 +1,86 @@
+"""Command-line entry points: ``ogmp-train`` and ``ogmp-eval`` (``ogmp-encoder`` lives in
+:mod:`ogmp.encoder.cli`)."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import json
+import pathlib
+
+from ogmp.envs.core import OBSERVATION_PARTS
+
+
+def _observations(text: str) -> tuple[str, ...]:
+    parts = tuple(p for p in text.split(",") if p)
+    unknown = set(parts) - set(OBSERVATION_PARTS)
+    if unknown:
+        raise argparse.ArgumentTypeError(f"--obs: unknown part(s) {sorted(unknown)}; choose from {OBSERVATION_PARTS}")
+    return parts
+
+
+def train_main(argv: list[str] | None = None) -> None:
+    """``ogmp-train --task {parkour,dive} --oracle {li,lqr,prev,mpc} --rho R --horizon H --obs ...``"""
+    parser = argparse.ArgumentParser(prog="ogmp-train", description="Oracle-guided PPO on a task environment.")
+    parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
+    parser.add_argument("--oracle", default="prev", help="li, lqr, prev, mpc or module:Class")
+    parser.add_argument("--rho", type=float, default=None, help="exploration bound [m] (task default)")
+    parser.add_argument("--horizon", type=int, default=30, help="oracle horizon Δt [control steps]")
+    parser.add_argument(
+        "--obs",
+        type=_observations,
+        default=None,
+        help=f"comma-separated observation parts beyond proprioception, of {OBSERVATION_PARTS}",
+    )
+    parser.add_argument("--num-envs", type=int, default=16)
+    parser.add_argument("--steps-per-env", type=int, default=64)
+    parser.add_argument("--iterations", type=int, default=100)
+    parser.add_argument("--save-interval", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
+    parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --run-dir from last.pt")
+    args = parser.parse_args(argv)
+
+    from ogmp.train import TrainConfig, train
+
+    fields = dict(
+        task=args.task,
+        oracle=args.oracle,
+        rho=args.rho,
+        horizon=args.horizon,
+        observations=args.obs,
+        iterations=args.iterations,
+        save_interval=args.save_interval,
+        seed=args.seed,
+    )
+    if not args.paper:
+        fields.update(num_envs=args.num_envs, steps_per_env=args.steps_per_env)
+    cfg = TrainConfig.paper(**fields) if args.paper else TrainConfig(**fields)
+    run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{args.oracle.replace(':', '_')}"
+    last = train(cfg, run_dir, resume=args.resume)
+    print(f"wrote {last}")
+
+
+def eval_main(argv: list[str] | None = None) -> None:
+    """``ogmp-eval --run-dir DIR [--episodes 100]``: the policy in the paper's test environment."""
+    parser = argparse.ArgumentParser(prog="ogmp-eval", description="Evaluate a trained policy.")
+    parser.add_argument("--run-dir", type=pathlib.Path, required=True)
+    parser.add_argument("--checkpoint", default="last.pt")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--num-envs", type=int, default=10)
+    args = parser.parse_args(argv)
+
+    from ogmp.train import evaluate
+
+    result = evaluate(args.run_dir, episodes=args.episodes, checkpoint=args.checkpoint, num_envs=args.num_envs)
+    summary = result.summary()
+    for key, value in summary.items():
+        print(f"{key:>18}: {value:.3f}" if isinstance(value, float) else f"{key:>18}: {value}")
+    out = args.run_dir / f"eval_{pathlib.Path(args.checkpoint).stem}.json"
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(json.dumps(summary, indent=2))
+    os.replace(tmp, out)

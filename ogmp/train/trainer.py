@@ -1,0 +1,231 @@
+"""Oracle-guided PPO (rsl_rl) on the batched task environments: configuration, atomic checkpoints,
+resume, and evaluation in the test environment.
+
+A run directory holds ``config.json`` (the environment and PPO configuration), TensorBoard event
+files, ``model_<iteration>.pt`` checkpoints and ``last.pt`` (always the newest, replaced atomically:
+a checkpoint is written to a temporary file and renamed, so a trainer killed while writing never
+leaves a corrupt one).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import shutil
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.runners import OnPolicyRunner
+
+from ogmp.envs.core import TaskConfig
+from ogmp.envs.vector_env import BipedTaskVectorEnv
+from ogmp.train.rsl_env import RslVecEnv
+
+__all__ = ["EvalResult", "TrainConfig", "evaluate", "load_policy", "ppo_config", "train"]
+
+
+@dataclass
+class TrainConfig:
+    """A training run. Defaults are sized for a 2-vCPU machine (16 worlds × 64 steps = 1024 samples per
+    iteration); :meth:`paper` gives the paper's scale (about 50,000 samples per iteration)."""
+
+    task: str = "dive"
+    oracle: str = "prev"
+    rho: float | None = None
+    horizon: int = 30
+    observations: tuple[str, ...] | None = None
+    num_envs: int = 16
+    steps_per_env: int = 64
+    iterations: int = 100
+    learning_rate: float = 1e-4
+    gamma: float = 0.95
+    lam: float = 0.95
+    epochs: int = 8
+    mini_batches: int = 4
+    init_std: float = 0.13
+    rnn_hidden: int = 128
+    rnn_layers: int = 2
+    save_interval: int = 10
+    seed: int = 0
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> TrainConfig:
+        """The paper's scale: 64 worlds × 800 steps ≈ 51,200 samples per iteration (needs many cores)."""
+        return cls(**{"num_envs": 64, "steps_per_env": 800, "mini_batches": 800, **overrides})
+
+    def task_config(self) -> TaskConfig:
+        base = TaskConfig.parkour() if self.task == "parkour" else TaskConfig.dive()
+        overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, **self.env_overrides}
+        if self.rho is not None:
+            overrides["rho"] = self.rho
+        if self.observations is not None:
+            overrides["observations"] = tuple(self.observations)
+        return TaskConfig(**{**base.__dict__, **overrides})
+
+
+def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
+    """rsl_rl (5.x) runner configuration: separate 2-layer LSTM actor and critic, GAE, a learned std."""
+    rnn = {
+        "class_name": "RNNModel",
+        "hidden_dims": [cfg.rnn_hidden],
+        "activation": "elu",
+        "rnn_type": "lstm",
+        "rnn_hidden_dim": cfg.rnn_hidden,
+        "rnn_num_layers": cfg.rnn_layers,
+    }
+    return {
+        "num_steps_per_env": cfg.steps_per_env,
+        "save_interval": cfg.save_interval,
+        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+        "algorithm": {
+            "class_name": "PPO",
+            "num_learning_epochs": cfg.epochs,
+            "num_mini_batches": cfg.mini_batches,
+            "clip_param": 0.2,
+            "gamma": cfg.gamma,
+            "lam": cfg.lam,
+            "learning_rate": cfg.learning_rate,
+            "entropy_coef": 0.0,
+            "schedule": "fixed",
+            "value_loss_coef": 1.0,
+            "max_grad_norm": 1.0,
+            "desired_kl": 0.01,
+        },
+        "actor": {
+            **rnn,
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": cfg.init_std, "learn_std": True},
+        },
+        "critic": dict(rnn),
+        "logger": "tensorboard",
+        "multi_gpu": None,
+        "check_for_nan": True,
+    }
+
+
+class _Runner(OnPolicyRunner):
+    """rsl_rl's runner with atomic checkpoints, a ``last.pt``, and resume that continues the count."""
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        path = pathlib.Path(path)
+        tmp = path.with_name(f".{path.name}.tmp")
+        saved = self.alg.save()
+        saved["iter"] = self.current_learning_iteration
+        saved["infos"] = infos
+        torch.save(saved, tmp)
+        os.replace(tmp, path)
+        last_tmp = path.with_name(".last.pt.tmp")
+        shutil.copyfile(path, last_tmp)
+        os.replace(last_tmp, path.with_name("last.pt"))
+
+    def resume(self, path: str | os.PathLike) -> int:
+        """Load ``path`` and continue after its iteration; returns the next iteration index."""
+        self.load(str(path))
+        self.current_learning_iteration += 1
+        return self.current_learning_iteration
+
+
+def _make_env(cfg: TrainConfig, *, test: bool = False, num_envs: int | None = None) -> BipedTaskVectorEnv:
+    task = cfg.task_config()
+    if test:
+        task = task.as_test()
+    return BipedTaskVectorEnv(task, num_envs or cfg.num_envs)
+
+
+def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False) -> pathlib.Path:
+    """Train (or, with ``resume``, continue) a policy in ``run_dir``; returns the path of ``last.pt``."""
+    run_dir = pathlib.Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_path = run_dir / "config.json"
+    if resume:
+        if not (run_dir / "last.pt").is_file():
+            raise ValueError(f"resume: no checkpoint last.pt in {str(run_dir)!r}")
+        saved = json.loads(config_path.read_text())
+        saved.update(iterations=cfg.iterations)
+        cfg = TrainConfig(**{**saved, "observations": tuple(saved["observations"]) if saved["observations"] else None})
+    else:
+        tmp = run_dir / ".config.json.tmp"
+        tmp.write_text(json.dumps(asdict(cfg), indent=2))
+        os.replace(tmp, config_path)
+    torch.manual_seed(cfg.seed)  # the environments are seeded through RslVecEnv
+    env = RslVecEnv(_make_env(cfg), seed=cfg.seed)
+    runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device="cpu")
+    if resume:
+        runner.resume(run_dir / "last.pt")
+    runner.learn(cfg.iterations)
+    return run_dir / "last.pt"
+
+
+def load_policy(run_dir: str | os.PathLike, checkpoint: str = "last.pt", num_envs: int = 1):
+    """The inference policy of a run (and a test-environment batch to run it in)."""
+    run_dir = pathlib.Path(run_dir)
+    path = run_dir / checkpoint
+    if not path.is_file():
+        raise ValueError(f"checkpoint: no file {str(path)!r}")
+    saved = json.loads((run_dir / "config.json").read_text())
+    cfg = TrainConfig(**{**saved, "observations": tuple(saved["observations"]) if saved["observations"] else None})
+    env = RslVecEnv(_make_env(cfg, test=True, num_envs=num_envs), seed=cfg.seed + 1)
+    runner = _Runner(env, ppo_config(cfg), log_dir=None, device="cpu")
+    runner.load(str(path))
+    return runner.get_inference_policy(), env, cfg
+
+
+@dataclass
+class EvalResult:
+    """Per-episode returns, lengths and displacements over ``n`` test episodes, and (dive) the fraction
+    of flips landed: episodes that reached the time limit upright (trunk tilt below 30°)."""
+
+    returns: list[float]
+    lengths: list[int]
+    displacements: list[float]
+    landed: float
+
+    def summary(self) -> dict[str, float]:
+        return {
+            "episodes": len(self.returns),
+            "return_mean": float(np.mean(self.returns)),
+            "return_std": float(np.std(self.returns)),
+            "length_mean": float(np.mean(self.lengths)),
+            "displacement_mean": float(np.mean(self.displacements)),
+            "flips_landed": self.landed,
+        }
+
+
+def evaluate(
+    run_dir: str | os.PathLike, episodes: int = 100, checkpoint: str = "last.pt", num_envs: int = 10
+) -> EvalResult:
+    """Run ``episodes`` episodes of the run's policy in the paper's test environment."""
+    policy, env, cfg = load_policy(run_dir, checkpoint, num_envs)
+    returns, lengths, displacements, landed = [], [], [], []
+    running = np.zeros(num_envs)
+    steps = np.zeros(num_envs, dtype=int)
+    obs = env.get_observations()
+    if hasattr(policy, "reset"):
+        policy.reset()
+    while len(returns) < episodes:
+        with torch.inference_mode():
+            actions = policy(obs)
+        quats = env.env.core.sim.qpos[:, 3:7].copy()
+        obs, rewards, dones, extras = env.step(actions)
+        running += rewards.numpy()
+        steps += 1
+        done = dones.numpy().astype(bool)
+        for i in np.flatnonzero(done):
+            returns.append(float(running[i]))
+            lengths.append(int(steps[i]))
+            displacements.append(float(env.last_info["displacement"][i]))
+            x, y = quats[i][1], quats[i][2]
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
+            landed.append(bool(extras["time_outs"][i]) and tilt < 30.0)
+            running[i], steps[i] = 0.0, 0
+        if done.any() and hasattr(policy, "reset"):
+            with torch.inference_mode():  # the hidden state was made under inference mode
+                policy.reset(torch.as_tensor(done))
+    n = episodes
+    return EvalResult(
+        returns[:n], lengths[:n], displacements[:n], float(np.mean(landed[:n])) if cfg.task == "dive" else float("nan")
+    )
