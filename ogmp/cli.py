@@ -72,10 +72,16 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--checkpoint", default="last.pt")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--num-envs", type=int, default=10)
+    parser.add_argument(
+        "--curve", action="store_true", help="evaluate every model_<it>.pt: write eval_curve.csv and eval_curve.png"
+    )
     args = parser.parse_args(argv)
 
     from ogmp.train import evaluate
 
+    if args.curve:
+        _curve(args, evaluate)
+        return
     result = evaluate(args.run_dir, episodes=args.episodes, checkpoint=args.checkpoint, num_envs=args.num_envs)
     summary = result.summary()
     for key, value in summary.items():
@@ -84,3 +90,37 @@ def eval_main(argv: list[str] | None = None) -> None:
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(summary, indent=2))
     os.replace(tmp, out)
+
+
+def _curve(args: argparse.Namespace, evaluate) -> None:
+    """The evaluation-return curve over a run's checkpoints (test environment)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    checkpoints = sorted(args.run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    if not checkpoints:
+        raise ValueError(f"run_dir: no model_<iteration>.pt checkpoints in {str(args.run_dir)!r}")
+    rows = []
+    for path in checkpoints:
+        summary = evaluate(args.run_dir, episodes=args.episodes, checkpoint=path.name, num_envs=args.num_envs).summary()
+        rows.append({"iteration": int(path.stem.split("_")[1]), **summary})
+        print(
+            f"iteration {rows[-1]['iteration']:6d}: return {summary['return_mean']:7.2f} ± {summary['return_std']:.2f}"
+            f", length {summary['length_mean']:6.1f}, flips landed {summary['flips_landed']:.2f}"
+        )
+    csv = args.run_dir / "eval_curve.csv"
+    tmp = csv.with_name(".eval_curve.csv.tmp")
+    keys = list(rows[0])
+    tmp.write_text(",".join(keys) + "\n" + "\n".join(",".join(str(r[k]) for k in keys) for r in rows) + "\n")
+    os.replace(tmp, csv)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    its = [r["iteration"] for r in rows]
+    ax.errorbar(its, [r["return_mean"] for r in rows], yerr=[r["return_std"] for r in rows], marker="o", ms=3)
+    ax.set_xlabel("PPO iteration")
+    ax.set_ylabel(f"test return (mean of {args.episodes})")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(args.run_dir / "eval_curve.png", dpi=110)
+    print(f"wrote {csv} and eval_curve.png")

@@ -54,3 +54,12 @@ def test_bad_arguments_are_named(tmp_path):
         train_main(["--obs", "lidar"])
     with pytest.raises(ValueError, match="resume: no checkpoint"):
         train(TrainConfig(iterations=1), tmp_path / "empty", resume=True)
+
+
+def test_eval_curve_over_checkpoints(tmp_path):
+    run = tmp_path / "run"
+    train_main([*TINY, "--iterations", "2", "--run-dir", str(run)])
+    eval_main(["--run-dir", str(run), "--episodes", "2", "--num-envs", "2", "--curve"])
+    lines = (run / "eval_curve.csv").read_text().splitlines()
+    assert lines[0].startswith("iteration,") and len(lines) == 1 + 2  # model_0 and model_1
+    assert (run / "eval_curve.png").is_file()
