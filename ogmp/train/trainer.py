@@ -209,7 +209,6 @@ def evaluate(
     while len(returns) < episodes:
         with torch.inference_mode():
             actions = policy(obs)
-        quats = env.env.core.sim.qpos[:, 3:7].copy()
         obs, rewards, dones, extras = env.step(actions)
         running += rewards.numpy()
         steps += 1
@@ -218,7 +217,8 @@ def evaluate(
             returns.append(float(running[i]))
             lengths.append(int(steps[i]))
             displacements.append(float(env.last_info["displacement"][i]))
-            x, y = quats[i][1], quats[i][2]
+            final = env.last_info["final_obs"][i]  # the episode's last observation, before the reset
+            x, y = final[2], final[3]  # its base quaternion is at 1:5 (w, x, y, z)
             tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
             landed.append(bool(extras["time_outs"][i]) and tilt < 30.0)
             running[i], steps[i] = 0.0, 0
