@@ -240,6 +240,11 @@ class TaskCore:
         )
         info["mode"] = [w.ref.mode.mode for w in self.worlds]
         info["params"] = [dict(w.ref.mode.params) for w in self.worlds]
+        # a flip has landed when the robot stands upright (tilt < 30°) on the ground below the platform
+        pos = self.sim.qpos[:, 0:3]
+        off_platform = np.array([self._terrain_height(i, pos[i, 0], pos[i, 1])[0] == 0.0 for i in range(self.n_worlds)])
+        upright = np.array([1 - 2 * (d.qpos[4] ** 2 + d.qpos[5] ** 2) for d in self.sim.datas]) > np.cos(np.radians(30))
+        info["landed"] = off_platform & upright & (self.base_height() > self.config.fall_height)
         info["ref_position"] = self._last_ref[0]
         info["ref_quaternion"] = self._last_ref[1]
         # a new reference once the current one is used up (parkour every Δt; dive: flip, then settle)

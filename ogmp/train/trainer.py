@@ -10,7 +10,6 @@ leaves a corrupt one).
 from __future__ import annotations
 
 import json
-import math
 import os
 import pathlib
 import shutil
@@ -177,7 +176,8 @@ def load_policy(run_dir: str | os.PathLike, checkpoint: str = "last.pt", num_env
 @dataclass
 class EvalResult:
     """Per-episode returns, lengths and displacements over ``n`` test episodes, and (dive) the fraction
-    of flips landed: episodes that reached the time limit upright (trunk tilt below 30°)."""
+    of flips landed: episodes that reached the time limit standing upright (trunk tilt below 30°) on the
+    ground below the platform (not on the platform)."""
 
     returns: list[float]
     lengths: list[int]
@@ -217,10 +217,7 @@ def evaluate(
             returns.append(float(running[i]))
             lengths.append(int(steps[i]))
             displacements.append(float(env.last_info["displacement"][i]))
-            final = env.last_info["final_obs"][i]  # the episode's last observation, before the reset
-            x, y = final[2], final[3]  # its base quaternion is at 1:5 (w, x, y, z)
-            tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y)))))
-            landed.append(bool(extras["time_outs"][i]) and tilt < 30.0)
+            landed.append(bool(extras["time_outs"][i]) and bool(env.last_info["landed"][i]))
             running[i], steps[i] = 0.0, 0
         if done.any() and hasattr(policy, "reset"):
             with torch.inference_mode():  # the hidden state was made under inference mode
