@@ -241,10 +241,10 @@ class TaskCore:
         info["mode"] = [w.ref.mode.mode for w in self.worlds]
         info["params"] = [dict(w.ref.mode.params) for w in self.worlds]
         # a flip has landed when the robot stands upright (tilt < 30°) on the ground below the platform
-        pos = self.sim.qpos[:, 0:3]
-        off_platform = np.array([self._terrain_height(i, pos[i, 0], pos[i, 1])[0] == 0.0 for i in range(self.n_worlds)])
+        heights = terms["base_height"]
+        off_platform = np.isclose(self.sim.qpos[:, 2] - heights, 0.0, atol=1e-9)  # the terrain under it is the ground
         upright = np.array([1 - 2 * (d.qpos[4] ** 2 + d.qpos[5] ** 2) for d in self.sim.datas]) > np.cos(np.radians(30))
-        info["landed"] = off_platform & upright & (self.base_height() > self.config.fall_height)
+        info["landed"] = off_platform & upright & (heights > self.config.fall_height)
         info["ref_position"] = self._last_ref[0]
         info["ref_quaternion"] = self._last_ref[1]
         # a new reference once the current one is used up (parkour every Δt; dive: flip, then settle)
@@ -279,6 +279,7 @@ class TaskCore:
             "orientation_error": e_o,
             "position_error": e_p,
             "weighted_error": np.sqrt(dx**2 @ np.asarray(self.config.weights)),
+            "base_height": self.base_height(),
         }
         reward = terms["orientation"] + terms["position"] + terms["torque"] + terms["contact"]
         return reward, terms
@@ -296,7 +297,7 @@ class TaskCore:
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:
         """Eq. 12 in training: reward < 0.5 or ‖x − x_ref‖_W > ρ; in the test environment a fall only."""
         if self.config.test:
-            return self.base_height() < self.config.fall_height
+            return terms["base_height"] < self.config.fall_height
         return (rewards < 0.5) | (terms["weighted_error"] > self.config.rho)
 
     def base_height(self) -> Array:
