@@ -1,0 +1,116 @@
+"""``ogmp-epsilon``: estimate ε for one or more oracles on a task (table, JSON and a plot).
+
+ogmp-epsilon --task dive --oracle li lqr prev mpc --per-mode 8 --out runs/epsilon
+ogmp-epsilon --task parkour --oracle mypackage.oracles:MyOracle
+ogmp-epsilon --task dive --rollout runs/dive_prev        # rollout-based, from a trained policy
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import pathlib
+from typing import Any
+
+import numpy as np
+
+__all__ = ["main", "plot_estimates"]
+
+
+def plot_estimates(estimates: list[Any], path: pathlib.Path) -> pathlib.Path:
+    """One panel per mode: every case's ε̂ per oracle (dots) with the mean and its 95 % interval."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    modes = [*dict.fromkeys(m for e in estimates for m in e.per_mode), "all"]
+    fig, axes = plt.subplots(1, len(modes), figsize=(2.6 * len(modes), 3.2), sharey=True, squeeze=False)
+    rng = np.random.default_rng(0)
+    for ax, mode in zip(axes[0], modes, strict=True):
+        for j, est in enumerate(estimates):
+            values = [c.epsilon for c in est.cases if mode in ("all", c.mode)]
+            stats = est.overall if mode == "all" else est.per_mode[mode]
+            ax.scatter(j + rng.uniform(-0.12, 0.12, len(values)), values, s=9, alpha=0.5, color=f"C{j}")
+            ax.errorbar(
+                [j],
+                [stats["mean"]],
+                yerr=[[stats["mean"] - stats["ci_low"]], [stats["ci_high"] - stats["mean"]]],
+                fmt="D",
+                color="k",
+                ms=4,
+                capsize=3,
+            )
+        ax.set_xticks(range(len(estimates)), [e.oracle for e in estimates], rotation=30)
+        ax.set_title(mode)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0][0].set_ylabel("ε̂ (lower bound) [m]")
+    fig.suptitle(f"{estimates[0].task}: W = diag{estimates[0].weights}", fontsize=9)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="ogmp-epsilon", description="Estimate an oracle's ε (paper Sec. II-A).")
+    parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
+    parser.add_argument("--oracle", nargs="+", default=["prev"], help="li, lqr, prev, mpc or module:Class")
+    parser.add_argument("--per-mode", type=int, default=8, help="sampled task variants per mode")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--weights", type=float, nargs=3, default=None, help="W over base (x, y, z); task default")
+    parser.add_argument("--orientation-weight", type=float, default=0.0, help="weight on the rotation angle²")
+    parser.add_argument("--rollout", type=pathlib.Path, default=None, help="a run directory: rollout-based ε̂")
+    parser.add_argument("--episodes", type=int, default=20, help="rollout episodes (with --rollout)")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/epsilon"))
+    args = parser.parse_args(argv)
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.rollout is not None:
+        from ogmp.epsilon.rollout import policy_controller, rollout_epsilon
+        from ogmp.train.trainer import load_policy
+
+        _, _, cfg = load_policy(args.rollout, num_envs=1)
+        task = cfg.task_config()
+        controller = policy_controller(args.rollout)
+        result = rollout_epsilon(task, controller, episodes=args.episodes, seed=args.seed, weights=args.weights)
+        print(result.table())
+        path = result.save(args.out / f"rollout_{task.task}_{task.oracle}.json")
+        print(f"wrote {path}")
+        return
+
+    from ogmp.epsilon.estimate import estimate_epsilon
+    from ogmp.oracles import make_oracle
+
+    estimates = []
+    for name in args.oracle:
+        oracle = make_oracle(name)
+        est = estimate_epsilon(
+            oracle,
+            args.task,
+            n_per_mode=args.per_mode,
+            weights=args.weights,
+            orientation_weight=args.orientation_weight,
+            seed=args.seed,
+            progress=True,
+        )
+        print(est.table())
+        path = est.save(args.out / f"epsilon_{args.task}_{name.replace(':', '_').replace('.', '_')}.json")
+        print(f"wrote {path} ({est.seconds:.0f} s)")
+        estimates.append(est)
+    if len(estimates) > 1:
+        print(f"\n{'oracle':>10} {'ε̂ mean':>9} {'95% CI':>19} {'max':>8}")
+        for est in estimates:
+            s = est.overall
+            print(f"{est.oracle:>10} {s['mean']:9.4f} [{s['ci_low']:8.4f}, {s['ci_high']:8.4f}] {s['max']:8.4f}")
+    figure = plot_estimates(estimates, args.out / f"epsilon_{args.task}.png")
+    print(f"wrote {figure}")
+
+
+if __name__ == "__main__":
+    main()

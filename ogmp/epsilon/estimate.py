@@ -1,0 +1,269 @@
+"""ε̂ of an oracle over sampled task variants: per mode and aggregated, with bootstrap confidence intervals.
+
+:func:`task_cases` draws the queries of a task (parkour: pace, jump and leap from the standing state
+on a matching track; dive: flips in all four directions from a platform, and settles from a just-landed
+state), :func:`estimate_epsilon` queries the oracle for each, finds the nearest feasible trajectory
+(:func:`~ogmp.epsilon.feasible.nearest_feasible`) and aggregates. The estimate is a *lower bound* on
+the oracle's ε under the feasibility model (see :mod:`ogmp.epsilon.feasible`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ogmp.epsilon.feasible import FeasibilityModel, check_reference, nearest_feasible
+from ogmp.oracles import TASK_MODES, Oracle, Track, TrackElement, sample_params
+from ogmp.oracles.terrain import Terrain
+
+Array = NDArray[np.float64]
+
+__all__ = [
+    "TASK_WEIGHTS",
+    "Case",
+    "CaseResult",
+    "EpsilonEstimate",
+    "bootstrap_interval",
+    "estimate_epsilon",
+    "oracle_name",
+    "task_cases",
+]
+
+#: the environments' default W over the base position (x, y, z): x for parkour, z for dive
+TASK_WEIGHTS: dict[str, tuple[float, float, float]] = {"parkour": (1.0, 0.0, 0.0), "dive": (0.0, 0.0, 1.0)}
+
+
+@dataclass(frozen=True)
+class Case:
+    """One query: ``mode`` with ``params`` from ``state (13,)`` on ``terrain``, ``horizon`` steps
+    (``None``: the mode's natural length, used for flips)."""
+
+    mode: str
+    params: dict[str, Any]
+    state: Array
+    terrain: Terrain | None = None
+    horizon: int | None = 30
+
+
+@dataclass
+class CaseResult:
+    """ε̂ of one case [m] and how the solve went."""
+
+    mode: str
+    params: dict[str, Any]
+    epsilon: float
+    argmax_time: float
+    success: bool
+    status: str
+    solve_seconds: float
+    distances: list[float] = field(repr=False, default_factory=list)
+
+
+def bootstrap_interval(
+    values: ArrayLike, *, level: float = 0.95, resamples: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """Percentile-bootstrap confidence interval of the mean of ``values``."""
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        return (math.nan, math.nan)
+    if x.size == 1:
+        return (float(x[0]), float(x[0]))
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, x.size, size=(resamples, x.size))].mean(axis=1)
+    a = (1.0 - level) / 2.0
+    return (float(np.quantile(means, a)), float(np.quantile(means, 1.0 - a)))
+
+
+@dataclass
+class EpsilonEstimate:
+    """The model-based ε̂ of one oracle on one task.
+
+    ``cases`` per query; ``per_mode[mode]`` and ``overall`` hold ``mean``, ``ci_low``, ``ci_high``
+    (bootstrap 95 % interval of the mean), ``max`` and ``n`` [m]. ``epsilon`` is the overall mean,
+    the figure the ρ selection uses.
+    """
+
+    oracle: str
+    task: str
+    weights: tuple[float, float, float]
+    cases: list[CaseResult]
+    per_mode: dict[str, dict[str, float]]
+    overall: dict[str, float]
+    seed: int
+    seconds: float
+
+    @property
+    def epsilon(self) -> float:
+        return self.overall["mean"]
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self) | {"epsilon": self.epsilon}
+
+    def table(self) -> str:
+        """A text table: one row per mode and the overall aggregate."""
+        lines = [f"ε̂ lower bound, oracle {self.oracle!r}, task {self.task!r}, W = diag{self.weights} [m]"]
+        lines.append(f"{'mode':>10} {'n':>3} {'mean':>8} {'95% CI':>19} {'max':>8} {'failed':>6}")
+        rows = [*self.per_mode.items(), ("all", self.overall)]
+        for mode, s in rows:
+            failed = sum(not c.success for c in self.cases if mode in ("all", c.mode))
+            lines.append(
+                f"{mode:>10} {s['n']:>3d} {s['mean']:8.4f} [{s['ci_low']:8.4f}, {s['ci_high']:8.4f}] "
+                f"{s['max']:8.4f} {failed:>6d}"
+            )
+        return "\n".join(lines)
+
+    def save(self, path: str | os.PathLike) -> pathlib.Path:
+        """Write the estimate as JSON, atomically."""
+        path = pathlib.Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps(self.as_dict(), indent=2, default=_json_default))
+        os.replace(tmp, path)
+        return path
+
+
+def _json_default(value: object) -> object:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def oracle_name(oracle: Oracle) -> str:
+    """The registry name of a built-in oracle, else the class name of a user's oracle."""
+    return oracle.name if oracle.name != Oracle.name else type(oracle).__name__
+
+
+def _standing(robot: Any, height: float = 0.0) -> Array:
+    return np.array([0.0, 0.0, robot.nominal_base_height + height, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.0])
+
+
+def _parkour_track(robot: Any, mode: str, params: dict[str, Any], landing_margin: float = 0.15) -> Track | None:
+    """A track that matches ``(mode, params)`` from the standing state (the edge ``w`` ahead of the CoM)."""
+    com_x = float(robot.com_offset_base[0])
+    if mode == "jump":
+        w, h = float(params["w"]), float(params["h"])
+        run_up = max(w - landing_margin, 0.05)
+        kind = "block" if h > 0 else "gap"
+        if abs(h) < 1e-6:
+            return None
+        return Track((TrackElement("flat", run_up), TrackElement(kind, 1.5, h)), x0=com_x)
+    if mode == "leap":
+        w, d = float(params["w"]), float(params["d"])
+        return Track((TrackElement("flat", w), TrackElement("gap", d, -0.5), TrackElement("flat", 1.0)), x0=com_x)
+    return None
+
+
+def task_cases(task: str, robot: Any, n_per_mode: int = 8, *, seed: int = 0, horizon: int = 30) -> list[Case]:
+    """``n_per_mode`` seeded queries for every mode of ``task`` (parameters uniform over the training
+    domain; dive flips cycle through the four directions)."""
+    if task not in TASK_MODES:
+        raise ValueError(f"task: unknown task {task!r}; expected one of {sorted(TASK_MODES)}")
+    if not (isinstance(n_per_mode, int) and n_per_mode >= 1):
+        raise ValueError(f"n_per_mode: must be a positive integer, got {n_per_mode!r}")
+    rng = np.random.default_rng(seed)
+    cases = []
+    directions = ("front", "back", "left", "right")
+    for mode in TASK_MODES[task]:
+        for j in range(n_per_mode):
+            params = dict(sample_params(mode, rng))
+            if mode == "flip":
+                params["direction"] = directions[j % 4]
+                cases.append(Case(mode, params, _standing(robot, float(params["h"])), None, None))
+            elif mode == "settle":
+                state = _standing(robot)
+                state[7] = float(params["v"])  # touching down with the heading speed to be stopped
+                state[9] = float(rng.uniform(-1.5, -0.5))  # still falling
+                cases.append(Case(mode, params, state, None, horizon))
+            else:
+                cases.append(Case(mode, params, _standing(robot), _parkour_track(robot, mode, params), horizon))
+    return cases
+
+
+def _summary(values: list[float], seed: int) -> dict[str, float]:
+    lo, hi = bootstrap_interval(values, seed=seed)
+    return {
+        "n": len(values),
+        "mean": float(np.mean(values)) if values else math.nan,
+        "ci_low": lo,
+        "ci_high": hi,
+        "max": float(np.max(values)) if values else math.nan,
+    }
+
+
+def estimate_epsilon(
+    oracle: Oracle,
+    task: str,
+    *,
+    n_per_mode: int = 8,
+    weights: ArrayLike | None = None,
+    orientation_weight: float = 0.0,
+    model: FeasibilityModel | None = None,
+    seed: int = 0,
+    cases: list[Case] | None = None,
+    progress: bool = False,
+) -> EpsilonEstimate:
+    """Model-based ε̂ of ``oracle`` on ``task`` over ``n_per_mode`` sampled variants per mode.
+
+    ``weights`` default :data:`TASK_WEIGHTS` (the environments' W); ``cases`` replaces the sampled
+    queries. Every reference is checked first: a NaN or a wrong shape raises ``ValueError`` naming the
+    oracle.
+    """
+    if not isinstance(oracle, Oracle):
+        raise ValueError(f"oracle: expected an ogmp.oracles.Oracle, got {type(oracle).__name__}")
+    name = oracle_name(oracle)
+    w = tuple(float(v) for v in (TASK_WEIGHTS[task] if weights is None else weights)) if task in TASK_WEIGHTS else None
+    if w is None:
+        raise ValueError(f"task: unknown task {task!r}; expected one of {sorted(TASK_MODES)}")
+    cases = task_cases(task, oracle.robot, n_per_mode, seed=seed, horizon=oracle.horizon) if cases is None else cases
+    start = time.perf_counter()
+    results: list[CaseResult] = []
+    iterator = cases
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(cases, desc=f"ε̂ {name} {task}", unit="case")
+    for case in iterator:
+        try:
+            ref = oracle.query(case.state, case.mode, case.params, terrain=case.terrain, horizon=case.horizon)
+        except Exception as exc:  # name the oracle that broke
+            raise ValueError(f"oracle {name!r}: query({case.mode!r}, {case.params}) failed: {exc}") from exc
+        check_reference(ref, name, case.horizon)
+        sol = nearest_feasible(
+            ref, oracle.robot, weights=w, orientation_weight=orientation_weight, start=case.state, model=model
+        )
+        k = int(np.argmax(sol.distances))
+        results.append(
+            CaseResult(
+                mode=case.mode,
+                params=dict(case.params),
+                epsilon=sol.epsilon,
+                argmax_time=float(ref.t[k]),
+                success=sol.success,
+                status=sol.status,
+                solve_seconds=sol.solve_seconds,
+                distances=sol.distances.tolist(),
+            )
+        )
+    per_mode = {}
+    for mode in dict.fromkeys(c.mode for c in results):
+        per_mode[mode] = _summary([c.epsilon for c in results if c.mode == mode], seed)
+    return EpsilonEstimate(
+        oracle=name,
+        task=task,
+        weights=w,  # type: ignore[arg-type]
+        cases=results,
+        per_mode=per_mode,
+        overall=_summary([c.epsilon for c in results], seed),
+        seed=seed,
+        seconds=time.perf_counter() - start,
+    )

@@ -1,0 +1,455 @@
+"""The nearest dynamically feasible trajectory to a reference: the model-based ε estimate.
+
+Paper Sec. II-A bounds an oracle's quality by ε, the largest W-weighted distance between its reference
+x^Ξ and an optimal trajectory x*. The optimal trajectory is unknown, but it is feasible, so the
+distance from x^Ξ to the *nearest* feasible trajectory is a lower bound on ε:
+
+    ε̂ = min over feasible x of max_k ‖x_k − x^Ξ_k‖_W  ≤  max_k ‖x*_k − x^Ξ_k‖_W = ε.
+
+"Feasible" is judged by a model of higher fidelity than the oracles' linear SRB (see
+:class:`FeasibilityModel`): the nonlinear single rigid body (rotating inertia, gyroscopic terms, moment
+arms from the moving CoM) driven by a force and a line-foot moment per stance foot, with the friction
+cone, unilateral contact, a normal-force limit, the line-foot moment limits, zero wrench in flight and
+a foot-reach limit. Footholds are decision variables (one per foot and stance phase, on the surface
+height the reference plans, within ``foothold_slack`` of the planned point). The contact *schedule* is
+the reference's own: the bound holds for optimal trajectories that share it (a different gait is not
+searched).
+
+The problem is solved by CasADi + IPOPT in epigraph form, multiple shooting over the reference's
+samples (RK4 with ``substeps`` per control period), warm-started from the reference and its wrenches.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ogmp.models.robot import RobotModel
+from ogmp.models.srb import SRBModel
+from ogmp.oracles.base import BaseState, OracleWarning, Reference
+from ogmp.oracles.consistency import implied_wrenches
+from ogmp.rotations import cross, heading_yaw, quat_to_matrix
+
+Array = NDArray[np.float64]
+#: weight of the faint pull towards the whole reference (and of the wrench regulariser) that picks one
+#: trajectory among those with the same W-distance; small against the epigraph objective
+PULL = 1e-4
+
+#: facet normals (cos, sin) of the friction pyramid inscribed in the cone
+FACETS: tuple[tuple[float, float], ...] = tuple(
+    (math.cos(2 * math.pi * j / 8), math.sin(2 * math.pi * j / 8)) for j in range(8)
+)
+
+__all__ = ["FeasibilityModel", "NearestFeasible", "check_reference", "nearest_feasible", "weighted_distance"]
+
+
+@dataclass(frozen=True)
+class FeasibilityModel:
+    """Contact and integration settings of the higher-fidelity model.
+
+        ``mu`` friction coefficient; ``f_max_factor`` the normal-force limit per foot as a multiple of the
+        robot's weight; ``reach_margin`` [m] how much farther than at the nominal stance a stance foot may
+        be from the point of the base above it; ``foothold_slack`` [m] how far (in x and y) a foothold may
+        move from the planned point; ``min_leg_fraction`` the shortest a stance leg may fold, as a fraction of
+    its nominal length (the stance foot stays at least that far *below* the base, in the base frame);
+    ``substeps`` RK4 steps per control period.
+    """
+
+    mu: float = 0.5
+    f_max_factor: float = 4.0
+    reach_margin: float = 0.05
+    foothold_slack: float = 0.1
+    min_leg_fraction: float = 0.4
+    substeps: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("mu", "f_max_factor", "reach_margin", "foothold_slack", "min_leg_fraction"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be a positive number, got {value!r}")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ValueError(f"substeps: must be a positive integer, got {self.substeps!r}")
+
+
+@dataclass
+class NearestFeasible:
+    """The nearest feasible trajectory to a reference and its distance.
+
+        ``epsilon`` [m] = max of ``distances (n+1,)``, the W-weighted distance per sample. Trajectory
+        (world frame): ``position (n+1, 3)`` base origin, ``com_position``, ``com_velocity``,
+        ``quaternion (n+1, 4)``, ``angular_velocity (n+1, 3)``; wrenches ``forces``, ``moments``
+        ``(n, n_feet, 3)`` held over each period; ``footholds (n, n_feet, 3)``. ``success`` and ``status``
+        report IPOPT; ``resimulation_error`` [m] is the largest CoM drift when the wrenches are replayed
+        through :meth:`SRBModel.simulate` (an independent integrator), ``resimulation_rotation_error`` [rad]
+    the same for the orientation: checks on the transcription.
+    """
+
+    epsilon: float
+    distances: Array
+    position: Array
+    com_position: Array
+    com_velocity: Array
+    quaternion: Array
+    angular_velocity: Array
+    forces: Array
+    moments: Array
+    footholds: Array
+    success: bool
+    status: str
+    iterations: int
+    solve_seconds: float
+    resimulation_error: float
+    resimulation_rotation_error: float
+
+
+def check_reference(ref: object, oracle: str, horizon: int | None = None) -> Reference:
+    """Raise ``ValueError`` naming ``oracle`` unless ``ref`` is a well-formed, finite :class:`Reference`."""
+    if not isinstance(ref, Reference):
+        raise ValueError(f"oracle {oracle!r}: query returned {type(ref).__name__}, expected a Reference")
+    n1 = len(np.atleast_1d(ref.t))
+    if n1 < 2:
+        raise ValueError(f"oracle {oracle!r}: reference has {n1} sample(s); at least 2 are needed")
+    if horizon is not None and n1 != horizon + 1:
+        raise ValueError(f"oracle {oracle!r}: reference has {n1} samples, expected horizon + 1 = {horizon + 1}")
+    n_feet = np.asarray(ref.contact).shape[-1] if np.ndim(ref.contact) == 2 else None
+    shapes = {
+        "t": (n1,),
+        "position": (n1, 3),
+        "quaternion": (n1, 4),
+        "linear_velocity": (n1, 3),
+        "angular_velocity": (n1, 3),
+        "com_position": (n1, 3),
+        "com_velocity": (n1, 3),
+        "contact": (n1, n_feet),
+        "foot_positions": (n1, n_feet, 3),
+    }
+    if ref.foot_forces is not None:
+        shapes["foot_forces"] = (n1 - 1, n_feet, 3)
+    if ref.foot_moments is not None:
+        shapes["foot_moments"] = (n1 - 1, n_feet, 3)
+    for name, shape in shapes.items():
+        value = np.asarray(getattr(ref, name))
+        if value.shape != shape:
+            raise ValueError(f"oracle {oracle!r}: reference.{name} has shape {value.shape}, expected {shape}")
+        if name != "contact" and not np.all(np.isfinite(value)):
+            bad = np.argwhere(~np.isfinite(value))[0].tolist()
+            raise ValueError(f"oracle {oracle!r}: reference.{name} is not finite (first at index {bad})")
+    if not (math.isfinite(ref.dt) and ref.dt > 0):
+        raise ValueError(f"oracle {oracle!r}: reference.dt must be a positive number of seconds, got {ref.dt!r}")
+    norms = np.linalg.norm(ref.quaternion, axis=1)
+    if np.abs(norms - 1.0).max() > 1e-6:
+        raise ValueError(f"oracle {oracle!r}: reference.quaternion is not unit (norms {norms.min()}..{norms.max()})")
+    return ref
+
+
+def _as_weights(weights: ArrayLike) -> Array:
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (3,) or not np.all(np.isfinite(w)) or (w < 0).any() or not (w > 0).any():
+        raise ValueError(f"weights: expected 3 non-negative finite weights over (x, y, z), not all 0; got {weights!r}")
+    return w
+
+
+def weighted_distance(
+    position: ArrayLike,
+    ref_position: ArrayLike,
+    weights: ArrayLike,
+    quaternion: ArrayLike | None = None,
+    ref_quaternion: ArrayLike | None = None,
+    orientation_weight: float = 0.0,
+) -> Array:
+    """``‖x − x_ref‖_W`` per sample: ``sqrt(Σ w_i Δp_i² + w_o θ²)`` with θ the rotation angle between
+    the orientations (``2 acos |q · q_ref|``); positions ``(n, 3)``."""
+    w = _as_weights(weights)
+    dp = np.asarray(position, dtype=float) - np.asarray(ref_position, dtype=float)
+    d2 = dp**2 @ w
+    if orientation_weight > 0:
+        if quaternion is None or ref_quaternion is None:
+            raise ValueError("orientation_weight > 0 needs quaternion and ref_quaternion")
+        dot = np.abs(np.einsum("ij,ij->i", np.asarray(quaternion), np.asarray(ref_quaternion)))
+        theta = 2.0 * np.arccos(np.clip(dot, -1.0, 1.0))
+        d2 = d2 + orientation_weight * theta**2
+    return np.sqrt(d2)
+
+
+# ----------------------------------------------------------------------------- casadi model
+def _quat_matrix(q: ca.SX | ca.MX) -> ca.SX | ca.MX:
+    """Rotation matrix of a (w, x, y, z) quaternion expression."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def _step_function(srb: SRBModel, n_feet: int, dt: float, substeps: int) -> ca.Function:
+    """``x⁺ = F(x, u, feet)``: one control period of the nonlinear SRB (RK4), state
+    ``[p_com 3, q 4, v 3, ω_body 3]``, input ``[f_i 3, τ_i 3] per foot`` (world), ``feet (3 n_feet,)``."""
+    x = ca.SX.sym("x", 13)
+    u = ca.SX.sym("u", 6 * n_feet)
+    feet = ca.SX.sym("feet", 3 * n_feet)
+    inertia = ca.DM(srb.inertia_body)
+    inertia_inv = ca.DM(np.linalg.inv(srb.inertia_body))
+    gravity = ca.DM([0.0, 0.0, -srb.gravity])
+
+    def deriv(s: ca.SX) -> ca.SX:
+        p, q, v, w = s[0:3], s[3:7], s[7:10], s[10:13]
+        R = _quat_matrix(q)
+        force = ca.SX.zeros(3)
+        torque = ca.SX.zeros(3)
+        for i in range(n_feet):
+            f_i, tau_i = u[6 * i : 6 * i + 3], u[6 * i + 3 : 6 * i + 6]
+            force += f_i
+            torque += ca.cross(feet[3 * i : 3 * i + 3] - p, f_i) + tau_i
+        qw, qv = q[0], q[1:4]
+        qdot = 0.5 * ca.vertcat(-ca.dot(qv, w), qw * w + ca.cross(qv, w))  # q ⊗ (0, ω_body) / 2
+        wdot = inertia_inv @ (R.T @ torque - ca.cross(w, inertia @ w))
+        return ca.vertcat(v, qdot, force / srb.mass + gravity, wdot)
+
+    h = dt / substeps
+    s = x
+    for _ in range(substeps):
+        k1 = deriv(s)
+        k2 = deriv(s + h / 2 * k1)
+        k3 = deriv(s + h / 2 * k2)
+        k4 = deriv(s + h * k3)
+        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("srb_step", [x, u, feet], [s])
+
+
+def _continuous_quaternions(q: Array) -> Array:
+    q = np.array(q, dtype=float)
+    for k in range(1, len(q)):
+        if q[k] @ q[k - 1] < 0:
+            q[k] = -q[k]
+    return q
+
+
+def _stance_runs(contact: NDArray[np.bool_]) -> list[tuple[int, int, int]]:
+    """``(foot, k0, k1)``: maximal runs of intervals ``k0 ≤ k < k1`` in which ``foot`` is in contact."""
+    runs = []
+    for i in range(contact.shape[1]):
+        k = 0
+        while k < len(contact):
+            if contact[k, i]:
+                k0 = k
+                while k < len(contact) and contact[k, i]:
+                    k += 1
+                runs.append((i, k0, k))
+            else:
+                k += 1
+    return runs
+
+
+def nearest_feasible(
+    ref: Reference,
+    robot: RobotModel,
+    *,
+    weights: ArrayLike = (1.0, 1.0, 1.0),
+    orientation_weight: float = 0.0,
+    start: BaseState | ArrayLike | None = None,
+    model: FeasibilityModel | None = None,
+    max_iter: int = 500,
+    tol: float = 1e-7,
+) -> NearestFeasible:
+    """The feasible trajectory nearest to ``ref`` in ``max_k ‖x_k − x^Ξ_k‖_W`` from ``start``.
+
+    Parameters
+    ----------
+    ref : Reference
+        The oracle's reference (its samples, contact schedule and planned footholds are used).
+    robot : RobotModel
+        Mass, inertia, CoM offset, foot geometry.
+    weights : (3,)
+        Diagonal W over the base position (x, y, z) [-]; the environments' defaults are x for
+        parkour, z for dive.
+    orientation_weight : float
+        Weight on the squared rotation angle [m²/rad²] (0: position only, as the environments' W).
+    start : BaseState or (13,), optional
+        The initial state (the query state); default the reference's sample 0.
+    model : FeasibilityModel, optional
+        Contact and integration settings.
+    """
+    check_reference(ref, ref.oracle)
+    w_pos = _as_weights(weights)
+    if not (math.isfinite(orientation_weight) and orientation_weight >= 0):
+        raise ValueError(f"orientation_weight: must be a non-negative number, got {orientation_weight!r}")
+    model = model or FeasibilityModel()
+    srb = SRBModel.from_robot(robot)
+    n, n_feet = ref.horizon, ref.contact.shape[1]
+    dt = float(ref.dt)
+    c_body = np.asarray(robot.com_offset_base, dtype=float)
+
+    base = BaseState.coerce(ref.state(0) if start is None else start, name="start")
+    R0 = quat_to_matrix(base.quaternion)
+    x0 = np.concatenate(
+        [
+            base.position + R0 @ c_body,
+            base.quaternion,
+            base.linear_velocity + cross(base.angular_velocity, R0 @ c_body),
+            R0.T @ base.angular_velocity,
+        ]
+    )
+    ref_q = _continuous_quaternions(ref.quaternion)
+    if ref_q[0] @ x0[3:7] < 0:
+        ref_q = -ref_q
+    contact = np.asarray(ref.contact[:n], dtype=bool)
+    step = _step_function(srb, n_feet, dt, model.substeps)
+
+    opti = ca.Opti()
+    X = opti.variable(13, n + 1)
+    t_eps = opti.variable()
+    yaw = float(heading_yaw(ref.quaternion[0]))
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    weight = srb.mass * srb.gravity
+    f_max = model.f_max_factor * weight
+    l, w_half, mu = float(robot.foot_half_length), float(robot.foot_half_width), model.mu
+    mu_inner = mu * math.cos(math.pi / len(FACETS))
+    anchor_body = c_body + np.asarray(robot.foot_offsets_com, dtype=float)  # nominal feet, base frame
+    nominal_leg = np.abs(anchor_body[:, 2])
+    reach = nominal_leg + model.reach_margin
+    anchor_body[:, 2] = 0.0  # the point of the base above each nominal foot
+
+    # footholds: one variable point per stance run, on the planned surface height
+    foothold_var: dict[tuple[int, int], ca.MX] = {}
+    foot_at = [[None] * n_feet for _ in range(n)]
+    for i, k0, k1 in _stance_runs(contact):
+        planned = np.asarray(ref.foot_positions[k0, i], dtype=float)
+        xy = opti.variable(2)
+        opti.set_initial(xy, planned[:2])
+        opti.subject_to(opti.bounded(planned[:2] - model.foothold_slack, xy, planned[:2] + model.foothold_slack))
+        point = ca.vertcat(xy, planned[2])
+        foothold_var[(i, k0)] = xy
+        for k in range(k0, k1):
+            foot_at[k][i] = point
+
+    init_f, init_m, _ = implied_wrenches(ref, robot)
+    U_vars: list[list[ca.MX | None]] = []
+    objective_track = 0
+    for k in range(n):
+        parts, feet_k, row = [], [], []
+        for i in range(n_feet):
+            if contact[k, i]:
+                u_scaled = opti.variable(6)  # wrench in units of the weight (N and N·m per m·g)
+                opti.set_initial(u_scaled, np.concatenate([init_f[k, i], init_m[k, i]]) / weight)
+                u = weight * u_scaled
+                f, tau = u[0:3], u[3:6]
+                fz = f[2]
+                # foot (heading) frame: x forward, y left
+                fx, fy = cy * f[0] + sy * f[1], -sy * f[0] + cy * f[1]
+                tx, ty = cy * tau[0] + sy * tau[1], -sy * tau[0] + cy * tau[1]
+                opti.subject_to(opti.bounded(0.0, fz, f_max))
+                for c_j, s_j in FACETS:  # the cone, by an inscribed 8-sided pyramid
+                    opti.subject_to(c_j * fx + s_j * fy <= mu_inner * fz)
+                opti.subject_to(opti.bounded(-w_half * fz, tx, w_half * fz))
+                opti.subject_to(opti.bounded(-l * fz, ty, l * fz))
+                opti.subject_to(opti.bounded(-mu * l / 2 * fz, tau[2], mu * l / 2 * fz))
+                parts.append(u)
+                feet_k.append(foot_at[k][i])
+                row.append(u)
+                objective_track += PULL * 1e-2 * (ca.sumsqr(u_scaled[0:3]) + ca.sumsqr(u_scaled[3:6]))
+            else:
+                parts.append(ca.MX.zeros(6))
+                feet_k.append(ca.MX.zeros(3))
+                row.append(None)
+        U_vars.append(row)
+        opti.subject_to(X[:, k + 1] == step(X[:, k], ca.vertcat(*parts), ca.vertcat(*feet_k)))
+
+    opti.subject_to(X[:, 0] == x0)
+    distances_sq = []
+    for k in range(n + 1):
+        p, q = X[0:3, k], X[3:7, k]
+        R = _quat_matrix(q)
+        p_base = p - R @ c_body
+        dp = p_base - ref.position[k]
+        d2 = ca.sum1(ca.DM(w_pos) * dp**2)
+        if orientation_weight > 0:
+            d2 = d2 + orientation_weight * 4.0 * (1.0 - ca.dot(q, ref_q[k]) ** 2)
+        distances_sq.append(d2)
+        opti.subject_to(d2 <= t_eps)
+        # a faint pull on the full state picks one trajectory among the W-equivalent ones
+        objective_track += PULL / (n + 1) * (ca.sumsqr(p_base - ref.position[k]) + 0.1 * ca.sumsqr(q - ref_q[k]))
+        if k < n:
+            for i in range(n_feet):
+                if contact[k, i]:
+                    leg = foot_at[k][i] - (p_base + R @ anchor_body[i])  # anchor to foot, world
+                    opti.subject_to(ca.sumsqr(leg) <= reach[i] ** 2)
+                    opti.subject_to(ca.dot(R[:, 2], leg) <= -model.min_leg_fraction * nominal_leg[i])
+    opti.subject_to(t_eps >= 0)
+    mean_sq = sum(distances_sq) / (n + 1)
+    opti.minimize(t_eps + 1e-2 * mean_sq + objective_track)
+
+    # warm start from the reference
+    R_ref = quat_to_matrix(ref_q)
+    X_init = np.concatenate(
+        [ref.com_position, ref_q, ref.com_velocity, np.einsum("kji,kj->ki", R_ref, ref.angular_velocity)], axis=1
+    )
+    X_init[0] = x0
+    opti.set_initial(X, X_init.T)
+    opti.set_initial(t_eps, 1e-4)
+    opti.solver(
+        "ipopt",
+        {"expand": True, "print_time": False},
+        {"print_level": 0, "max_iter": int(max_iter), "tol": tol, "sb": "yes", "mu_strategy": "adaptive"},
+    )
+    start_time = time.perf_counter()
+    try:
+        sol = opti.solve()
+        value, success = sol.value, True
+    except RuntimeError:
+        value, success = opti.debug.value, False
+    seconds = time.perf_counter() - start_time
+    stats = opti.stats()
+    status = str(stats.get("return_status", "unknown"))
+    iterations = int(stats.get("iter_count", -1))
+    if not success:
+        warnings.warn(
+            f"nearest_feasible: IPOPT did not converge for oracle {ref.oracle!r} mode {ref.mode.mode!r} "
+            f"({status}); the last iterate is reported",
+            OracleWarning,
+            stacklevel=2,
+        )
+
+    Xs = np.asarray(value(X)).T.reshape(n + 1, 13)
+    forces = np.zeros((n, n_feet, 3))
+    moments = np.zeros((n, n_feet, 3))
+    footholds = np.zeros((n, n_feet, 3))
+    for k in range(n):
+        for i in range(n_feet):
+            if U_vars[k][i] is not None:
+                u = np.asarray(value(U_vars[k][i])).ravel()
+                forces[k, i], moments[k, i] = u[:3], u[3:]
+                footholds[k, i] = np.asarray(value(foot_at[k][i])).ravel()
+    quat = Xs[:, 3:7] / np.linalg.norm(Xs[:, 3:7], axis=1, keepdims=True)
+    R = quat_to_matrix(quat)
+    com = Xs[:, 0:3]
+    position = com - R @ c_body
+    omega_world = np.einsum("kij,kj->ki", R, Xs[:, 10:13])
+    distances = weighted_distance(position, ref.position, w_pos, quat, ref_q, orientation_weight)
+    resim = srb.simulate(com[0], quat[0], Xs[0, 7:10], omega_world[0], forces, moments, footholds, dt, substeps=20)
+    return NearestFeasible(
+        epsilon=float(distances.max()),
+        distances=distances,
+        position=position,
+        com_position=com,
+        com_velocity=Xs[:, 7:10],
+        quaternion=quat,
+        angular_velocity=omega_world,
+        forces=forces,
+        moments=moments,
+        footholds=footholds,
+        success=success,
+        status=status,
+        iterations=iterations,
+        solve_seconds=seconds,
+        resimulation_error=float(np.linalg.norm(resim.position - com, axis=1).max()),
+        resimulation_rotation_error=float(
+            (2.0 * np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", resim.quaternion, quat)), -1.0, 1.0))).max()
+        ),
+    )
