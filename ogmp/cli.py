@@ -22,12 +22,35 @@ def _observations(text: str) -> tuple[str, ...]:
     return parts
 
 
+def _rho(text: str) -> float | str:
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--rho: expected a number of metres or 'auto', got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"--rho: must be positive, got {text!r}")
+    return value
+
+
 def train_main(argv: list[str] | None = None) -> None:
     """``ogmp-train --task {parkour,dive} --oracle {li,lqr,prev,mpc} --rho R --horizon H --obs ...``"""
     parser = argparse.ArgumentParser(prog="ogmp-train", description="Oracle-guided PPO on a task environment.")
     parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
     parser.add_argument("--oracle", default="prev", help="li, lqr, prev, mpc or module:Class")
-    parser.add_argument("--rho", type=float, default=None, help="exploration bound [m] (task default)")
+    parser.add_argument(
+        "--rho",
+        type=_rho,
+        default=None,
+        help="exploration bound [m] (task default), or 'auto': predicted from the oracle's ε̂ by --alpha-fit",
+    )
+    parser.add_argument(
+        "--alpha-fit",
+        type=pathlib.Path,
+        default=None,
+        help="α fit for --rho auto (default runs/rho_sweep_<task>/alpha_fit.json, written by ogmp-rho-sweep)",
+    )
     parser.add_argument("--horizon", type=int, default=30, help="oracle horizon Δt [control steps]")
     parser.add_argument(
         "--obs",
@@ -47,6 +70,11 @@ def train_main(argv: list[str] | None = None) -> None:
 
     from ogmp.train import TrainConfig, train
 
+    if args.rho == "auto":
+        from ogmp.train.rho import resolve_auto_rho
+
+        fit = args.alpha_fit or pathlib.Path("runs") / f"rho_sweep_{args.task}" / "alpha_fit.json"
+        args.rho = resolve_auto_rho(args.task, args.oracle, fit)
     fields = dict(
         task=args.task,
         oracle=args.oracle,
@@ -124,3 +152,80 @@ def _curve(args: argparse.Namespace, evaluate) -> None:
     fig.tight_layout()
     fig.savefig(args.run_dir / "eval_curve.png", dpi=110)
     print(f"wrote {csv} and eval_curve.png")
+
+
+def rho_sweep_main(argv: list[str] | None = None) -> None:
+    """``ogmp-rho-sweep --task dive --oracle prev li --rho 0.1 0.4 0.8``: grid over ρ, ρ* per oracle, α fit."""
+    parser = argparse.ArgumentParser(prog="ogmp-rho-sweep", description="Pick ρ from the α(ε) trend.")
+    parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
+    parser.add_argument("--oracle", nargs="+", default=["prev", "li"])
+    parser.add_argument("--rho", type=float, nargs="+", default=[0.1, 0.4, 0.8])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--iterations", type=int, default=50, help="PPO iterations per trial")
+    parser.add_argument("--num-envs", type=int, default=16)
+    parser.add_argument("--steps-per-env", type=int, default=64)
+    parser.add_argument("--episodes", type=int, default=20, help="test episodes per trial")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local")
+    parser.add_argument("--workers", type=int, default=1, help="trials at once")
+    parser.add_argument("--epsilon-dir", type=pathlib.Path, default=None, help="ogmp-epsilon output to read ε̂ from")
+    parser.add_argument("--predict", nargs="*", default=[], help="oracles to predict ρ for from the fit")
+    parser.add_argument("--out", type=pathlib.Path, default=None, help="default runs/rho_sweep_<task>")
+    args = parser.parse_args(argv)
+
+    from ogmp.train.rho import oracle_epsilon, run_sweep
+
+    out = args.out or pathlib.Path("runs") / f"rho_sweep_{args.task}"
+    _, fit = run_sweep(
+        args.task,
+        args.oracle,
+        args.rho,
+        out,
+        seeds=tuple(args.seeds),
+        iterations=args.iterations,
+        num_envs=args.num_envs,
+        steps_per_env=args.steps_per_env,
+        episodes=args.episodes,
+        backend=args.backend,
+        workers=args.workers,
+        epsilon_dir=args.epsilon_dir,
+    )
+    print(f"\n{'oracle':>8} {'ε̂ [m]':>8} {'ρ*':>6}  test return per ρ")
+    for p in fit.points:
+        returns = "  ".join(f"ρ={k}: {v:.2f}" for k, v in p["returns"].items())
+        print(f"{p['oracle']:>8} {p['epsilon']:8.4f} {p['rho_star']:6g}  {returns}")
+    print(f"α fit: ε knots {fit.epsilon_knots} → ρ knots {fit.rho_knots}; wrote {out / 'alpha_fit.json'}")
+    for oracle in args.predict:
+        epsilon = oracle_epsilon(args.task, oracle, args.epsilon_dir or out)
+        print(f"predicted ρ for {oracle!r}: ε̂ = {epsilon:.4f} m → ρ = {fit.predict(epsilon):.3f} m")
+    _plot_sweep(fit, out / "alpha_fit.png")
+
+
+def _plot_sweep(fit, path: pathlib.Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 3.2))
+    for p in fit.points:
+        rhos = [float(k) for k in p["returns"]]
+        ax1.plot(rhos, list(p["returns"].values()), marker="o", label=f"{p['oracle']} (ε̂ {p['epsilon']:.3f})")
+    ax1.set_xlabel("ρ [m]")
+    ax1.set_ylabel("test return")
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3)
+    ax2.scatter([p["epsilon"] for p in fit.points], [p["rho_star"] for p in fit.points], color="k", zorder=3)
+    for p in fit.points:
+        ax2.annotate(p["oracle"], (p["epsilon"], p["rho_star"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax2.plot(fit.epsilon_knots, fit.rho_knots, drawstyle="default", color="tab:red", label="isotonic α")
+    ax2.set_xlabel("ε̂ [m]")
+    ax2.set_ylabel("ρ* [m]")
+    ax2.legend(fontsize=7)
+    ax2.grid(alpha=0.3)
+    fig.suptitle(f"{fit.task}: ρ* = α(ε̂)", fontsize=9)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+    print(f"wrote {path}")
