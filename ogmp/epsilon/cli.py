@@ -32,7 +32,7 @@ def plot_estimates(estimates: list[Any], path: pathlib.Path) -> pathlib.Path:
     rng = np.random.default_rng(0)
     for ax, mode in zip(axes[0], modes, strict=True):
         for j, est in enumerate(estimates):
-            values = [c.epsilon for c in est.cases if mode in ("all", c.mode)]
+            values = [c.epsilon for c in est.cases if c.success and mode in ("all", c.mode)]
             stats = est.overall if mode == "all" else est.per_mode[mode]
             ax.scatter(j + rng.uniform(-0.12, 0.12, len(values)), values, s=9, alpha=0.5, color=f"C{j}")
             ax.errorbar(

@@ -87,8 +87,10 @@ class EpsilonEstimate:
     """The model-based ε̂ of one oracle on one task.
 
     ``cases`` per query; ``per_mode[mode]`` and ``overall`` hold ``mean``, ``ci_low``, ``ci_high``
-    (bootstrap 95 % interval of the mean), ``max`` and ``n`` [m]. ``epsilon`` is the overall mean,
-    the figure the ρ selection uses.
+    (bootstrap 95 % interval of the mean), ``max`` [m] and ``n`` over the cases whose solve converged,
+    and ``failed``: the cases where IPOPT did not (an infeasible problem under the model, for example a
+    planned foothold out of reach; they are listed in ``cases`` and left out of the statistics).
+    ``epsilon`` is the overall mean, the figure the ρ selection uses.
     """
 
     oracle: str
@@ -113,7 +115,7 @@ class EpsilonEstimate:
         lines.append(f"{'mode':>10} {'n':>3} {'mean':>8} {'95% CI':>19} {'max':>8} {'failed':>6}")
         rows = [*self.per_mode.items(), ("all", self.overall)]
         for mode, s in rows:
-            failed = sum(not c.success for c in self.cases if mode in ("all", c.mode))
+            failed = s["failed"]
             lines.append(
                 f"{mode:>10} {s['n']:>3d} {s['mean']:8.4f} [{s['ci_low']:8.4f}, {s['ci_high']:8.4f}] "
                 f"{s['max']:8.4f} {failed:>6d}"
@@ -254,16 +256,19 @@ def estimate_epsilon(
                 distances=sol.distances.tolist(),
             )
         )
+    ok = [c for c in results if c.success]
     per_mode = {}
     for mode in dict.fromkeys(c.mode for c in results):
-        per_mode[mode] = _summary([c.epsilon for c in results if c.mode == mode], seed)
+        per_mode[mode] = _summary([c.epsilon for c in ok if c.mode == mode], seed)
+        per_mode[mode]["failed"] = sum(not c.success for c in results if c.mode == mode)
+    overall = _summary([c.epsilon for c in ok], seed) | {"failed": len(results) - len(ok)}
     return EpsilonEstimate(
         oracle=name,
         task=task,
         weights=w,  # type: ignore[arg-type]
         cases=results,
         per_mode=per_mode,
-        overall=_summary([c.epsilon for c in results], seed),
+        overall=overall,
         seed=seed,
         seconds=time.perf_counter() - start,
     )

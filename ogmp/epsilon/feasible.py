@@ -64,7 +64,7 @@ class FeasibilityModel:
     mu: float = 0.5
     f_max_factor: float = 4.0
     reach_margin: float = 0.05
-    foothold_slack: float = 0.1
+    foothold_slack: float = 0.25
     min_leg_fraction: float = 0.4
     substeps: int = 2
 
