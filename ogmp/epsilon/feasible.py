@@ -40,6 +40,7 @@ Array = NDArray[np.float64]
 #: weight of the faint pull towards the whole reference (and of the wrench regulariser) that picks one
 #: trajectory among those with the same W-distance; small against the epigraph objective
 PULL = 1e-4
+IPOPT_OPTIONS: dict[str, object] = {"mu_strategy": "monotone"}
 
 #: facet normals (cos, sin) of the friction pyramid inscribed in the cone
 FACETS: tuple[tuple[float, float], ...] = tuple(
@@ -318,6 +319,7 @@ def nearest_feasible(
 
     # footholds: one variable point per stance run, on the planned surface height
     foothold_var: dict[tuple[int, int], ca.MX] = {}
+    foothold_pull = 0
     foot_at = [[None] * n_feet for _ in range(n)]
     for i, k0, k1 in _stance_runs(contact):
         planned = np.asarray(ref.foot_positions[k0, i], dtype=float)
@@ -326,12 +328,13 @@ def nearest_feasible(
         opti.subject_to(opti.bounded(planned[:2] - model.foothold_slack, xy, planned[:2] + model.foothold_slack))
         point = ca.vertcat(xy, planned[2])
         foothold_var[(i, k0)] = xy
+        foothold_pull += PULL * ca.sumsqr(xy - planned[:2])
         for k in range(k0, k1):
             foot_at[k][i] = point
 
     init_f, init_m, _ = implied_wrenches(ref, robot)
     U_vars: list[list[ca.MX | None]] = []
-    objective_track = 0
+    objective_track = foothold_pull
     for k in range(n):
         parts, feet_k, row = [], [], []
         for i in range(n_feet):
@@ -396,7 +399,7 @@ def nearest_feasible(
     opti.solver(
         "ipopt",
         {"expand": True, "print_time": False},
-        {"print_level": 0, "max_iter": int(max_iter), "tol": tol, "sb": "yes", "mu_strategy": "adaptive"},
+        {"print_level": 0, "max_iter": int(max_iter), "tol": tol, "sb": "yes", **IPOPT_OPTIONS},
     )
     start_time = time.perf_counter()
     try:
