@@ -14,13 +14,18 @@ every tool that takes an oracle name takes it too::
 
     oracle = make_oracle("mine", robot)
 
-``make_oracle`` also accepts ``"package.module:ClassName"`` for classes not registered.
+``make_oracle`` also accepts ``"package.module:ClassName"`` or ``"path/to/file.py:ClassName"`` for
+classes not registered.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import pathlib
+import sys
 from collections.abc import Callable
+from types import ModuleType
 from typing import Any
 
 from ogmp.models.robot import RobotModel
@@ -55,14 +60,28 @@ def available_oracles() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def _import(module_name: str) -> ModuleType:
+    """A module by dotted name, or a Python file by path (``path/to/my_oracle.py``)."""
+    if module_name.endswith(".py"):
+        path = pathlib.Path(module_name)
+        if not path.is_file():
+            raise ImportError(f"no file {module_name!r}")
+        spec = importlib.util.spec_from_file_location(f"ogmp_user_oracle_{path.stem}", path)
+        module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+        sys.modules[spec.name] = module  # type: ignore[union-attr]
+        spec.loader.exec_module(module)  # type: ignore[union-attr]
+        return module
+    return importlib.import_module(module_name)
+
+
 def _resolve(name: str) -> type[Oracle]:
     if name in _REGISTRY:
         return _REGISTRY[name]
     if isinstance(name, str) and ":" in name:
-        module_name, _, attr = name.partition(":")
+        module_name, _, attr = name.rpartition(":")
         try:
-            klass = getattr(importlib.import_module(module_name), attr)
-        except (ImportError, AttributeError) as exc:
+            klass = getattr(_import(module_name), attr)
+        except (ImportError, AttributeError, OSError) as exc:
             raise ValueError(f"oracle: cannot import {name!r}: {exc}") from exc
         if not (isinstance(klass, type) and issubclass(klass, Oracle)):
             raise ValueError(f"oracle: {name!r} is not a subclass of ogmp.oracles.Oracle")

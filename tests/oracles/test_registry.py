@@ -68,3 +68,15 @@ def test_errors_name_the_value():
         make_oracle("li", horizon=0)
     with pytest.raises(ValueError, match="dt"):
         make_oracle("prev", dt=-0.03)
+
+
+def test_an_oracle_class_in_a_python_file_is_found_by_path(tmp_path):
+    source = tmp_path / "my_oracle.py"
+    source.write_text(
+        "from ogmp.oracles import LinearOracle\n\nclass FileOracle(LinearOracle):\n    name = 'file-li'\n"
+    )
+    oracle = make_oracle(f"{source}:FileOracle")
+    assert type(oracle).__name__ == "FileOracle"
+    assert oracle.query(standing(oracle.robot), "settle", {"v": 0.0}).oracle == "file-li"
+    with pytest.raises(ValueError, match="cannot import"):
+        make_oracle(f"{tmp_path / 'missing.py'}:FileOracle")
