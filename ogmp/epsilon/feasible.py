@@ -40,7 +40,9 @@ Array = NDArray[np.float64]
 #: weight of the faint pull towards the whole reference (and of the wrench regulariser) that picks one
 #: trajectory among those with the same W-distance; small against the epigraph objective
 PULL = 1e-4
-IPOPT_OPTIONS: dict[str, object] = {"mu_strategy": "monotone"}
+#: IPOPT settings tried in turn until one converges (monotone barrier first: the adaptive one stalled on
+#: preview flips with free footholds; it rescues some of the cases where monotone fails)
+IPOPT_ATTEMPTS: tuple[dict[str, object], ...] = ({"mu_strategy": "monotone"}, {"mu_strategy": "adaptive"})
 
 #: facet normals (cos, sin) of the friction pyramid inscribed in the cone
 FACETS: tuple[tuple[float, float], ...] = tuple(
@@ -396,25 +398,30 @@ def nearest_feasible(
     X_init[0] = x0
     opti.set_initial(X, X_init.T)
     opti.set_initial(t_eps, 1e-4)
-    opti.solver(
-        "ipopt",
-        {"expand": True, "print_time": False},
-        {"print_level": 0, "max_iter": int(max_iter), "tol": tol, "sb": "yes", **IPOPT_OPTIONS},
-    )
     start_time = time.perf_counter()
-    try:
-        sol = opti.solve()
-        value, success = sol.value, True
-    except RuntimeError:
-        value, success = opti.debug.value, False
+    iterations = 0
+    for attempt, options in enumerate(IPOPT_ATTEMPTS):
+        # a failed attempt is retried from the same warm start with another barrier strategy
+        opti.solver(
+            "ipopt",
+            {"expand": True, "print_time": False},
+            {"print_level": 0, "max_iter": int(max_iter), "tol": tol, "sb": "yes", **options},
+        )
+        try:
+            sol = opti.solve()
+            value, success = sol.value, True
+        except RuntimeError:
+            value, success = opti.debug.value, False
+        stats = opti.stats()
+        status = str(stats.get("return_status", "unknown"))
+        iterations += int(stats.get("iter_count", 0))
+        if success or attempt == len(IPOPT_ATTEMPTS) - 1:
+            break
     seconds = time.perf_counter() - start_time
-    stats = opti.stats()
-    status = str(stats.get("return_status", "unknown"))
-    iterations = int(stats.get("iter_count", -1))
     if not success:
         warnings.warn(
             f"nearest_feasible: IPOPT did not converge for oracle {ref.oracle!r} mode {ref.mode.mode!r} "
-            f"({status}); the last iterate is reported",
+            f"({status}, {len(IPOPT_ATTEMPTS)} attempts); the last iterate is reported",
             OracleWarning,
             stacklevel=2,
         )
