@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ogmp.epsilon.feasible import FeasibilityModel, check_reference, nearest_feasible
 from ogmp.oracles import TASK_MODES, Oracle, Track, TrackElement, sample_params
+from ogmp.oracles.consistency import constraint_violation
 from ogmp.oracles.terrain import Terrain
 
 Array = NDArray[np.float64]
@@ -55,7 +56,9 @@ class Case:
 
 @dataclass
 class CaseResult:
-    """ε̂ of one case [m] and how the solve went."""
+    """ε̂ of one case [m], when in the reference it is largest [s], how the solve went, and the
+    reference's own contact-constraint violations (:func:`~ogmp.oracles.consistency.constraint_violation`,
+    N, N·m and m), which usually say *why* a reference is far from feasible."""
 
     mode: str
     params: dict[str, Any]
@@ -65,6 +68,7 @@ class CaseResult:
     status: str
     solve_seconds: float
     distances: list[float] = field(repr=False, default_factory=list)
+    violations: dict[str, float] = field(default_factory=dict)
 
 
 def bootstrap_interval(
@@ -120,6 +124,16 @@ class EpsilonEstimate:
                 f"{mode:>10} {s['n']:>3d} {s['mean']:8.4f} [{s['ci_low']:8.4f}, {s['ci_high']:8.4f}] "
                 f"{s['max']:8.4f} {failed:>6d}"
             )
+        lines.append("reference's own constraint violations, mean over the cases (max):")
+        for mode in self.per_mode:
+            cases = [c for c in self.cases if c.mode == mode and c.violations]
+            if cases:
+                keys = cases[0].violations
+                parts = [
+                    f"{k} {np.mean([c.violations[k] for c in cases]):.3g} ({max(c.violations[k] for c in cases):.3g})"
+                    for k in keys
+                ]
+                lines.append(f"{mode:>10}: " + ", ".join(parts))
         return "\n".join(lines)
 
     def save(self, path: str | os.PathLike) -> pathlib.Path:
@@ -254,6 +268,7 @@ def estimate_epsilon(
                 status=sol.status,
                 solve_seconds=sol.solve_seconds,
                 distances=sol.distances.tolist(),
+                violations=constraint_violation(ref, oracle.robot, terrain=case.terrain).as_dict(),
             )
         )
     ok = [c for c in results if c.success]
