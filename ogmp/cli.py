@@ -62,6 +62,9 @@ def train_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps-per-env", type=int, default=64)
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--save-interval", type=int, default=10)
+    parser.add_argument(
+        "--eval-episodes", type=int, default=10, help="test-environment episodes at every checkpoint (0: none)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -83,6 +86,7 @@ def train_main(argv: list[str] | None = None) -> None:
         observations=args.obs,
         iterations=args.iterations,
         save_interval=args.save_interval,
+        eval_episodes=args.eval_episodes,
         seed=args.seed,
     )
     if not args.paper:
@@ -103,6 +107,8 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--curve", action="store_true", help="evaluate every model_<it>.pt: write eval_curve.csv and eval_curve.png"
     )
+    parser.add_argument("--video", type=pathlib.Path, default=None, help="also render one episode to this GIF")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the rendered episode")
     args = parser.parse_args(argv)
 
     from ogmp.train import evaluate
@@ -118,6 +124,26 @@ def eval_main(argv: list[str] | None = None) -> None:
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(summary, indent=2))
     os.replace(tmp, out)
+    if args.video is not None:
+        _video(args.run_dir, args.checkpoint, args.video, args.seed)
+
+
+def _video(run_dir: pathlib.Path, checkpoint: str, path: pathlib.Path, seed: int) -> None:
+    """One test episode through the inference pipeline, rendered with the reference ghost, as a GIF."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from PIL import Image
+
+    from ogmp.train.pipeline import InferencePipeline
+
+    pipe = InferencePipeline.from_run(run_dir, checkpoint, render=True)
+    rollout = pipe.rollout(seed=seed)
+    pipe.close()
+    images = [Image.fromarray(frame) for frame in rollout.frames]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=30, loop=0)
+    os.replace(tmp, path)
+    print(f"wrote {path}: {len(images)} frames, return {rollout.returns[0]:.2f}, length {rollout.lengths[0]}")
 
 
 def _curve(args: argparse.Namespace, evaluate) -> None:

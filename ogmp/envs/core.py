@@ -117,6 +117,7 @@ class _World:
     start_x: float = 0.0
     command: tuple[str, dict[str, Any]] | None = None
     mode_code: Array | None = None
+    latent: Array | None = None
 
 
 class TaskCore:
@@ -157,7 +158,8 @@ class TaskCore:
 
         ``options``: ``track`` (a :class:`Track`, parkour), ``height`` and ``direction`` (dive),
         ``qpos`` / ``qvel`` (the initial state), ``mode`` and ``params`` (command this mode at every
-        re-plan instead of the task's mode sequence, as the analyses do).
+        re-plan instead of the task's mode sequence, as the analyses do), ``latent`` (a fixed mode command
+``(mode_size,)`` given to the policy instead of the encoded reference: the latent-space analyses).
         """
         options = dict(options or {})
         world = self.worlds[i]
@@ -185,6 +187,14 @@ class TaskCore:
         world.start_x = float(self.sim.datas[i].qpos[0])
         world.ref = None
         world.command = (str(options["mode"]), dict(options.get("params") or {})) if "mode" in options else None
+        world.latent = None
+        if options.get("latent") is not None:
+            latent = np.asarray(options["latent"], dtype=float)
+            if latent.shape != (self._mode_size(),) or not np.all(np.isfinite(latent)):
+                raise ValueError(
+                    f"latent: expected {self._mode_size()} finite values (the mode command), got {options['latent']!r}"
+                )
+            world.latent = latent
         self._replan(i)
 
     def _terrain_height(self, i: int, x: Array, y: Array | None = None) -> Array:
@@ -217,7 +227,10 @@ class TaskCore:
         else:
             ref = self.oracle.query(state, "settle", {})
         world.ref, world.ref_start = ref, world.step
-        world.mode_code = self.encoder.encode(ref) if self.encoder is not None else self.mode_encoding(ref)
+        if world.latent is not None:
+            world.mode_code = world.latent
+        else:
+            world.mode_code = self.encoder.encode(ref) if self.encoder is not None else self.mode_encoding(ref)
 
     # ------------------------------------------------------------------- step
     def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:

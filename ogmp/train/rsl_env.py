@@ -35,6 +35,13 @@ class RslVecEnv(VecEnv):
         self._obs = self._tensor(obs)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
 
+    def reset(self, seed: int | None = None) -> TensorDict:
+        """Reset every world (``seed`` restarts the seed sequence; ``None`` continues it)."""
+        obs, _ = self.env.reset(seed=seed)
+        self._obs = self._tensor(obs)
+        self.episode_length_buf.zero_()
+        return self._obs
+
     def _tensor(self, array: np.ndarray) -> TensorDict:
         return TensorDict(
             {"policy": torch.as_tensor(array, dtype=torch.float32, device=self.device)}, batch_size=[self.num_envs]

@@ -24,13 +24,17 @@ from ogmp.envs.core import TaskConfig
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.train.rsl_env import RslVecEnv
 
-__all__ = ["EvalResult", "TrainConfig", "evaluate", "load_policy", "ppo_config", "train"]
+__all__ = ["EvalResult", "TrainConfig", "evaluate", "evaluate_policy", "load_policy", "ppo_config", "train"]
 
 
 @dataclass
 class TrainConfig:
     """A training run. Defaults are sized for a 2-vCPU machine (16 worlds × 64 steps = 1024 samples per
-    iteration); :meth:`paper` gives the paper's scale (about 50,000 samples per iteration)."""
+    iteration); :meth:`paper` gives the paper's scale (about 50,000 samples per iteration).
+
+    At every checkpoint (``save_interval`` iterations) the current policy is evaluated over
+    ``eval_episodes`` episodes of the test environment (0: never): TensorBoard ``Eval/*`` and
+    ``eval_periodic.csv`` in the run directory."""
 
     task: str = "dive"
     oracle: str = "prev"
@@ -49,6 +53,7 @@ class TrainConfig:
     rnn_hidden: int = 128
     rnn_layers: int = 2
     save_interval: int = 10
+    eval_episodes: int = 10
     seed: int = 0
     env_overrides: dict[str, Any] = field(default_factory=dict)
 
@@ -107,9 +112,51 @@ def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
 
 
 class _Runner(OnPolicyRunner):
-    """rsl_rl's runner with atomic checkpoints, a ``last.pt``, and resume that continues the count."""
+    """rsl_rl's runner with atomic checkpoints, a ``last.pt``, resume that continues the count, and an
+    evaluation in the test environment at every checkpoint."""
+
+    ogmp_cfg: TrainConfig | None = None
+    _eval_env: RslVecEnv | None = None
+    _last_eval: int = -1
 
     def save(self, path: str, infos: dict | None = None) -> None:
+        self._save_atomic(path, infos)
+        cfg = self.ogmp_cfg
+        it = self.current_learning_iteration
+        if cfg is not None and cfg.eval_episodes > 0 and self.logger.writer is not None and it != self._last_eval:
+            self._last_eval = it
+            self._evaluate_now(pathlib.Path(path).parent, it)
+
+    def _evaluate_now(self, run_dir: pathlib.Path, it: int) -> None:
+        cfg = self.ogmp_cfg
+        assert cfg is not None
+        if self._eval_env is None:
+            n = min(cfg.eval_episodes, 10)
+            self._eval_env = RslVecEnv(_make_env(cfg, test=True, num_envs=n), seed=cfg.seed + 7919)
+        policy = self.alg.get_policy()
+        # the actor's memory belongs to the training rollout: set it aside and put it back afterwards
+        saved = policy.get_hidden_state() if hasattr(policy, "get_hidden_state") else None
+        self.alg.eval_mode()
+        try:
+            result = evaluate_policy(policy, self._eval_env, cfg.eval_episodes, cfg.task, seed=cfg.seed + 7919)
+        finally:
+            self.alg.train_mode()
+            if hasattr(policy, "reset"):
+                with torch.inference_mode():
+                    policy.reset(hidden_state=saved)
+        summary = result.summary()
+        for key in ("return_mean", "length_mean", "displacement_mean", "flips_landed"):
+            if np.isfinite(summary[key]):
+                self.logger.writer.add_scalar(f"Eval/{key}", summary[key], it)
+        csv = run_dir / "eval_periodic.csv"
+        keys = ["iteration", *summary]
+        lines = csv.read_text().splitlines() if csv.is_file() else [",".join(keys)]
+        lines.append(",".join(str(v) for v in [it, *summary.values()]))
+        tmp = csv.with_name(".eval_periodic.csv.tmp")
+        tmp.write_text("\n".join(lines) + "\n")
+        os.replace(tmp, csv)
+
+    def _save_atomic(self, path: str, infos: dict | None = None) -> None:
         path = pathlib.Path(path)
         tmp = path.with_name(f".{path.name}.tmp")
         saved = self.alg.save()
@@ -153,6 +200,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False)
     torch.manual_seed(cfg.seed)  # the environments are seeded through RslVecEnv
     env = RslVecEnv(_make_env(cfg), seed=cfg.seed)
     runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device="cpu")
+    runner.ogmp_cfg = cfg
     if resume:
         runner.resume(run_dir / "last.pt")
     runner.learn(cfg.iterations)
@@ -200,12 +248,20 @@ def evaluate(
 ) -> EvalResult:
     """Run ``episodes`` episodes of the run's policy in the paper's test environment."""
     policy, env, cfg = load_policy(run_dir, checkpoint, num_envs)
+    return evaluate_policy(policy, env, episodes, cfg.task, seed=cfg.seed + 1)
+
+
+def evaluate_policy(policy: Any, env: RslVecEnv, episodes: int, task: str, *, seed: int | None = None) -> EvalResult:
+    """Run ``episodes`` episodes of ``policy`` in ``env`` (a test-environment batch) from a reset with
+    ``seed`` (the same seed gives the same task variants, so evaluations are comparable)."""
+    num_envs = env.num_envs
     returns, lengths, displacements, landed = [], [], [], []
     running = np.zeros(num_envs)
     steps = np.zeros(num_envs, dtype=int)
-    obs = env.get_observations()
+    obs = env.reset(seed)
     if hasattr(policy, "reset"):
-        policy.reset()
+        with torch.inference_mode():
+            policy.reset()
     while len(returns) < episodes:
         with torch.inference_mode():
             actions = policy(obs)
@@ -224,5 +280,5 @@ def evaluate(
                 policy.reset(torch.as_tensor(done))
     n = episodes
     return EvalResult(
-        returns[:n], lengths[:n], displacements[:n], float(np.mean(landed[:n])) if cfg.task == "dive" else float("nan")
+        returns[:n], lengths[:n], displacements[:n], float(np.mean(landed[:n])) if task == "dive" else float("nan")
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -63,3 +64,51 @@ def test_eval_curve_over_checkpoints(tmp_path):
     lines = (run / "eval_curve.csv").read_text().splitlines()
     assert lines[0].startswith("iteration,") and len(lines) == 1 + 2  # model_0 and model_1
     assert (run / "eval_curve.png").is_file()
+
+
+def test_periodic_evaluation_logs_without_perturbing_training(tmp_path):
+    """Evaluating at every checkpoint writes eval_periodic.csv and Eval/* scalars, and leaves the
+    training itself bitwise unchanged (the actor's memory and the RNG are set aside)."""
+    with_eval, without = tmp_path / "eval", tmp_path / "plain"
+    train_main([*TINY, "--iterations", "2", "--run-dir", str(with_eval), "--eval-episodes", "2"])
+    train_main([*TINY, "--iterations", "2", "--run-dir", str(without), "--eval-episodes", "0"])
+    rows = (with_eval / "eval_periodic.csv").read_text().splitlines()
+    assert rows[0].startswith("iteration,episodes,return_mean")
+    assert [r.split(",")[0] for r in rows[1:]] == ["0", "1"]
+    assert not (without / "eval_periodic.csv").exists()
+    a = torch.load(with_eval / "last.pt", weights_only=False)["actor_state_dict"]
+    b = torch.load(without / "last.pt", weights_only=False)["actor_state_dict"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(with_eval))
+    events.Reload()
+    assert "Eval/return_mean" in events.Tags()["scalars"]
+
+
+def test_inference_pipeline_and_video(tmp_path):
+    from PIL import Image
+
+    from ogmp.train.pipeline import InferencePipeline
+
+    run = tmp_path / "run"
+    train_main([*TINY, "--iterations", "1", "--run-dir", str(run), "--eval-episodes", "0"])
+    pipe = InferencePipeline.from_run(run, num_envs=2)
+    options = {"height": 1.25, "direction": "back"}
+    first = pipe.rollout(20, seed=3, options=options)
+    again = pipe.rollout(20, seed=3, options=options)
+    steps = first.rewards.shape[0]
+    assert first.base_position.shape == (steps + 1, 2, 3) and first.ref_position.shape == (steps, 2, 3)
+    assert np.array_equal(first.qpos, again.qpos)  # seeded and deterministic
+    assert first.base_position[0, 0, 2] == pytest.approx(1.25 + pipe.core.nominal_q[2], abs=1e-9)
+    assert np.all(first.lengths <= steps) and np.all(np.isfinite(first.returns))
+    # a fixed latent command reaches the policy's observation
+    latent = np.array([0.0, 1.0, 0.3, -0.2])
+    pipe.reset(seed=0, options={**options, "latent": latent})
+    mode_part = pipe.core.observations()[:, 31 + 2 : 31 + 2 + 4]
+    assert np.allclose(mode_part, latent)
+    with pytest.raises(ValueError, match="latent"):
+        pipe.reset(seed=0, options={"latent": [1.0]})
+    eval_main(["--run-dir", str(run), "--episodes", "1", "--num-envs", "1", "--video", str(tmp_path / "v.gif")])
+    gif = Image.open(tmp_path / "v.gif")
+    assert gif.n_frames >= 2
