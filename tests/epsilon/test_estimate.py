@@ -57,3 +57,15 @@ def test_ogmp_epsilon_writes_a_table_json_and_plot(tmp_path, capsys):
     assert {c["mode"] for c in li["cases"]} == {"flip", "settle"}
     assert mpc["per_mode"]["flip"]["mean"] < li["per_mode"]["flip"]["mean"]
     assert (tmp_path / "epsilon_dive.png").stat().st_size > 10_000
+
+
+def test_ogmp_epsilon_rollout_from_a_training_run(tmp_path, capsys):
+    from ogmp.cli import train_main
+
+    run = tmp_path / "run"
+    tiny = ["--task", "dive", "--num-envs", "2", "--steps-per-env", "4", "--iterations", "1", "--eval-episodes", "0"]
+    train_main([*tiny, "--run-dir", str(run)])
+    epsilon_main(["--rollout", str(run), "--episodes", "2", "--out", str(tmp_path / "eps")])
+    result = json.loads((tmp_path / "eps" / "rollout_dive_prev.json").read_text())
+    assert len(result["success"]) == 2 and len(result["episode_max"]) == 2
+    assert "rollout ε̂, task 'dive'" in capsys.readouterr().out
