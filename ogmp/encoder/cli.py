@@ -41,19 +41,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def silhouette(z: np.ndarray, labels: np.ndarray) -> float:
-    """Mean silhouette of ``z`` by ``labels`` (Euclidean), computed here to avoid a dependency."""
-    d = np.linalg.norm(z[:, None, :] - z[None, :, :], axis=-1)
-    scores = []
-    for i in range(len(z)):
-        same = labels == labels[i]
-        same[i] = False
-        if not same.any():
-            scores.append(0.0)
-            continue
-        a = d[i, same].mean()
-        b = min(d[i, labels == other].mean() for other in np.unique(labels) if other != labels[i])
-        scores.append((b - a) / max(a, b, 1e-12))
-    return float(np.mean(scores))
+    """Mean silhouette of ``z`` by ``labels`` (Euclidean; scikit-learn's ``silhouette_score``)."""
+    from sklearn.metrics import silhouette_score
+
+    return float(silhouette_score(z, labels, metric="euclidean"))
 
 
 def main(argv: list[str] | None = None) -> None:
