@@ -26,7 +26,7 @@ import pathlib
 import numpy as np
 
 from ogmp.epsilon.cli import plot_estimates
-from ogmp.epsilon.estimate import estimate_epsilon
+from ogmp.epsilon.estimate import epsilon_filename, estimate_epsilon
 from ogmp.oracles import Oracle, Reference, make_oracle, register_oracle
 from ogmp.oracles.plan import ModePlan
 
@@ -76,7 +76,7 @@ def main() -> None:
     for name in ("li", BallisticLinearOracle.name, "prev"):
         est = estimate_epsilon(make_oracle(name), args.task, n_per_mode=args.per_mode, progress=True)
         print(est.table())
-        est.save(args.out / f"epsilon_{args.task}_{name}.json")
+        est.save(args.out / epsilon_filename(args.task, name))
         estimates.append(est)
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"wrote {plot_estimates(estimates, args.out / f'epsilon_{args.task}.png')}")

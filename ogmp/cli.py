@@ -10,6 +10,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse
 import json
 import pathlib
+import re
 
 from ogmp.envs.core import OBSERVATION_PARTS
 
@@ -92,7 +93,7 @@ def train_main(argv: list[str] | None = None) -> None:
     if not args.paper:
         fields.update(num_envs=args.num_envs, steps_per_env=args.steps_per_env)
     cfg = TrainConfig.paper(**fields) if args.paper else TrainConfig(**fields)
-    run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{args.oracle.replace(':', '_')}"
+    run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{re.sub(r'[^A-Za-z0-9_-]+', '_', args.oracle)}"
     last = train(cfg, run_dir, resume=args.resume)
     print(f"wrote {last}")
 

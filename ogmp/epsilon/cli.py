@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {path}")
         return
 
-    from ogmp.epsilon.estimate import estimate_epsilon
+    from ogmp.epsilon.estimate import epsilon_filename, estimate_epsilon
     from ogmp.oracles import make_oracle
 
     estimates = []
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> None:
             progress=True,
         )
         print(est.table())
-        path = est.save(args.out / f"epsilon_{args.task}_{name.replace(':', '_').replace('.', '_')}.json")
+        path = est.save(args.out / epsilon_filename(args.task, name))
         print(f"wrote {path} ({est.seconds:.0f} s)")
         estimates.append(est)
     if len(estimates) > 1:

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import pathlib
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -33,6 +34,7 @@ __all__ = [
     "CaseResult",
     "EpsilonEstimate",
     "bootstrap_interval",
+    "epsilon_filename",
     "estimate_epsilon",
     "oracle_name",
     "task_cases",
@@ -152,6 +154,11 @@ def _json_default(value: object) -> object:
     if isinstance(value, np.ndarray):
         return value.tolist()
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def epsilon_filename(task: str, oracle: str) -> str:
+    """``epsilon_<task>_<oracle>.json`` with the oracle spec made file-safe (``a/b.py:C`` → ``a_b_py_C``)."""
+    return f"epsilon_{task}_{re.sub(r'[^A-Za-z0-9_-]+', '_', oracle)}.json"
 
 
 def oracle_name(oracle: Oracle) -> str:

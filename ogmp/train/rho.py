@@ -16,6 +16,7 @@ import json
 import math
 import os
 import pathlib
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -175,11 +176,10 @@ def oracle_epsilon(
 ) -> float:
     """ε̂ of ``oracle`` on ``task``: read from ``epsilon_dir/epsilon_<task>_<oracle>.json`` (written by
     ``ogmp-epsilon``) when there, else estimated now (and written there)."""
-    from ogmp.epsilon.estimate import estimate_epsilon
+    from ogmp.epsilon.estimate import epsilon_filename, estimate_epsilon
     from ogmp.oracles import make_oracle
 
-    safe = oracle.replace(":", "_").replace(".", "_")
-    path = pathlib.Path(epsilon_dir) / f"epsilon_{task}_{safe}.json" if epsilon_dir is not None else None
+    path = pathlib.Path(epsilon_dir) / epsilon_filename(task, oracle) if epsilon_dir is not None else None
     if path is not None and path.is_file():
         return float(json.loads(path.read_text())["epsilon"])
     est = estimate_epsilon(make_oracle(oracle), task, n_per_mode=n_per_mode, seed=seed)
@@ -224,7 +224,7 @@ def run_sweep(
             "num_envs": num_envs,
             "steps_per_env": steps_per_env,
             "episodes": episodes,
-            "run_dir": str((out / f"{oracle.replace(':', '_')}_rho{rho:g}_seed{seed}").resolve()),
+            "run_dir": str((out / f"{re.sub(r'[^A-Za-z0-9_-]+', '_', oracle)}_rho{rho:g}_seed{seed}").resolve()),
         }
         for oracle in oracles
         for rho in rhos
