@@ -8,11 +8,11 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import json
 import pathlib
 import re
 
 from ogmp.envs.core import OBSERVATION_PARTS
+from ogmp.io import save_figure, write_json, write_text
 
 
 def _observations(text: str) -> tuple[str, ...]:
@@ -121,10 +121,7 @@ def eval_main(argv: list[str] | None = None) -> None:
     summary = result.summary()
     for key, value in summary.items():
         print(f"{key:>18}: {value:.3f}" if isinstance(value, float) else f"{key:>18}: {value}")
-    out = args.run_dir / f"eval_{pathlib.Path(args.checkpoint).stem}.json"
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(summary, indent=2))
-    os.replace(tmp, out)
+    write_json(args.run_dir / f"eval_{pathlib.Path(args.checkpoint).stem}.json", summary)
     if args.video is not None:
         _video(args.run_dir, args.checkpoint, args.video, args.seed)
 
@@ -166,10 +163,8 @@ def _curve(args: argparse.Namespace, evaluate) -> None:
             f", length {summary['length_mean']:6.1f}, flips landed {summary['flips_landed']:.2f}"
         )
     csv = args.run_dir / "eval_curve.csv"
-    tmp = csv.with_name(".eval_curve.csv.tmp")
     keys = list(rows[0])
-    tmp.write_text(",".join(keys) + "\n" + "\n".join(",".join(str(r[k]) for k in keys) for r in rows) + "\n")
-    os.replace(tmp, csv)
+    write_text(csv, ",".join(keys) + "\n" + "\n".join(",".join(str(r[k]) for k in keys) for r in rows) + "\n")
     fig, ax = plt.subplots(figsize=(6, 3.5))
     its = [r["iteration"] for r in rows]
     ax.errorbar(its, [r["return_mean"] for r in rows], yerr=[r["return_std"] for r in rows], marker="o", ms=3)
@@ -177,7 +172,7 @@ def _curve(args: argparse.Namespace, evaluate) -> None:
     ax.set_ylabel(f"test return (mean of {args.episodes})")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(args.run_dir / "eval_curve.png", dpi=110)
+    save_figure(fig, args.run_dir / "eval_curve.png")
     print(f"wrote {csv} and eval_curve.png")
 
 
@@ -251,8 +246,4 @@ def _plot_sweep(fit, path: pathlib.Path) -> None:
     ax2.grid(alpha=0.3)
     fig.suptitle(f"{fit.task}: ρ* = α(ε̂)", fontsize=9)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-    print(f"wrote {path}")
+    print(f"wrote {save_figure(fig, path)}")

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from ogmp.io import save_figure
+
 __all__ = ["main", "plot_estimates"]
 
 
@@ -50,11 +52,7 @@ def plot_estimates(estimates: list[Any], path: pathlib.Path) -> pathlib.Path:
     axes[0][0].set_ylabel("ε̂ (lower bound) [m]")
     fig.suptitle(f"{estimates[0].task}: W = diag{estimates[0].weights}", fontsize=9)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> None:

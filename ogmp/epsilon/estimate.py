@@ -9,7 +9,6 @@ the oracle's ε under the feasibility model (see :mod:`ogmp.epsilon.feasible`).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import pathlib
@@ -22,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ogmp.epsilon.feasible import FeasibilityModel, check_reference, nearest_feasible
+from ogmp.io import write_json
 from ogmp.oracles import TASK_MODES, Oracle, Track, TrackElement, sample_params
 from ogmp.oracles.consistency import constraint_violation
 from ogmp.oracles.terrain import Terrain
@@ -140,20 +140,7 @@ class EpsilonEstimate:
 
     def save(self, path: str | os.PathLike) -> pathlib.Path:
         """Write the estimate as JSON, atomically."""
-        path = pathlib.Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(self.as_dict(), indent=2, default=_json_default))
-        os.replace(tmp, path)
-        return path
-
-
-def _json_default(value: object) -> object:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+        return write_json(path, self.as_dict())
 
 
 def epsilon_filename(task: str, oracle: str) -> str:

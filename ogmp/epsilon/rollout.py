@@ -9,7 +9,6 @@ against the reference sample of the same env step, the environments' ``weighted_
 
 from __future__ import annotations
 
-import json
 import os
 import pathlib
 from dataclasses import asdict, dataclass, replace
@@ -20,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ogmp.envs.core import TaskConfig
 from ogmp.envs.vector_env import BipedTaskVectorEnv
+from ogmp.io import write_json
 
 __all__ = ["Controller", "NominalPoseController", "RolloutEpsilon", "policy_controller", "rollout_epsilon"]
 
@@ -95,12 +95,7 @@ class RolloutEpsilon:
         return "\n".join(lines)
 
     def save(self, path: str | os.PathLike) -> pathlib.Path:
-        path = pathlib.Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(asdict(self) | {"success_rate": self.success_rate}, indent=2))
-        os.replace(tmp, path)
-        return path
+        return write_json(path, asdict(self) | {"success_rate": self.success_rate})
 
 
 def rollout_epsilon(

@@ -24,15 +24,9 @@ from typing import Any
 import numpy as np
 from sklearn.isotonic import IsotonicRegression
 
+from ogmp.io import write_json
+
 __all__ = ["AlphaFit", "Trial", "best_rho", "fit_alpha", "oracle_epsilon", "resolve_auto_rho", "run_sweep"]
-
-
-def _atomic_json(path: pathlib.Path, payload: Any) -> pathlib.Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(payload, indent=2))
-    os.replace(tmp, path)
-    return path
 
 
 @dataclass(frozen=True)
@@ -89,7 +83,7 @@ def run_trial(spec: dict[str, Any]) -> dict[str, Any]:
         samples=cfg.iterations * cfg.num_envs * cfg.steps_per_env,
         seconds=time.perf_counter() - start,
     )
-    _atomic_json(done, asdict(trial))
+    write_json(done, asdict(trial))
     return asdict(trial)
 
 
@@ -131,7 +125,7 @@ class AlphaFit:
         return float(np.interp(epsilon, self.epsilon_knots, self.rho_knots))
 
     def save(self, path: str | os.PathLike) -> pathlib.Path:
-        return _atomic_json(pathlib.Path(path), asdict(self))
+        return write_json(pathlib.Path(path), asdict(self))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> AlphaFit:
@@ -247,7 +241,7 @@ def run_sweep(
         for r in results:
             print(_trial_line(r), flush=True)
     trials = [Trial(**r) for r in results]
-    _atomic_json(out / "sweep.json", {"task": task, "trials": [asdict(t) for t in trials]})
+    write_json(out / "sweep.json", {"task": task, "trials": [asdict(t) for t in trials]})
     epsilons = {o: oracle_epsilon(task, o, epsilon_dir or out, n_per_mode=epsilon_per_mode) for o in oracles}
     fit = fit_alpha(task, epsilons, trials)
     fit.save(out / "alpha_fit.json")

@@ -22,6 +22,7 @@ from rsl_rl.runners import OnPolicyRunner
 
 from ogmp.envs.core import TaskConfig
 from ogmp.envs.vector_env import BipedTaskVectorEnv
+from ogmp.io import write_text
 from ogmp.train.rsl_env import RslVecEnv
 
 __all__ = ["EvalResult", "TrainConfig", "evaluate", "evaluate_policy", "load_policy", "ppo_config", "train"]
@@ -152,9 +153,7 @@ class _Runner(OnPolicyRunner):
         keys = ["iteration", *summary]
         lines = csv.read_text().splitlines() if csv.is_file() else [",".join(keys)]
         lines.append(",".join(str(v) for v in [it, *summary.values()]))
-        tmp = csv.with_name(".eval_periodic.csv.tmp")
-        tmp.write_text("\n".join(lines) + "\n")
-        os.replace(tmp, csv)
+        write_text(csv, "\n".join(lines) + "\n")
 
     def _save_atomic(self, path: str, infos: dict | None = None) -> None:
         path = pathlib.Path(path)
