@@ -13,7 +13,8 @@ cone, unilateral contact, a normal-force limit, the line-foot moment limits, zer
 a foot-reach limit. Footholds are decision variables (one per foot and stance phase, on the surface
 height the reference plans, within ``foothold_slack`` of the planned point). The contact *schedule* is
 the reference's own: the bound holds for optimal trajectories that share it (a different gait is not
-searched).
+searched). IPOPT finds a local minimum of a non-convex problem; the bound is exact only where that is the
+global one (a local minimum over-estimates the distance).
 
 The problem is solved by CasADi + IPOPT in epigraph form, multiple shooting over the reference's
 samples (RK4 with ``substeps`` per control period), warm-started from the reference and its wrenches.
@@ -56,10 +57,10 @@ __all__ = ["FeasibilityModel", "NearestFeasible", "check_reference", "nearest_fe
 class FeasibilityModel:
     """Contact and integration settings of the higher-fidelity model.
 
-        ``mu`` friction coefficient; ``f_max_factor`` the normal-force limit per foot as a multiple of the
-        robot's weight; ``reach_margin`` [m] how much farther than at the nominal stance a stance foot may
-        be from the point of the base above it; ``foothold_slack`` [m] how far (in x and y) a foothold may
-        move from the planned point; ``min_leg_fraction`` the shortest a stance leg may fold, as a fraction of
+    ``mu`` friction coefficient; ``f_max_factor`` the normal-force limit per foot as a multiple of the
+    robot's weight; ``reach_margin`` [m] how much farther than at the nominal stance a stance foot may
+    be from the point of the base above it; ``foothold_slack`` [m] how far (in x and y) a foothold may
+    move from the planned point; ``min_leg_fraction`` the shortest a stance leg may fold, as a fraction of
     its nominal length (the stance foot stays at least that far *below* the base, in the base frame);
     ``substeps`` RK4 steps per control period.
     """
