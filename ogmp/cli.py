@@ -52,6 +52,12 @@ def train_main(argv: list[str] | None = None) -> None:
         default=None,
         help="α fit for --rho auto (default runs/rho_sweep_<task>/alpha_fit.json, written by ogmp-rho-sweep)",
     )
+    parser.add_argument(
+        "--epsilon-dir",
+        type=pathlib.Path,
+        default=None,
+        help="--rho auto: where ogmp-epsilon wrote the oracle's ε̂ (default: the fit's folder; estimated if absent)",
+    )
     parser.add_argument("--horizon", type=int, default=30, help="oracle horizon Δt [control steps]")
     parser.add_argument(
         "--obs",
@@ -78,7 +84,7 @@ def train_main(argv: list[str] | None = None) -> None:
         from ogmp.train.rho import resolve_auto_rho
 
         fit = args.alpha_fit or pathlib.Path("runs") / f"rho_sweep_{args.task}" / "alpha_fit.json"
-        args.rho = resolve_auto_rho(args.task, args.oracle, fit)
+        args.rho = resolve_auto_rho(args.task, args.oracle, fit, args.epsilon_dir)
     fields = dict(
         task=args.task,
         oracle=args.oracle,

@@ -277,7 +277,9 @@ def _run_ray(specs: list[dict[str, Any]], out: pathlib.Path, workers: int) -> li
     return sorted(results, key=lambda r: order[r["run_dir"]])
 
 
-def resolve_auto_rho(task: str, oracle: str, alpha_fit: str | os.PathLike, epsilon_dir: str | None = None) -> float:
+def resolve_auto_rho(
+    task: str, oracle: str, alpha_fit: str | os.PathLike, epsilon_dir: str | os.PathLike | None = None
+) -> float:
     """``--rho auto``: ρ predicted by the stored α fit from the oracle's ε̂."""
     fit = AlphaFit.load(alpha_fit)
     if fit.task != task:
