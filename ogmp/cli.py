@@ -72,6 +72,9 @@ def train_main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--eval-episodes", type=int, default=10, help="test-environment episodes at every checkpoint (0: none)"
     )
+    parser.add_argument(
+        "--entropy-coef", type=float, default=0.0, help="PPO entropy bonus (0: none; the learned std may collapse)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -94,6 +97,7 @@ def train_main(argv: list[str] | None = None) -> None:
         iterations=args.iterations,
         save_interval=args.save_interval,
         eval_episodes=args.eval_episodes,
+        entropy_coef=args.entropy_coef,
         seed=args.seed,
     )
     if not args.paper:

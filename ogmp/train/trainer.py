@@ -51,6 +51,7 @@ class TrainConfig:
     epochs: int = 8
     mini_batches: int = 4
     init_std: float = 0.13
+    entropy_coef: float = 0.0
     rnn_hidden: int = 128
     rnn_layers: int = 2
     save_interval: int = 10
@@ -95,7 +96,7 @@ def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
             "gamma": cfg.gamma,
             "lam": cfg.lam,
             "learning_rate": cfg.learning_rate,
-            "entropy_coef": 0.0,
+            "entropy_coef": cfg.entropy_coef,
             "schedule": "fixed",
             "value_loss_coef": 1.0,
             "max_grad_norm": 1.0,

@@ -112,3 +112,12 @@ def test_inference_pipeline_and_video(tmp_path):
     eval_main(["--run-dir", str(run), "--episodes", "1", "--num-envs", "1", "--video", str(tmp_path / "v.gif")])
     gif = Image.open(tmp_path / "v.gif")
     assert gif.n_frames >= 2
+
+
+def test_entropy_bonus_reaches_ppo_and_the_run_config(tmp_path):
+    from ogmp.train import TrainConfig, ppo_config
+
+    assert ppo_config(TrainConfig(entropy_coef=0.01))["algorithm"]["entropy_coef"] == 0.01
+    run = tmp_path / "run"
+    train_main([*TINY, "--iterations", "1", "--run-dir", str(run), "--entropy-coef", "0.005", "--eval-episodes", "0"])
+    assert json.loads((run / "config.json").read_text())["entropy_coef"] == 0.005
