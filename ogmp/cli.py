@@ -75,6 +75,9 @@ def train_main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--entropy-coef", type=float, default=0.0, help="PPO entropy bonus (0: none; the learned std may collapse)"
     )
+    parser.add_argument(
+        "--min-std", type=float, default=1e-6, help="floor of the learned action std (the paper fixed it at 0.13)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -98,6 +101,7 @@ def train_main(argv: list[str] | None = None) -> None:
         save_interval=args.save_interval,
         eval_episodes=args.eval_episodes,
         entropy_coef=args.entropy_coef,
+        min_std=args.min_std,
         seed=args.seed,
     )
     if not args.paper:

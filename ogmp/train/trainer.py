@@ -52,6 +52,7 @@ class TrainConfig:
     mini_batches: int = 4
     init_std: float = 0.13
     entropy_coef: float = 0.0
+    min_std: float = 1e-6
     rnn_hidden: int = 128
     rnn_layers: int = 2
     save_interval: int = 10
@@ -104,7 +105,12 @@ def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
         },
         "actor": {
             **rnn,
-            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": cfg.init_std, "learn_std": True},
+            "distribution_cfg": {
+                "class_name": "GaussianDistribution",
+                "init_std": cfg.init_std,
+                "learn_std": True,
+                "std_range": (cfg.min_std, 1e6),  # a floor keeps exploring if the learned std collapses
+            },
         },
         "critic": dict(rnn),
         "logger": "tensorboard",

@@ -121,3 +121,15 @@ def test_entropy_bonus_reaches_ppo_and_the_run_config(tmp_path):
     run = tmp_path / "run"
     train_main([*TINY, "--iterations", "1", "--run-dir", str(run), "--entropy-coef", "0.005", "--eval-episodes", "0"])
     assert json.loads((run / "config.json").read_text())["entropy_coef"] == 0.005
+
+
+def test_min_std_floors_the_policy_std(tmp_path):
+    from ogmp.train import load_policy
+
+    run = tmp_path / "run"
+    args = [*TINY, "--iterations", "1", "--run-dir", str(run), "--eval-episodes", "0", "--min-std", "0.2"]
+    train_main(args)  # init std 0.13 lies below the floor: the policy acts with std 0.2
+    policy, _, cfg = load_policy(run)
+    assert cfg.min_std == 0.2
+    policy.distribution.update(torch.zeros(1, 10))  # the action distribution for some mean
+    assert torch.allclose(policy.distribution.std, torch.full((1, 10), 0.2))
