@@ -143,7 +143,7 @@ def rotvec_from_quat(q: ArrayLike) -> Array:
     angle = 2.0 * np.arctan2(s, w)
     small = s < 1e-8
     safe = np.where(small, 1.0, s)
-    scale = np.where(small, 2.0 / np.where(w == 0, 1.0, w), angle / safe)
+    scale = np.where(small, 2.0 / np.where(small, w, 1.0), angle / safe)  # small: w ≈ 1 (shortest rotation)
     return scale * v
 
 
