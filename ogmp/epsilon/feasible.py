@@ -159,6 +159,12 @@ def _as_weights(weights: ArrayLike) -> Array:
     return w
 
 
+def _rotation_angle(q: ArrayLike, q_ref: ArrayLike) -> Array:
+    """Angle [rad] between unit quaternions ``(n, 4)`` per sample: ``2 acos |q · q_ref|``."""
+    dot = np.abs(np.einsum("ij,ij->i", np.asarray(q, dtype=float), np.asarray(q_ref, dtype=float)))
+    return 2.0 * np.arccos(np.clip(dot, -1.0, 1.0))
+
+
 def weighted_distance(
     position: ArrayLike,
     ref_position: ArrayLike,
@@ -175,9 +181,7 @@ def weighted_distance(
     if orientation_weight > 0:
         if quaternion is None or ref_quaternion is None:
             raise ValueError("orientation_weight > 0 needs quaternion and ref_quaternion")
-        dot = np.abs(np.einsum("ij,ij->i", np.asarray(quaternion), np.asarray(ref_quaternion)))
-        theta = 2.0 * np.arccos(np.clip(dot, -1.0, 1.0))
-        d2 = d2 + orientation_weight * theta**2
+        d2 = d2 + orientation_weight * _rotation_angle(quaternion, ref_quaternion) ** 2
     return np.sqrt(d2)
 
 
@@ -321,7 +325,6 @@ def nearest_feasible(
     anchor_body[:, 2] = 0.0  # the point of the base above each nominal foot
 
     # footholds: one variable point per stance run, on the planned surface height
-    foothold_var: dict[tuple[int, int], ca.MX] = {}
     foothold_pull = 0
     foot_at = [[None] * n_feet for _ in range(n)]
     for i, k0, k1 in _stance_runs(contact):
@@ -330,7 +333,6 @@ def nearest_feasible(
         opti.set_initial(xy, planned[:2])
         opti.subject_to(opti.bounded(planned[:2] - model.foothold_slack, xy, planned[:2] + model.foothold_slack))
         point = ca.vertcat(xy, planned[2])
-        foothold_var[(i, k0)] = xy
         foothold_pull += PULL * ca.sumsqr(xy - planned[:2])
         for k in range(k0, k1):
             foot_at[k][i] = point
@@ -460,7 +462,5 @@ def nearest_feasible(
         iterations=iterations,
         solve_seconds=seconds,
         resimulation_error=float(np.linalg.norm(resim.position - com, axis=1).max()),
-        resimulation_rotation_error=float(
-            (2.0 * np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", resim.quaternion, quat)), -1.0, 1.0))).max()
-        ),
+        resimulation_rotation_error=float(_rotation_angle(resim.quaternion, quat).max()),
     )

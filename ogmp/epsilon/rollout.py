@@ -45,23 +45,17 @@ class NominalPoseController:
 
 def policy_controller(run_dir: str | os.PathLike, checkpoint: str = "last.pt") -> Controller:
     """The inference policy of a training run as a :class:`Controller`."""
-    import torch
-    from tensordict import TensorDict
-
+    from ogmp.train.pipeline import policy_actions, reset_policy
     from ogmp.train.trainer import load_policy
 
     policy, _, _ = load_policy(run_dir, checkpoint, num_envs=1)
 
     class _Policy:
         def __call__(self, observations: NDArray[np.float32]) -> NDArray[np.float64]:
-            obs = torch.as_tensor(np.asarray(observations, dtype=np.float32))
-            with torch.inference_mode():
-                return policy(TensorDict({"policy": obs}, batch_size=[len(obs)])).numpy().astype(float)
+            return policy_actions(policy, observations)
 
         def reset(self, done: NDArray[np.bool_]) -> None:
-            if hasattr(policy, "reset"):
-                with torch.inference_mode():
-                    policy.reset(torch.as_tensor(done))
+            reset_policy(policy, done)
 
     return _Policy()
 

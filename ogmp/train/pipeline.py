@@ -25,7 +25,22 @@ from tensordict import TensorDict
 from ogmp.envs.biped_env import BipedTaskEnv
 from ogmp.envs.core import TaskConfig, TaskCore
 
-__all__ = ["InferencePipeline", "Rollout"]
+__all__ = ["InferencePipeline", "Rollout", "policy_actions", "reset_policy"]
+
+
+def policy_actions(policy: Any, observations: NDArray[np.float32]) -> NDArray[np.float64]:
+    """Joint PD targets ``(N, 10)`` [rad] from an rsl_rl inference policy for numpy observations ``(N, obs_dim)``."""
+    obs = torch.as_tensor(np.asarray(observations, dtype=np.float32))
+    with torch.inference_mode():
+        actions = policy(TensorDict({"policy": obs}, batch_size=[len(obs)]))
+    return actions.numpy().astype(float)
+
+
+def reset_policy(policy: Any, done: NDArray[np.bool_] | None = None) -> None:
+    """Clear a recurrent policy's memory: every world's, or only those marked in ``done (N,)``."""
+    if hasattr(policy, "reset"):
+        with torch.inference_mode():  # the hidden state was made under inference mode
+            policy.reset(None if done is None else torch.as_tensor(done))
 
 
 @dataclass
@@ -107,18 +122,13 @@ class InferencePipeline:
         """Reset every world (world ``i`` seeded ``seed + i``) and the policy's memory; returns observations."""
         for i in range(self.num_envs):
             self.core.reset_world(i, seed=None if seed is None else seed + i, options=options)
-        if hasattr(self.policy, "reset"):
-            with torch.inference_mode():
-                self.policy.reset()
+        reset_policy(self.policy)
         self._obs = self.core.observations()
         return self._obs
 
     def act(self, observations: NDArray[np.float32]) -> NDArray[np.float64]:
         """Joint PD targets ``(N, 10)`` [rad] for observations ``(N, obs_dim)``."""
-        obs = torch.as_tensor(np.asarray(observations, dtype=np.float32))
-        with torch.inference_mode():
-            actions = self.policy(TensorDict({"policy": obs}, batch_size=[len(obs)]))
-        return actions.numpy().astype(float)
+        return policy_actions(self.policy, observations)
 
     def step(self) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict]:
         """One control step of every world from the current observation (no automatic reset)."""

@@ -70,16 +70,16 @@ def run_trial(spec: dict[str, Any]) -> dict[str, Any]:
     )
     start = time.perf_counter()
     train(cfg, run_dir, resume=(run_dir / "last.pt").is_file())
-    summary = evaluate(run_dir, episodes=int(spec["episodes"]), num_envs=min(int(spec["episodes"]), 10))
+    summary = evaluate(run_dir, episodes=int(spec["episodes"]), num_envs=min(int(spec["episodes"]), 10)).summary()
     trial = Trial(
         oracle=cfg.oracle,
         rho=cfg.rho,  # type: ignore[arg-type]
         seed=cfg.seed,
         run_dir=str(run_dir),
-        return_mean=summary.summary()["return_mean"],
-        return_std=summary.summary()["return_std"],
-        length_mean=summary.summary()["length_mean"],
-        flips_landed=summary.summary()["flips_landed"],
+        return_mean=summary["return_mean"],
+        return_std=summary["return_std"],
+        length_mean=summary["length_mean"],
+        flips_landed=summary["flips_landed"],
         samples=cfg.iterations * cfg.num_envs * cfg.steps_per_env,
         seconds=time.perf_counter() - start,
     )

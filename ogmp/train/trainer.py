@@ -260,14 +260,14 @@ def evaluate(
 def evaluate_policy(policy: Any, env: RslVecEnv, episodes: int, task: str, *, seed: int | None = None) -> EvalResult:
     """Run ``episodes`` episodes of ``policy`` in ``env`` (a test-environment batch) from a reset with
     ``seed`` (the same seed gives the same task variants, so evaluations are comparable)."""
+    from ogmp.train.pipeline import reset_policy
+
     num_envs = env.num_envs
     returns, lengths, displacements, landed = [], [], [], []
     running = np.zeros(num_envs)
     steps = np.zeros(num_envs, dtype=int)
     obs = env.reset(seed)
-    if hasattr(policy, "reset"):
-        with torch.inference_mode():
-            policy.reset()
+    reset_policy(policy)
     while len(returns) < episodes:
         with torch.inference_mode():
             actions = policy(obs)
@@ -281,9 +281,8 @@ def evaluate_policy(policy: Any, env: RslVecEnv, episodes: int, task: str, *, se
             displacements.append(float(env.last_info["displacement"][i]))
             landed.append(bool(extras["time_outs"][i]) and bool(env.last_info["landed"][i]))
             running[i], steps[i] = 0.0, 0
-        if done.any() and hasattr(policy, "reset"):
-            with torch.inference_mode():  # the hidden state was made under inference mode
-                policy.reset(torch.as_tensor(done))
+        if done.any():
+            reset_policy(policy, done)
     n = episodes
     return EvalResult(
         returns[:n], lengths[:n], displacements[:n], float(np.mean(landed[:n])) if task == "dive" else float("nan")
