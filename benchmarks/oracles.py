@@ -5,7 +5,7 @@ start states perturbed by small seeded noise (so warm starts are realistic but n
 one warm-up query per configuration, and prints the median and 95th-percentile latency. Baselines
 measured in the same run:
 
-* PreviewOracle: the full query, and the solver alone (``_solve``, the phase-parallel fast path) against
+* PreviewOracle: the full query, and the solver alone (``_solve``, the compiled per-step kernel) against
   the per-step loop of the same control law (``solve_stepwise``) on the same plans; plus a "loop query"
   (plan building + ``solve_stepwise``). Goal: ≤ 100 µs per query at a 30-step horizon.
 * MPCOracle: the default solver against every other solver (ratio of medians), and one SQP iteration
@@ -260,7 +260,7 @@ def time_mode(
 def preview_baselines(oracle: PreviewOracle, mode: str, horizon: int, states: Array) -> dict[str, Any]:
     """Fast path vs per-step loop of the preview law on the same plans, and the two full queries."""
     plans = build_plans(oracle, states, mode, horizon)
-    oracle._solve(plans[0])  # warm-up: the cached powers of the closed loop
+    oracle._solve(plans[0])  # warm-up
     oracle.solve_stepwise(plans[0])
     params = PARAMS[mode]
 
@@ -298,37 +298,6 @@ def preview_baselines(oracle: PreviewOracle, mode: str, horizon: int, states: Ar
 
 
 # ----------------------------------------------------------------------------- printing
-def time_batched(backends: dict[str, Oracle], states: dict[str, tuple[Array, Array]], repeats: int) -> list[dict]:
-    """``query_batch`` of B states against B single queries, per state, at a 30-step horizon.
-
-    Only PreviewOracle solves a batch at once (one propagation per contact pattern); the others answer
-    a batch state by state, so their ratio is ~1 and is not listed.
-    """
-    oracle = backends["prev"]
-    rows = []
-    print("\nBatched queries (PreviewOracle.query_batch, H=30): median time per state, against single queries")
-    print(f"{'mode':>8} {'B':>4} {'single':>10} {'batched':>10} {'speed-up':>9}")
-    for mode in MODES:
-        noisy = states[mode][1]
-        for B in (16, 64):
-            batch = np.resize(noisy, (B, 13))
-            oracle.query_batch(batch, mode, PARAMS[mode], horizon=30)  # warm-up (lifted maps, caches)
-            single, many = [], []
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                for state in batch:
-                    oracle.query(state, mode, PARAMS[mode], horizon=30)
-                t1 = time.perf_counter()
-                oracle.query_batch(batch, mode, PARAMS[mode], horizon=30)
-                t2 = time.perf_counter()
-                single.append((t1 - t0) / B)
-                many.append((t2 - t1) / B)
-            s_med, b_med = float(np.median(single)), float(np.median(many))
-            rows.append({"mode": mode, "batch": B, "single_s": s_med, "batched_s": b_med})
-            print(f"{mode:>8} {B:>4} {fmt_time(s_med):>10} {fmt_time(b_med):>10} {s_med / b_med:>8.2f}×")
-    return rows
-
-
 def print_latency_table(timings: dict[tuple[str, str, int], Timing], backends: list[str], horizon: int) -> None:
     width = 20
     print(f"\nQuery latency, horizon {horizon} control steps: median / p95")
@@ -497,7 +466,6 @@ def main() -> None:
     listed = [name for name in backends if name != "mpc:iter1"]
     for horizon in HORIZONS:
         print_latency_table(timings, listed, horizon)
-    batched = time_batched(backends, states, repeats=max(3, args.repeats // 20))
     for name, why in failures.items():
         print(f"skipped {name}: {why}")
 
@@ -552,7 +520,6 @@ def main() -> None:
             "preview": {"rows": preview_rows, "goal": preview_goal},
             "mpc_goal": mpc_goal,
             "constructor_failures": failures,
-            "batched": batched,
         }
         tmp = args.out.with_name(f".{args.out.name}.tmp")
         tmp.write_text(json.dumps(report, indent=2))

@@ -24,8 +24,6 @@ Array = NDArray[np.float64]
 __all__ = [
     "cross",
     "heading_yaw",
-    "matrix_from_quat1",
-    "matrix_from_rotvec1",
     "quat_average",
     "quat_conjugate",
     "quat_from_matrix",
@@ -37,7 +35,6 @@ __all__ = [
     "quat_to_matrix",
     "rotate_by_rotvec",
     "rotvec_from_quat",
-    "rotvec_from_quat1",
     "skew",
 ]
 
@@ -69,53 +66,6 @@ def quat_multiply(q1: ArrayLike, q2: ArrayLike) -> Array:
     out[..., 2] = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
     out[..., 3] = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
     return out
-
-
-# ---------------------------------------------------------------- single-rotation fast paths
-# Pure-Python versions for one rotation: an order of magnitude cheaper than the array versions
-# on tiny inputs, which matters in the oracles' per-query path.
-
-
-def matrix_from_quat1(q: ArrayLike) -> Array:
-    """Rotation matrix ``(3, 3)`` of one unit quaternion ``(4,)`` (w, x, y, z)."""
-    w, x, y, z = (float(c) for c in q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def matrix_from_rotvec1(theta: ArrayLike) -> Array:
-    """Rotation matrix ``(3, 3)`` of one rotation vector ``(3,)`` (Rodrigues)."""
-    x, y, z = (float(c) for c in theta)
-    angle = math.sqrt(x * x + y * y + z * z)
-    if angle < 1e-12:
-        return np.array([[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]])
-    kx, ky, kz = x / angle, y / angle, z / angle
-    c, s = math.cos(angle), math.sin(angle)
-    v = 1.0 - c
-    return np.array(
-        [
-            [c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s],
-            [ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s],
-            [kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v],
-        ]
-    )
-
-
-def rotvec_from_quat1(q: ArrayLike) -> Array:
-    """Rotation vector ``(3,)`` (angle in [0, π]) of one unit quaternion ``(4,)``."""
-    w, x, y, z = (float(c) for c in q)
-    if w < 0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-12:
-        return np.array([2 * x, 2 * y, 2 * z])
-    k = 2.0 * math.atan2(s, w) / s
-    return np.array([k * x, k * y, k * z])
 
 
 def quat_from_rotvec(theta: ArrayLike) -> Array:

@@ -158,7 +158,12 @@ class SRBModel:
         M[:n, n : n + m] = B
         M[:n, n + m] = c
         E = expm(M * dt)
-        return DiscreteSRB(A=E[:n, :n], B=E[:n, n : n + m], d=E[:n, n + m], dt=float(dt))
+        return DiscreteSRB(
+            A=np.ascontiguousarray(E[:n, :n]),
+            B=np.ascontiguousarray(E[:n, n : n + m]),
+            d=E[:n, n + m].copy(),
+            dt=float(dt),
+        )
 
     def gravity_compensation(self, n_feet: int = 1) -> Array:
         """Input ``ū (6 n_feet,)`` with ``B ū = -c``: the weight shared equally by ``n_feet`` feet.

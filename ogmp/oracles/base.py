@@ -227,8 +227,8 @@ class Oracle(ABC):
     ) -> list[Reference]:
         """References for many start states ``(B, 13)`` with one mode and parameter set.
 
-        The default answers one state after another; backends that can solve many plans at once
-        (:class:`~ogmp.oracles.PreviewOracle`) override :meth:`_solve_many`.
+        The default answers one state after another; a backend that can solve many plans at once
+        overrides :meth:`_solve_many`.
         """
         states = np.asarray(states, dtype=float)
         if states.ndim != 2 or states.shape[1] != 13:

@@ -14,15 +14,13 @@ from typing import Any
 import numpy as np
 
 from ogmp.models.robot import RobotModel
+from ogmp.oracles import kernels
 from ogmp.oracles.base import Oracle, Reference
 from ogmp.oracles.plan import ModePlan
 from ogmp.oracles.srb_common import (
     _as_weight,
     dare,
-    phase_frame_demand,
-    split_wrench,
-    start_state,
-    to_world_trajectory,
+    srb_reference,
 )
 
 __all__ = ["LQROracle"]
@@ -62,20 +60,10 @@ class LQROracle(Oracle):
         self.gains = dare(self.model.A, self.model.B, np.diag(self.Q), np.diag(self.R), name="LQR DARE")
 
     def _solve(self, plan: ModePlan) -> Reference:
-        A, B, d = self.model.A, self.model.B, self.model.d
-        K = self.gains.K
-        X_ref = phase_frame_demand(plan)
-        n = plan.n
-        X = np.empty((n + 1, 12))
-        U = np.zeros((n, 6))
-        X[0] = start_state(plan)
-        stance = plan.contact[:n].any(axis=1)
-        for k in range(n):
-            if stance[k]:
-                U[k] = self.u_bar - K @ (X[k] - X_ref[k])
-            X[k + 1] = A @ X[k] + B @ U[k] + d
-        com, vel, rotvec, omega = to_world_trajectory(plan, X)
-        forces, moments = split_wrench(plan, U, com)
-        return plan.make_reference(
-            self.name, com, vel, rotvec, omega, forces, moments, info={"dare_residual": self.gains.residual}
-        )
+        m = self.model
+        X, U = kernels.lqr_rollout(
+            plan.pose, plan.rates, plan.R_bar, plan.com0, plan.com_velocity0, plan.angular_velocity0,
+            plan.contact, plan.n,
+            m.A, m.B, m.d, self.gains.K, self.u_bar,
+        )  # fmt: skip
+        return srb_reference(plan, self.name, X, U, info={"dare_residual": self.gains.residual})

@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.models.srb import GRAVITY
+from ogmp.oracles import kernels
 from ogmp.oracles.modes import ModeCommand
 from ogmp.oracles.terrain import FlatTerrain, Terrain
-from ogmp.rotations import cross, matrix_from_quat1, matrix_from_rotvec1, rotvec_from_quat1
 
 if TYPE_CHECKING:
     from ogmp.models.robot import RobotModel
@@ -97,7 +97,9 @@ class ModePlan:
     (relative to ``quaternion0``), ``angular_velocity (m, 3)``; ``contact (m, n_feet)``,
     ``foot_positions (m, n_feet, 3)``, ``phase (m,)``. The start: ``com0``, ``com_velocity0``,
     ``angular_velocity0`` (3,), ``quaternion0`` (4,). ``R_bar (3, 3)`` is the frozen orientation
-    (Markley average of the demand over its contact samples within the horizon), ``yaw`` the heading.
+    (wrapped mean of the demand's rotation over its contact samples within the horizon), ``yaw`` the
+    heading. ``pose (m, 6)`` = [com, rotation_vector] and ``rates (m, 6)`` = [com_velocity,
+    angular_velocity] hold the demand; the four demand arrays are views of them.
     """
 
     mode: ModeCommand
@@ -119,6 +121,8 @@ class ModePlan:
     yaw: float
     com_offset_base: Array
     duration: float
+    pose: Array
+    rates: Array
     _segments: list[tuple[int, int, bool]] | None = field(default=None, repr=False)
 
     def segments(self) -> list[tuple[int, int, bool]]:
@@ -145,16 +149,43 @@ class ModePlan:
         """Package an SRB trajectory ``(n+1, 3)`` arrays into a :class:`Reference` of the base.
 
         The reference shares the plan's contact, foot and phase arrays (a plan belongs to one query)."""
-        from ogmp.oracles.base import Reference
+        com, com_velocity = np.ascontiguousarray(com), np.ascontiguousarray(com_velocity)
+        rotation_vector = np.ascontiguousarray(rotation_vector)
+        angular_velocity = np.ascontiguousarray(angular_velocity)
+        quat, position, linear_velocity = kernels.base_trajectory(
+            com, com_velocity, rotation_vector, angular_velocity, self.quaternion0, self.com_offset_base
+        )
+        return self.package(
+            oracle, com, com_velocity, rotation_vector, angular_velocity, quat, position, linear_velocity,
+            foot_forces, foot_moments, info, foot_positions,
+        )  # fmt: skip
 
+    def package(
+        self,
+        oracle: str,
+        com: Array,
+        com_velocity: Array,
+        rotation_vector: Array,
+        angular_velocity: Array,
+        quaternion: Array,
+        position: Array,
+        linear_velocity: Array,
+        foot_forces: Array | None,
+        foot_moments: Array | None,
+        info: Mapping[str, Any] | None,
+        foot_positions: Array | None = None,
+    ) -> Reference:
+        """A :class:`Reference` from its world arrays (no conversion; see :meth:`make_reference`)."""
+        global _Reference
+        if _Reference is None:
+            from ogmp.oracles.base import Reference as _Reference
         n1 = self.n + 1
-        quat, offset = _orientations(rotation_vector, self.quaternion0, self.com_offset_base)
-        return Reference(
+        return _Reference(
             t=self.t[:n1].copy(),
             dt=self.dt,
-            position=com - offset,
-            quaternion=quat,
-            linear_velocity=com_velocity - cross(angular_velocity, offset),
+            position=position,
+            quaternion=quaternion,
+            linear_velocity=linear_velocity,
             angular_velocity=angular_velocity,
             com_position=com,
             com_velocity=com_velocity,
@@ -170,29 +201,7 @@ class ModePlan:
         )
 
 
-def _heading_times_inverse(yaw: float, q0: Array) -> tuple[float, float, float, float]:
-    """``q_yaw ⊗ q0⁻¹``: the rotation that levels ``q0`` to the upright heading ``yaw``."""
-    cw, sw = math.cos(yaw / 2), math.sin(yaw / 2)
-    w, x, y, z = float(q0[0]), -float(q0[1]), -float(q0[2]), -float(q0[3])
-    return (cw * w - sw * z, cw * x - sw * y, cw * y + sw * x, cw * z + sw * w)
-
-
-def _orientations(rotvec: Array, q0: Array, offset_body: Array) -> tuple[Array, Array]:
-    """Quaternions ``exp(θ_k) ⊗ q0`` ``(n, 4)`` and the body vector ``offset_body`` rotated by each."""
-    angle = np.sqrt(np.einsum("ij,ij->i", rotvec, rotvec))
-    half = 0.5 * angle
-    small = angle < 1e-8
-    scale = np.where(small, 0.5 - angle**2 / 48.0, np.sin(half) / np.where(small, 1.0, angle))
-    a = np.empty((len(rotvec), 4))
-    a[:, 0] = np.cos(half)
-    a[:, 1:] = rotvec * scale[:, None]
-    w2, x2, y2, z2 = (float(c) for c in q0)
-    b = np.array([[w2, -x2, -y2, -z2], [x2, w2, z2, -y2], [y2, -z2, w2, x2], [z2, y2, -x2, w2]])
-    quat = a @ b.T  # left multiplication by each a: (a ⊗ q0) = a @ L(q0)ᵀ with L the right-product matrix
-    # v' = v + w t + u × t with t = 2 u × v (unit quaternion rotation of a fixed body vector)
-    u = quat[:, 1:]
-    t = 2.0 * cross(u, offset_body)
-    return quat, offset_body + quat[:, :1] * t + cross(u, t)
+_Reference: Any = None  # ogmp.oracles.base.Reference, imported on first use (base imports this module)
 
 
 @functools.lru_cache(maxsize=64)
@@ -203,21 +212,16 @@ def _times(m: int, dt: float) -> Array:
     return t
 
 
-def _derivative(x: Array, dt: float) -> Array:
-    """Central differences along axis 0 (one-sided at the ends), like ``np.gradient`` but cheaper."""
-    out = np.empty_like(x)
-    if len(x) < 2:
-        out[:] = 0.0
-        return out
-    out[1:-1] = (x[2:] - x[:-2]) / (2.0 * dt)
-    out[0] = (x[1] - x[0]) / dt
-    out[-1] = (x[-1] - x[-2]) / dt
-    return out
+_FLAT = FlatTerrain(0.0)
+_MAX_KNOTS = 4  # most knots of any profile of build_plan
+_NO_ANCHOR = np.full(2, np.nan)  # plan_demand: the first stance's feet are under the CoM
 
 
-def _interp(t: Array, knots: list[tuple[float, float]]) -> Array:
-    kt, kv = zip(*knots, strict=True)
-    return np.interp(t, np.asarray(kt), np.asarray(kv))
+def _height(terrain: Terrain, x: float) -> float:
+    """Ground height [m] at world ``x`` [m]."""
+    if type(terrain) is FlatTerrain:
+        return float(terrain.height)
+    return float(terrain.height_at(np.array([x]))[0])
 
 
 def build_plan(
@@ -235,21 +239,17 @@ def build_plan(
 ) -> ModePlan:
     """Build the Ξ_li demand and contact schedule of ``mode`` from ``base`` (validated inputs)."""
     g = GRAVITY
-    terrain = terrain if terrain is not None else FlatTerrain(0.0)
+    terrain = terrain if terrain is not None else _FLAT
     q0 = base.quaternion
-    R0 = matrix_from_quat1(q0)
-    offset_world = R0 @ robot.com_offset_base
-    com0 = base.position + offset_world
-    vcom0 = base.linear_velocity + cross(base.angular_velocity, offset_world)
-    # heading: body x projected on the ground (body z where x is vertical)
-    fx, fy = (R0[0, 0], R0[1, 0]) if math.hypot(R0[0, 0], R0[1, 0]) > 1e-6 else (R0[0, 2], R0[1, 2])
-    yaw = math.atan2(fy, fx)
+    R0, com0, vcom0, yaw, level = kernels.query_frame(
+        q0, base.position, base.linear_velocity, base.angular_velocity, robot.com_offset_base
+    )
     cy, sy = math.cos(yaw), math.sin(yaw)
     Rh = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ex, ey = Rh[:, 0], Rh[:, 1]
     z_nom = float(robot.nominal_com_height)
     z0 = float(com0[2])
-    ground0 = float(terrain.height_at(com0[:1])[0])
+    ground0 = _height(terrain, float(com0[0]))
 
     if mode == "flip":
         fall = float(params["h"])
@@ -261,28 +261,32 @@ def build_plan(
     t_far = t[-1] + 1.0
     T_h = n * dt
 
+    # piecewise-linear profiles (time [s], value): forward and lateral travel along the heading [m],
+    # CoM height [m], flip angle [rad]
     fwd: list[tuple[float, float]] = [(0.0, 0.0)]
     lat: list[tuple[float, float]] = [(0.0, 0.0)]
     z_knots: list[tuple[float, float]] = [(0.0, z0)]
     phi: list[tuple[float, float]] = [(0.0, 0.0)]
-    axis = np.zeros(3)
-    # contact phases: (start time, in contact, surface height)
-    phases: list[tuple[float, bool, float]] = [(0.0, True, ground0)]
+    axis = (0.0, 0.0, 0.0)
+    # contact phases: start times [s], in contact, surface height [m]
+    phase_start: list[float] = [0.0]
+    phase_contact: list[bool] = [True]
+    phase_height: list[float] = [ground0]
     duration = T_h
-    stance_anchor: Array | None = None  # where the feet of the first stance are, if not under the CoM
+    stance_anchor = _NO_ANCHOR  # where the feet of the first stance are, if not under the CoM
 
     if mode == "pace":
         v = float(params["v"])
         fwd.append((t_far, v * t_far))
         z_knots.append((timing.level_time, ground0 + z_nom))
         cycle = timing.pace_stance + timing.pace_flight
-        phases = []
-        k = 0
-        while k * cycle <= t_far:
-            phases.append((k * cycle, True, ground0))
-            if timing.pace_flight > 0:
-                phases.append((k * cycle + timing.pace_stance, False, ground0))
-            k += 1
+        hops = range(math.floor(t_far / cycle) + 1)
+        if timing.pace_flight > 0:
+            phase_start = [k * cycle + s for k in hops for s in (0.0, timing.pace_stance)]
+            phase_contact = [True, False] * len(hops)
+        else:
+            phase_start, phase_contact = [k * cycle for k in hops], [True] * len(hops)
+        phase_height = [ground0] * len(phase_start)
     elif mode == "jump":
         w, h = float(params["w"]), float(params["h"])
         z_to, z_land = ground0 + z_nom, ground0 + h + z_nom
@@ -292,7 +296,9 @@ def build_plan(
         T_s = timing.jump_stance
         fwd += [(T_s, 0.0), (T_s + t_fl, w)]
         z_knots += [(T_s, z_to), (T_s + t_up, z_apex), (T_s + t_fl, z_land)]
-        phases += [(T_s, False, ground0), (T_s + t_fl, True, ground0 + h)]
+        phase_start += [T_s, T_s + t_fl]
+        phase_contact += [False, True]
+        phase_height += [ground0, ground0 + h]
     elif mode == "leap":
         w, d = float(params["w"]), float(params["d"])
         x_to = max(0.0, w - timing.leap_takeoff_margin)
@@ -302,23 +308,24 @@ def build_plan(
         apex = g * t_fl**2 / 8.0
         z_lvl = ground0 + z_nom
         # land on whatever is there (a leap from block to block may land higher or lower)
-        ground_land = float(terrain.height_at(np.array([com0[0] + (x_to + span) * ex[0]]))[0])
+        ground_land = _height(terrain, float(com0[0]) + (x_to + span) * cy)
         if ground_land < ground0 - 0.1:  # never plan a landing into the pit being leapt over
             ground_land = ground0
         z_land = ground_land + z_nom
         fwd += [(T_a, x_to), (T_a + t_fl, x_to + span)]
         z_knots += [(T_a, z_lvl), (T_a + t_fl / 2, max(z_lvl, z_land) + apex), (T_a + t_fl, z_land)]
-        phases += [(T_a, False, ground0), (T_a + t_fl, True, ground_land)]
+        phase_start += [T_a, T_a + t_fl]
+        phase_contact += [False, True]
+        phase_height += [ground0, ground_land]
     elif mode == "flip":
         fall = float(params["h"])
         dx, dy = FLIP_VECTORS[str(params["direction"])]
-        direction = dx * ex + dy * ey
-        axis = np.cross(np.array([0.0, 0.0, 1.0]), direction)
+        direction = (dx * cy - dy * sy, dx * sy + dy * cy)  # dx ex + dy ey (horizontal)
+        axis = (-direction[1], direction[0], 0.0)  # ẑ × direction
         t_fl = timing.flip_flight_time(fall)
         T_s = timing.flip_stance
         v_up = timing.flip_takeoff_speed
-        land_xy = com0[:2] + timing.flip_distance * direction[:2]
-        ground_land = float(terrain.height_at(np.array([land_xy[0]]))[0])
+        ground_land = _height(terrain, float(com0[0]) + timing.flip_distance * direction[0])
         start_surface = ground_land + fall  # the platform top
         z_to = start_surface + z_nom
         D = timing.flip_distance
@@ -326,7 +333,9 @@ def build_plan(
         lat += [(T_s, 0.0), (T_s + t_fl, dy * D)]
         z_knots += [(T_s, z_to), (T_s + v_up / g, z_to + v_up**2 / (2 * g)), (T_s + t_fl, ground_land + z_nom)]
         phi += [(max(T_s - timing.flip_lead, 0.0), 0.0), (T_s + t_fl, 2.0 * math.pi)]
-        phases = [(0.0, True, start_surface), (T_s, False, start_surface), (T_s + t_fl, True, ground_land)]
+        phase_start = [0.0, T_s, T_s + t_fl]
+        phase_contact = [True, False, True]
+        phase_height = [start_surface, start_surface, ground_land]
         duration = timing.flip_duration(fall)
     elif mode == "settle":
         v = float(params["v"])
@@ -344,67 +353,63 @@ def build_plan(
     else:  # pragma: no cover - validated upstream
         raise ValueError(f"mode: unknown mode {mode!r}")
 
-    # --- positions and rotation (level to upright heading, plus the flip angle about its axis),
-    # stacked as (m, 6) so that one finite difference gives both velocities
-    level = rotvec_from_quat1(_heading_times_inverse(yaw, q0))
-    rotating = bool(level.any() or axis.any())
-    pose = np.empty((m, 6))
-    pose[:, 0:2] = com0[:2] + np.outer(_interp(t, fwd), ex[:2]) + np.outer(_interp(t, lat), ey[:2])
-    pose[:, 2] = _interp(t, z_knots)
-    if rotating:
-        s = np.minimum(t * (1.0 / timing.level_time), 1.0)
-        pose[:, 3:6] = np.outer(s, level) + np.outer(_interp(t, phi), axis)
-    else:
-        pose[:, 3:6] = 0.0
-    rates = _derivative(pose, dt)
-    rates[0, 0:3] = vcom0  # the demand starts from the measured state
-    rates[0, 3:6] = base.angular_velocity
-    com, rotvec = pose[:, 0:3], pose[:, 3:6]
-    com_velocity, angular_velocity = rates[:, 0:3], rates[:, 3:6]
-
-    # --- contact schedule and planned foot points: a stance foot stays where it touched down
-    starts = np.array([p[0] for p in phases])
-    phase_idx = np.searchsorted(starts, t + 1e-9, side="right") - 1
-    in_contact = np.array([p[1] for p in phases])[phase_idx]
-    n_feet = len(robot.foot_names)
-    contact = np.repeat(in_contact[:, None], n_feet, axis=1)
-    offsets = (Rh @ robot.foot_offsets_com.T).T  # (n_feet, 3) heading-aligned
-    anchors = com[np.minimum(np.searchsorted(phase_idx, np.arange(len(phases))), m - 1), :2]
-    anchors[starts <= 0.0] = com0[:2] if stance_anchor is None else stance_anchor
-    feet = np.empty((m, n_feet, 3))
-    feet[:, :, :2] = np.where(in_contact[:, None], anchors[phase_idx], com[:, :2])[:, None, :] + offsets[:, :2]
-    feet[:, :, 2] = np.array([p[2] for p in phases])[phase_idx][:, None]
-    # --- frozen orientation: average of the demand where inputs act (inertia matters only there),
-    # taken as the mean of the rotation vectors wrapped to angles in (-π, π]: exact for rotations
-    # about one axis (a flip's take-off near 0 and landing near 2π average to near 0, not π).
-    active = in_contact[: n + 1]
-    R_bar = R0
-    if rotating and active.any():
-        act = rotvec[: n + 1][active]
-        ang = np.sqrt(np.einsum("ij,ij->i", act, act))
-        turns = np.round(ang * (0.5 / math.pi))
-        scale = np.where(ang > 1e-12, 1.0 - 2.0 * math.pi * turns / np.maximum(ang, 1e-12), 1.0)
-        R_bar = matrix_from_rotvec1(scale @ act / len(act)) @ R0
-    phase = np.minimum(t * (1.0 / duration), 1.0) if duration > 0 else np.ones(m)
+    # --- the arrays (compiled): positions and rotation (level to upright heading, plus the flip angle
+    # about its axis), velocities by central differences, the contact schedule and the planned foot
+    # points (a stance foot stays where it touched down), and the frozen orientation: the average of
+    # the demand where inputs act (inertia matters only there), taken as the mean of the rotation
+    # vectors wrapped to angles in (-π, π] (exact for rotations about one axis: a flip's take-off near
+    # 0 and landing near 2π average to near 0, not π).
+    knots_t = np.zeros((4, _MAX_KNOTS))
+    knots_v = np.zeros((4, _MAX_KNOTS))
+    for row, knots in enumerate((fwd, lat, z_knots, phi)):
+        for i, (kt, kv) in enumerate(knots):
+            knots_t[row, i], knots_v[row, i] = kt, kv
+    counts = np.array([len(fwd), len(lat), len(z_knots), len(phi)], dtype=np.int64)
+    offsets = robot.foot_offsets_com[:, :2] @ Rh[:2, :2].T  # (n_feet, 2) heading-aligned
+    heading = np.array([[cy, sy], [-sy, cy]])  # rows: ex[:2], ey[:2]
+    pose, rates, contact, feet, R_bar, phase = kernels.plan_demand(
+        t,
+        dt,
+        n,
+        com0,
+        vcom0,
+        base.angular_velocity,
+        heading,
+        knots_t,
+        knots_v,
+        counts,
+        level,
+        timing.level_time,
+        np.array(axis),
+        np.array(phase_start),
+        np.array(phase_contact, dtype=np.int64),
+        np.array(phase_height),
+        stance_anchor,
+        offsets,
+        float(duration),
+        R0,
+    )
 
     return ModePlan(
         mode=ModeCommand(mode, dict(params)),
         n=n,
         dt=dt,
         t=t,
-        com=com,
-        com_velocity=com_velocity,
-        rotation_vector=rotvec,
-        angular_velocity=angular_velocity,
+        com=pose[:, 0:3],
+        com_velocity=rates[:, 0:3],
+        rotation_vector=pose[:, 3:6],
+        angular_velocity=rates[:, 3:6],
         contact=contact,
         foot_positions=feet,
         phase=phase,
         com0=com0,
         com_velocity0=vcom0,
-        angular_velocity0=np.asarray(base.angular_velocity, dtype=float),
+        angular_velocity0=base.angular_velocity,
         quaternion0=q0,
         R_bar=R_bar,
         yaw=yaw,
-        com_offset_base=np.asarray(robot.com_offset_base, dtype=float),
+        com_offset_base=robot.com_offset_base,
         duration=float(duration),
+        pose=pose,
+        rates=rates,
     )

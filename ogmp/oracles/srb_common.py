@@ -12,18 +12,23 @@ every orientation and every flip angle. Rotation weights are per body axis (roll
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solve_discrete_are
 
+from ogmp.oracles import kernels
 from ogmp.oracles.plan import ModePlan
-from ogmp.rotations import cross
+
+if TYPE_CHECKING:
+    from ogmp.oracles.base import Reference
 
 Array = NDArray[np.float64]
 
-__all__ = ["dare", "midpoints", "phase_frame_demand", "split_wrench", "to_world_trajectory"]
+__all__ = ["dare", "midpoints", "phase_frame_demand", "srb_reference", "to_world_trajectory"]
 
 
 def _as_weight(name: str, value: ArrayLike, size: int, *, positive: bool = False) -> Array:
@@ -102,23 +107,20 @@ def to_world_trajectory(plan: ModePlan, X: Array) -> tuple[Array, Array, Array, 
     return X[:, 3:6], X[:, 9:12], X[:, 0:3] @ R.T, X[:, 6:9] @ R.T
 
 
-def split_wrench(plan: ModePlan, U: Array, com: Array) -> tuple[Array, Array]:
-    """Total wrenches ``U (n, 6)`` = ``[F world, τ̄' phase frame]`` → per-foot ``forces, moments``.
+def srb_reference(plan: ModePlan, oracle: str, X: Array, U: Array, info: Mapping[str, Any] | None) -> Reference:
+    """The :class:`~ogmp.oracles.base.Reference` of phase-frame states ``X (n+1, 12)`` and total
+    wrenches ``U (n, 6)`` = ``[F world, τ̄' phase frame]``.
 
-    The total is shared equally by the feet in contact at each interval (zero for the others); the
-    foot moment is ``τ_i = τ̄_i − r_i × f_i`` with ``r_i`` from the CoM at the interval's midpoint to the
-    planned foot point, so that held constant over the interval while the CoM moves, the foot wrench
-    gives the planned mean moment about the CoM.
-    Returns ``(n, n_feet, 3)`` arrays, world frame.
+    The total wrench is shared equally by the feet in contact at each interval (zero for the others);
+    the foot moment is ``τ_i = τ̄_i − r_i × f_i`` with ``r_i`` from the CoM at the interval's midpoint to
+    the planned foot point, so that held constant over the interval while the CoM moves, the foot
+    wrench gives the planned mean moment about the CoM (:func:`ogmp.oracles.kernels.srb_trajectory`).
     """
-    n = plan.n
-    contact = plan.contact[:n]
-    count = contact.sum(axis=1, keepdims=True)
-    share = contact / np.maximum(count, 1)  # (n, n_feet)
-    forces = share[:, :, None] * U[:, None, 0:3]
-    tau_bar = share[:, :, None] * (U[:, 3:6] @ plan.R_bar.T)[:, None, :]
-    r = plan.foot_positions[:n] - midpoints(com)[:, None, :]
-    return forces, tau_bar - cross(r, forces)
+    arrays = kernels.srb_trajectory(
+        np.ascontiguousarray(X), np.ascontiguousarray(U), plan.R_bar, plan.quaternion0, plan.com_offset_base,
+        plan.contact, plan.foot_positions,
+    )  # fmt: skip
+    return plan.package(oracle, *arrays, info=info)
 
 
 def midpoints(x: Array) -> Array:

@@ -117,23 +117,6 @@ def test_fast_preview_equals_the_stepwise_loop(robot_and_preview, mode, u, horiz
     np.testing.assert_allclose(fast.foot_forces, loop.foot_forces, atol=1e-7)
 
 
-def test_lifted_map_equals_the_stepwise_loop(robot):
-    """The first query of a contact pattern propagates directly, the second builds its lifted map:
-    both must match the per-step loop, from a different start state each time."""
-    preview = PreviewOracle(robot)
-    rng = np.random.default_rng(4)
-    for _ in range(4):
-        state = standing(robot)
-        state[:3] += rng.normal(0, 0.02, 3)
-        state[7:13] += rng.normal(0, 0.2, 6)
-        plan = make_plan(preview, state, "leap", {"w": 0.5, "d": 0.3})
-        fast, loop = preview._solve(plan), preview.solve_stepwise(plan)
-        np.testing.assert_allclose(fast.com_position, loop.com_position, atol=1e-10)
-        np.testing.assert_allclose(fast.angular_velocity, loop.angular_velocity, atol=1e-9)
-        np.testing.assert_allclose(fast.foot_forces, loop.foot_forces, atol=1e-7)
-    assert len(preview._lifted) == 1
-
-
 @pytest.fixture(scope="module")
 def robot_and_preview(robot):
     return robot, PreviewOracle(robot)

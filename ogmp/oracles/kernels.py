@@ -1,0 +1,487 @@
+"""Compiled (Numba) kernels of the oracles' per-query path.
+
+An oracle query works on arrays of a few dozen samples, where NumPy's per-call overhead (about a
+microsecond per operation) dominates the arithmetic. These kernels do the array work of one query in
+compiled loops: the Ξ_li demand and contact schedule of a plan, the LQR and preview closed loops over
+the horizon, and the packaging of an SRB trajectory into base states and per-foot wrenches. The mode
+logic (knots, contact phases) stays in Python in :mod:`ogmp.oracles.plan`; each backend's own
+matrices (gains, discrete model) are passed in.
+
+Each kernel is compiled on first use and cached on disk (``cache=True``), so a new process pays the
+compilation once per installation. Shapes and units are in each docstring; all arrays are float64
+and C-contiguous unless stated, ``n`` is the horizon (control steps), ``m ≥ n + 1`` the number of
+demand samples, ``f`` the number of feet.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = [
+    "base_trajectory",
+    "lqr_rollout",
+    "plan_demand",
+    "preview_rollout",
+    "query_frame",
+    "split_wrench",
+    "srb_trajectory",
+]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def _rotvec_matrix(x: float, y: float, z: float) -> np.ndarray:
+    """Rodrigues: the rotation matrix (3, 3) of the rotation vector (x, y, z) [rad]."""
+    R = np.empty((3, 3))
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < 1e-12:
+        R[0, 0], R[0, 1], R[0, 2] = 1.0, -z, y
+        R[1, 0], R[1, 1], R[1, 2] = z, 1.0, -x
+        R[2, 0], R[2, 1], R[2, 2] = -y, x, 1.0
+        return R
+    kx, ky, kz = x / angle, y / angle, z / angle
+    c, s = math.cos(angle), math.sin(angle)
+    v = 1.0 - c
+    R[0, 0], R[0, 1], R[0, 2] = c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s
+    R[1, 0], R[1, 1], R[1, 2] = ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s
+    R[2, 0], R[2, 1], R[2, 2] = kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v
+    return R
+
+
+@_jit
+def query_frame(
+    quaternion: np.ndarray,
+    position: np.ndarray,
+    linear_velocity: np.ndarray,
+    angular_velocity: np.ndarray,
+    com_offset_body: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+    """The frame quantities of a query from the base state (world frame, ``quaternion`` w, x, y, z).
+
+    Returns the orientation ``R0 (3, 3)``, the CoM ``com0 (3,)`` [m] and its velocity ``(3,)`` [m/s]
+    (``com_offset_body`` is the CoM in the base frame), the heading ``yaw`` [rad] (body x projected on
+    the ground; body z where x is vertical) and ``level (3,)`` [rad], the rotation vector that turns
+    the orientation upright at that heading (``q_yaw ⊗ q0⁻¹``, angle in [0, π]).
+    """
+    w, x, y, z = quaternion[0], quaternion[1], quaternion[2], quaternion[3]
+    R0 = np.empty((3, 3))
+    R0[0, 0], R0[0, 1], R0[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R0[1, 0], R0[1, 1], R0[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R0[2, 0], R0[2, 1], R0[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    offset = R0 @ com_offset_body
+    com0 = position + offset
+    wx, wy, wz = angular_velocity[0], angular_velocity[1], angular_velocity[2]
+    com_velocity0 = np.empty(3)
+    com_velocity0[0] = linear_velocity[0] + wy * offset[2] - wz * offset[1]
+    com_velocity0[1] = linear_velocity[1] + wz * offset[0] - wx * offset[2]
+    com_velocity0[2] = linear_velocity[2] + wx * offset[1] - wy * offset[0]
+    if math.hypot(R0[0, 0], R0[1, 0]) > 1e-6:
+        yaw = math.atan2(R0[1, 0], R0[0, 0])
+    else:
+        yaw = math.atan2(R0[1, 2], R0[0, 2])
+    cw, sw = math.cos(yaw / 2), math.sin(yaw / 2)
+    lw, lx, ly, lz = cw * w + sw * z, -cw * x + sw * y, -cw * y - sw * x, -cw * z + sw * w
+    if lw < 0:
+        lw, lx, ly, lz = -lw, -lx, -ly, -lz
+    s = math.sqrt(lx * lx + ly * ly + lz * lz)
+    k = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, lw) / s
+    level = np.empty(3)
+    level[0], level[1], level[2] = k * lx, k * ly, k * lz
+    return R0, com0, com_velocity0, yaw, level
+
+
+@_jit
+def plan_demand(
+    t: np.ndarray,
+    dt: float,
+    n: int,
+    com0: np.ndarray,
+    com_velocity0: np.ndarray,
+    angular_velocity0: np.ndarray,
+    heading: np.ndarray,
+    knots_t: np.ndarray,
+    knots_v: np.ndarray,
+    knot_counts: np.ndarray,
+    level: np.ndarray,
+    level_time: float,
+    axis: np.ndarray,
+    phase_start: np.ndarray,
+    phase_contact: np.ndarray,
+    phase_height: np.ndarray,
+    stance_anchor: np.ndarray,
+    foot_offsets: np.ndarray,
+    duration: float,
+    R0: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The Ξ_li demand, contact schedule and frozen orientation of one plan.
+
+    Inputs: sample times ``t (m,)`` [s] at ``dt``; the start CoM ``com0``, its velocity and the
+    angular velocity (3,) (world); ``heading (2, 2)`` = rows ex[:2], ey[:2] of the heading frame;
+    piecewise-linear knots of the forward, lateral, height and flip-angle profiles stacked in
+    ``knots_t, knots_v (4, K)`` with ``knot_counts (4,)`` used entries each (times non-decreasing);
+    the levelling rotation ``level (3,)`` [rad] reached at ``level_time`` [s] and the flip ``axis (3,)``;
+    contact phases ``phase_start (P,)`` [s] (increasing, first 0), ``phase_contact (P,)`` (1 = stance),
+    ``phase_height (P,)`` [m]; ``stance_anchor (2,)`` where the first stance's feet stand (NaN: under
+    the CoM); ``foot_offsets (f, 2)`` heading-aligned nominal foot offsets from the CoM; ``duration``
+    [s] of the mode (the clock); ``R0 (3, 3)`` the query orientation.
+
+    Returns ``pose (m, 6)`` = [CoM, rotation vector], ``rates (m, 6)`` (central differences, sample 0
+    the measured velocities), ``contact (m, f)`` bool (all feet share the schedule),
+    ``feet (m, f, 3)`` planned foot points,
+    ``R_bar (3, 3)`` the frozen orientation (mean of the demand's rotation, wrapped to (−π, π], over
+    the stance samples of the horizon, applied to ``R0``) and ``phase (m,)`` in [0, 1].
+    """
+    m = t.shape[0]
+    pose = np.zeros((m, 6))
+    fwd = np.interp(t, knots_t[0, : knot_counts[0]], knots_v[0, : knot_counts[0]])
+    lat = np.interp(t, knots_t[1, : knot_counts[1]], knots_v[1, : knot_counts[1]])
+    height = np.interp(t, knots_t[2, : knot_counts[2]], knots_v[2, : knot_counts[2]])
+    rotating = False
+    for i in range(3):
+        if level[i] != 0.0 or axis[i] != 0.0:
+            rotating = True
+    for k in range(m):
+        pose[k, 0] = com0[0] + fwd[k] * heading[0, 0] + lat[k] * heading[1, 0]
+        pose[k, 1] = com0[1] + fwd[k] * heading[0, 1] + lat[k] * heading[1, 1]
+        pose[k, 2] = height[k]
+    if rotating:
+        angle = np.interp(t, knots_t[3, : knot_counts[3]], knots_v[3, : knot_counts[3]])
+        for k in range(m):
+            s = min(t[k] * (1.0 / level_time), 1.0)
+            for i in range(3):
+                pose[k, 3 + i] = s * level[i] + angle[k] * axis[i]
+    # velocities: central differences, one-sided at the ends; sample 0 is the measured state
+    rates = np.zeros((m, 6))
+    if m >= 2:
+        for k in range(1, m - 1):
+            for i in range(6):
+                rates[k, i] = (pose[k + 1, i] - pose[k - 1, i]) / (2.0 * dt)
+        for i in range(6):
+            rates[m - 1, i] = (pose[m - 1, i] - pose[m - 2, i]) / dt
+    for i in range(3):
+        rates[0, i] = com_velocity0[i]
+        rates[0, 3 + i] = angular_velocity0[i]
+    # contact schedule: the phase of each sample, and where each phase's feet stand
+    n_phases = phase_start.shape[0]
+    phase_of = np.searchsorted(phase_start, t + 1e-9, side="right") - 1
+    in_contact = np.empty(m, dtype=np.bool_)
+    for k in range(m):
+        in_contact[k] = phase_contact[phase_of[k]] != 0
+    first = np.searchsorted(phase_of, np.arange(n_phases), side="left")
+    anchors = np.empty((n_phases, 2))
+    for p in range(n_phases):
+        if phase_start[p] <= 0.0:
+            if math.isnan(stance_anchor[0]):
+                anchors[p, 0], anchors[p, 1] = com0[0], com0[1]
+            else:
+                anchors[p, 0], anchors[p, 1] = stance_anchor[0], stance_anchor[1]
+        else:
+            k = min(first[p], m - 1)
+            anchors[p, 0], anchors[p, 1] = pose[k, 0], pose[k, 1]
+    n_feet = foot_offsets.shape[0]
+    feet = np.empty((m, n_feet, 3))
+    for k in range(m):
+        p = phase_of[k]
+        ax, ay = (anchors[p, 0], anchors[p, 1]) if in_contact[k] else (pose[k, 0], pose[k, 1])
+        for j in range(n_feet):
+            feet[k, j, 0] = ax + foot_offsets[j, 0]
+            feet[k, j, 1] = ay + foot_offsets[j, 1]
+            feet[k, j, 2] = phase_height[p]
+    # frozen orientation: wrapped mean of the demand's rotation where inputs act (stance samples)
+    R_bar = R0.copy()
+    if rotating:
+        mean = np.zeros(3)
+        count = 0
+        for k in range(min(n + 1, m)):
+            if not in_contact[k]:
+                continue
+            x, y, z = pose[k, 3], pose[k, 4], pose[k, 5]
+            ang = math.sqrt(x * x + y * y + z * z)
+            scale = 1.0
+            if ang > 1e-12:
+                turns = np.round(ang * (0.5 / math.pi))
+                scale = 1.0 - 2.0 * math.pi * turns / ang
+            mean[0] += scale * x
+            mean[1] += scale * y
+            mean[2] += scale * z
+            count += 1
+        if count > 0:
+            R_bar = _rotvec_matrix(mean[0] / count, mean[1] / count, mean[2] / count) @ R0
+    phase = np.ones(m)
+    if duration > 0:
+        for k in range(m):
+            phase[k] = min(t[k] * (1.0 / duration), 1.0)
+    contact = np.empty((m, n_feet), dtype=np.bool_)
+    for k in range(m):
+        contact[k, :] = in_contact[k]
+    return pose, rates, contact, feet, R_bar, phase
+
+
+@_jit
+def _phase_frame_outputs(pose: np.ndarray, R_bar: np.ndarray) -> np.ndarray:
+    """Demand outputs ``(m, 6)`` = [θ' = R̄ᵀθ, p] of ``pose (m, 6)`` = [CoM, rotation vector]."""
+    m = pose.shape[0]
+    r = np.empty((m, 6))
+    for k in range(m):
+        for i in range(3):
+            r[k, i] = R_bar[0, i] * pose[k, 3] + R_bar[1, i] * pose[k, 4] + R_bar[2, i] * pose[k, 5]
+            r[k, 3 + i] = pose[k, i]
+    return r
+
+
+@_jit
+def _start_state(com0: np.ndarray, vcom0: np.ndarray, omega0: np.ndarray, R_bar: np.ndarray) -> np.ndarray:
+    """The phase-frame LTI start state (12,) = [θ' = 0, p, ω' = R̄ᵀω, v]."""
+    x0 = np.zeros(12)
+    for i in range(3):
+        x0[3 + i] = com0[i]
+        x0[6 + i] = R_bar[0, i] * omega0[0] + R_bar[1, i] * omega0[1] + R_bar[2, i] * omega0[2]
+        x0[9 + i] = vcom0[i]
+    return x0
+
+
+@_jit
+def _stance(contact: np.ndarray, n: int) -> np.ndarray:
+    """``(n,)`` True where any foot is in contact."""
+    stance = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        for j in range(contact.shape[1]):
+            if contact[k, j]:
+                stance[k] = True
+    return stance
+
+
+@_jit
+def lqr_rollout(
+    pose: np.ndarray,
+    rates: np.ndarray,
+    R_bar: np.ndarray,
+    com0: np.ndarray,
+    vcom0: np.ndarray,
+    omega0: np.ndarray,
+    contact: np.ndarray,
+    n: int,
+    A: np.ndarray,
+    B: np.ndarray,
+    d: np.ndarray,
+    K: np.ndarray,
+    u_bar: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """LQR tracking ``u_k = ū − K (x_k − x_ref,k)`` in stance, ``u = 0`` in flight, over ``n`` steps.
+
+    ``pose, rates (m, 6)`` the world demand, ``R_bar (3, 3)`` the phase frame, the start CoM, CoM
+    velocity and angular velocity (3,), ``stance (n,)`` bool, the phase-frame model ``A (12, 12)``,
+    ``B (12, 6)``, ``d (12,)``, gain ``K (6, 12)`` and ``ū (6,)``. Returns phase-frame states
+    ``(n+1, 12)`` = [θ', p, ω', v] and total wrenches ``(n, 6)`` = [F (N, world), τ̄' (N·m, phase frame)].
+    """
+    stance = _stance(contact, n)
+    x = np.empty((n + 1, 12))
+    U = np.zeros((n, 6))
+    x[0] = _start_state(com0, vcom0, omega0, R_bar)
+    rot = _phase_frame_outputs(pose, R_bar)
+    omega_ref = _phase_frame_outputs(rates, R_bar)
+    err = np.empty(12)
+    for k in range(n):
+        if stance[k]:
+            for i in range(6):
+                err[i] = x[k, i] - rot[k, i]
+                err[6 + i] = x[k, 6 + i] - omega_ref[k, i]
+            U[k] = u_bar - K @ err
+        x[k + 1] = A @ x[k] + B @ U[k] + d
+    return x, U
+
+
+@_jit
+def preview_rollout(
+    pose: np.ndarray,
+    R_bar: np.ndarray,
+    com0: np.ndarray,
+    vcom0: np.ndarray,
+    omega0: np.ndarray,
+    contact: np.ndarray,
+    n: int,
+    A: np.ndarray,
+    B: np.ndarray,
+    d: np.ndarray,
+    A_inv: np.ndarray,
+    K: np.ndarray,
+    G: np.ndarray,
+    u_bar: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Katayama's preview servo over ``n`` steps (see :mod:`ogmp.oracles.preview`).
+
+    ``pose (m, 6)`` the world demand (``m ≥ n + N_L``), ``R_bar``, start CoM, velocity and angular
+    velocity as in :func:`lqr_rollout`; the model ``A, B, d``, ``A⁻¹``, the augmented-state gain
+    ``K (6, 18)``, preview gains ``G (N_L, 6, 6)`` and ``ū (6,)``. Each contact phase starts from the
+    gravity-compensating input; in flight ``u = 0``. Returns states ``(n+1, 12)`` and wrenches ``(n, 6)``.
+    """
+    stance = _stance(contact, n)
+    n_preview = G.shape[0]
+    r = _phase_frame_outputs(pose, R_bar)
+    m = r.shape[0]
+    dr = np.zeros((m, 6))
+    for k in range(1, m):
+        for i in range(6):
+            dr[k, i] = r[k, i] - r[k - 1, i]
+    x = np.empty((n + 1, 12))
+    U = np.zeros((n, 6))
+    x[0] = _start_state(com0, vcom0, omega0, R_bar)
+    u_prev = np.empty(6)
+    x_prev = np.empty(12)
+    X = np.empty(18)
+    du = np.empty(6)
+    drift = B @ u_bar + d
+    for k in range(n):
+        if stance[k]:
+            if k == 0 or not stance[k - 1]:  # a contact phase begins: start from ū, as if it had acted
+                u_prev[:] = u_bar
+                for i in range(12):
+                    acc = 0.0
+                    for j in range(12):
+                        acc += A_inv[i, j] * (x[k, j] - drift[j])
+                    x_prev[i] = acc
+            for i in range(6):
+                X[i] = x[k, i] - r[k, i]
+            for i in range(12):
+                X[6 + i] = x[k, i] - x_prev[i]
+            for a in range(6):
+                acc = 0.0
+                for b in range(18):
+                    acc -= K[a, b] * X[b]
+                for j in range(n_preview):
+                    for b in range(6):
+                        acc += G[j, a, b] * dr[k + 1 + j, b]
+                du[a] = acc
+            for a in range(6):
+                U[k, a] = u_prev[a] + du[a]
+                u_prev[a] = U[k, a]
+            x_prev[:] = x[k]
+        for i in range(12):
+            acc = d[i]
+            for j in range(12):
+                acc += A[i, j] * x[k, j]
+            for j in range(6):
+                acc += B[i, j] * U[k, j]
+            x[k + 1, i] = acc
+    return x, U
+
+
+@_jit
+def base_trajectory(
+    com: np.ndarray,
+    com_velocity: np.ndarray,
+    rotation_vector: np.ndarray,
+    angular_velocity: np.ndarray,
+    q0: np.ndarray,
+    com_offset_body: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """SRB trajectory ``(n+1, 3)`` arrays → base ``quaternion (n+1, 4)``, ``position`` and ``linear_velocity``.
+
+    The orientation is ``exp(θ_k) ⊗ q0`` (``q0 (4,)`` w, x, y, z); the base origin sits at
+    ``com − R_k c`` with ``c = com_offset_body (3,)`` the CoM in the base frame, and moves at
+    ``v_com − ω × R_k c``.
+    """
+    n1 = com.shape[0]
+    quat = np.empty((n1, 4))
+    position = np.empty((n1, 3))
+    velocity = np.empty((n1, 3))
+    w2, x2, y2, z2 = q0[0], q0[1], q0[2], q0[3]
+    cx, cy, cz = com_offset_body[0], com_offset_body[1], com_offset_body[2]
+    for k in range(n1):
+        tx, ty, tz = rotation_vector[k, 0], rotation_vector[k, 1], rotation_vector[k, 2]
+        angle = math.sqrt(tx * tx + ty * ty + tz * tz)
+        half = 0.5 * angle
+        scale = 0.5 - angle * angle / 48.0 if angle < 1e-8 else math.sin(half) / angle
+        w1, x1, y1, z1 = math.cos(half), tx * scale, ty * scale, tz * scale
+        w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+        x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+        y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+        z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+        quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3] = w, x, y, z
+        # offset = R_k c via v' = v + w t + u × t, t = 2 u × v
+        ux, uy, uz = 2.0 * (y * cz - z * cy), 2.0 * (z * cx - x * cz), 2.0 * (x * cy - y * cx)
+        ox = cx + w * ux + (y * uz - z * uy)
+        oy = cy + w * uy + (z * ux - x * uz)
+        oz = cz + w * uz + (x * uy - y * ux)
+        position[k, 0], position[k, 1], position[k, 2] = com[k, 0] - ox, com[k, 1] - oy, com[k, 2] - oz
+        wx, wy, wz = angular_velocity[k, 0], angular_velocity[k, 1], angular_velocity[k, 2]
+        velocity[k, 0] = com_velocity[k, 0] - (wy * oz - wz * oy)
+        velocity[k, 1] = com_velocity[k, 1] - (wz * ox - wx * oz)
+        velocity[k, 2] = com_velocity[k, 2] - (wx * oy - wy * ox)
+    return quat, position, velocity
+
+
+@_jit
+def split_wrench(
+    U: np.ndarray, R_bar: np.ndarray, contact: np.ndarray, feet: np.ndarray, com: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Total wrenches ``U (n, 6)`` = [F world, τ̄' phase frame] → per-foot ``forces, moments (n, f, 3)``.
+
+    The feet in contact at an interval (``contact (≥n, f)`` bool) share the total equally; a foot's
+    moment is ``τ_i = τ̄_i − r_i × f_i``, ``r_i`` from the CoM at the interval's midpoint (``com
+    (n+1, 3)``) to the planned foot point ``feet (≥n, f, 3)``.
+    """
+    n = U.shape[0]
+    n_feet = contact.shape[1]
+    forces = np.zeros((n, n_feet, 3))
+    moments = np.zeros((n, n_feet, 3))
+    for k in range(n):
+        count = 0
+        for j in range(n_feet):
+            if contact[k, j]:
+                count += 1
+        if count == 0:
+            continue
+        share = 1.0 / count
+        tau = R_bar @ U[k, 3:6]
+        cx = 0.5 * (com[k, 0] + com[k + 1, 0])
+        cy = 0.5 * (com[k, 1] + com[k + 1, 1])
+        cz = 0.5 * (com[k, 2] + com[k + 1, 2])
+        fx, fy, fz = share * U[k, 0], share * U[k, 1], share * U[k, 2]
+        for j in range(n_feet):
+            if not contact[k, j]:
+                continue
+            rx, ry, rz = feet[k, j, 0] - cx, feet[k, j, 1] - cy, feet[k, j, 2] - cz
+            forces[k, j, 0], forces[k, j, 1], forces[k, j, 2] = fx, fy, fz
+            moments[k, j, 0] = share * tau[0] - (ry * fz - rz * fy)
+            moments[k, j, 1] = share * tau[1] - (rz * fx - rx * fz)
+            moments[k, j, 2] = share * tau[2] - (rx * fy - ry * fx)
+    return forces, moments
+
+
+@_jit
+def srb_trajectory(
+    x: np.ndarray,
+    U: np.ndarray,
+    R_bar: np.ndarray,
+    q0: np.ndarray,
+    com_offset_body: np.ndarray,
+    contact: np.ndarray,
+    feet: np.ndarray,
+) -> tuple[np.ndarray, ...]:
+    """Phase-frame states ``x (n+1, 12)`` and total wrenches ``U (n, 6)`` → the world arrays of a reference.
+
+    Returns ``com, com_velocity, rotation_vector, angular_velocity (n+1, 3)``, the base ``quaternion
+    (n+1, 4)``, ``position`` and ``linear_velocity (n+1, 3)`` (:func:`base_trajectory`) and the per-foot
+    ``forces, moments (n, f, 3)`` (:func:`split_wrench`).
+    """
+    n1 = x.shape[0]
+    com = np.empty((n1, 3))
+    com_velocity = np.empty((n1, 3))
+    rotation_vector = np.empty((n1, 3))
+    angular_velocity = np.empty((n1, 3))
+    for k in range(n1):
+        for i in range(3):
+            com[k, i] = x[k, 3 + i]
+            com_velocity[k, i] = x[k, 9 + i]
+            rotation_vector[k, i] = R_bar[i, 0] * x[k, 0] + R_bar[i, 1] * x[k, 1] + R_bar[i, 2] * x[k, 2]
+            angular_velocity[k, i] = R_bar[i, 0] * x[k, 6] + R_bar[i, 1] * x[k, 7] + R_bar[i, 2] * x[k, 8]
+    quat, position, velocity = base_trajectory(
+        com, com_velocity, rotation_vector, angular_velocity, q0, com_offset_body
+    )
+    forces, moments = split_wrench(U, R_bar, contact, feet, com)
+    return com, com_velocity, rotation_vector, angular_velocity, quat, position, velocity, forces, moments
