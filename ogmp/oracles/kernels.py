@@ -23,6 +23,7 @@ import numpy as np
 __all__ = [
     "base_trajectory",
     "lqr_rollout",
+    "mpc_constraints",
     "plan_demand",
     "preview_rollout",
     "query_frame",
@@ -485,3 +486,100 @@ def srb_trajectory(
     )
     forces, moments = split_wrench(U, R_bar, contact, feet, com)
     return com, com_velocity, rotation_vector, angular_velocity, quat, position, velocity, forces, moments
+
+
+@_jit
+def mpc_constraints(
+    yaw: float,
+    R_bar: np.ndarray,
+    feet: np.ndarray,
+    c_bar: np.ndarray,
+    f_bar: np.ndarray,
+    c_free: np.ndarray,
+    steps: np.ndarray,
+    foot_index: np.ndarray,
+    com_mid_w: np.ndarray,
+    W_blocks: np.ndarray,
+    W_pairs: np.ndarray,
+    limits: np.ndarray,
+    inf: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The MPC's constraint rows in the whitened variables (see :meth:`MPCOracle._constraints`).
+
+    Per used wrench ``b``: 5 force rows (friction pyramid in heading-aligned axes, ``0 ≤ f_z ≤ f_max``)
+    ``rows_f @ W_blocks[b, :3]``. Per stance pair ``q = (step, foot)``: 6 foot-frame moment rows
+    ``±τ_c − lim f_z ≤ 0`` with ``τ_F = M_t τ̄' + M_f f + M_c (c_mid − c̄)``, ``M_t = Rhᵀ R̄``,
+    ``M_f = −Rhᵀ [r]×`` (``r`` from ``c̄`` to the foot point), ``M_c = −Rhᵀ [f̄]×`` and ``c_mid = c_free +
+    com_mid_w z`` (linearised about ``c̄ (n, 3)``, ``f̄ (n, f, 3)``).
+
+    ``limits`` = [μ, f_max, w_half, l_heel, l_toe, μ_torsion]; ``W_blocks (n_used, 6, nz)``,
+    ``W_pairs (p, 6, nz)``, ``com_mid_w (n, 3, nz)``. Returns ``C (5 n_used + 6 p, nz)``, ``lo``, ``hi``.
+    """
+    mu, f_max = limits[0], limits[1]
+    lim = np.array([limits[2], limits[2], limits[3], limits[4], limits[5], limits[5]])
+    sign = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    RhT = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]])  # rows t1, t2, ez
+    M_t = RhT @ R_bar
+    n_used, nz = W_blocks.shape[0], W_blocks.shape[2]
+    p = steps.shape[0]
+    n_rows = 5 * n_used + 6 * p
+    C = np.zeros((n_rows, nz))
+    lo = np.empty(n_rows)
+    hi = np.empty(n_rows)
+    rows_f = np.array(
+        [
+            [cy, sy, -mu],
+            [-cy, -sy, -mu],
+            [-sy, cy, -mu],
+            [sy, -cy, -mu],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+    for b in range(n_used):
+        for row in range(5):
+            out = 5 * b + row
+            for a in range(3):
+                coef = rows_f[row, a]
+                if coef != 0.0:
+                    for j in range(nz):
+                        C[out, j] += coef * W_blocks[b, a, j]
+            lo[out] = -inf if row < 4 else 0.0
+            hi[out] = 0.0 if row < 4 else f_max
+    skew_r = np.zeros((3, 3))
+    skew_f = np.zeros((3, 3))
+    own = np.empty((6, 6))
+    for q in range(p):
+        k, i = steps[q], foot_index[q]
+        rx, ry, rz = feet[k, i, 0] - c_bar[k, 0], feet[k, i, 1] - c_bar[k, 1], feet[k, i, 2] - c_bar[k, 2]
+        skew_r[0, 1], skew_r[0, 2], skew_r[1, 0], skew_r[1, 2], skew_r[2, 0], skew_r[2, 1] = -rz, ry, rz, -rx, -ry, rx
+        fx, fy, fz = f_bar[k, i, 0], f_bar[k, i, 1], f_bar[k, i, 2]
+        skew_f[0, 1], skew_f[0, 2], skew_f[1, 0], skew_f[1, 2], skew_f[2, 0], skew_f[2, 1] = -fz, fy, fz, -fx, -fy, fx
+        M_f = -(RhT @ skew_r)
+        M_c = -(RhT @ skew_f)
+        dc = np.empty(3)
+        for a in range(3):
+            dc[a] = c_free[k, a] - c_bar[k, a]
+        shift = M_c @ dc
+        for row in range(6):
+            c = row // 2
+            for a in range(3):
+                own[row, a] = sign[row] * M_f[c, a]
+                own[row, 3 + a] = sign[row] * M_t[c, a]
+            own[row, 2] -= lim[row]
+        base = 5 * n_used + 6 * q
+        for row in range(6):
+            c = row // 2
+            out = base + row
+            for a in range(6):
+                coef = own[row, a]
+                for j in range(nz):
+                    C[out, j] += coef * W_pairs[q, a, j]
+            for a in range(3):
+                coef = sign[row] * M_c[c, a]
+                if coef != 0.0:
+                    for j in range(nz):
+                        C[out, j] += coef * com_mid_w[k, a, j]
+            lo[out] = -inf
+            hi[out] = -sign[row] * shift[c]
+    return C, lo, hi

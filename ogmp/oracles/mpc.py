@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from scipy.linalg import cholesky, solve_triangular
 
 from ogmp.models.robot import RobotModel
+from ogmp.oracles import kernels
 from ogmp.oracles.base import Oracle, OracleWarning, Reference
 from ogmp.oracles.plan import ModePlan
 from ogmp.oracles.qp_backends import INF, make_qp_backend
@@ -53,7 +54,7 @@ from ogmp.oracles.srb_common import (
     start_state,
     to_world_trajectory,
 )
-from ogmp.rotations import cross, skew
+from ogmp.rotations import cross
 
 Array = NDArray[np.float64]
 
@@ -169,9 +170,8 @@ class MPCOracle(Oracle):
         self.mu_torsion = self.mu * self.l_toe / 2.0
         self._cache: OrderedDict[Any, _Structure] = OrderedDict()
         self._cache_size = cache_size
-        self._force_lower = np.array([-INF, -INF, -INF, -INF, 0.0])
-        self._force_upper = np.array([0.0, 0.0, 0.0, 0.0, self.f_max])
         self.w_half = float(self.robot.foot_half_width)
+        self._limits = np.array([self.mu, self.f_max, self.w_half, self.l_heel, self.l_toe, self.mu_torsion])
         self._eyes: dict[int, Array] = {}
         self._A_pow: list[Array] = [np.eye(12)]
         self._drift: list[Array] = [np.zeros(12)]
@@ -284,34 +284,10 @@ class MPCOracle(Oracle):
         linearised about the CoM midpoints ``c_bar (n, 3)`` and foot forces ``f_bar (n, n_feet, 3)``;
         ``c_free (n, 3)`` is the midpoint CoM with no wrench (so that ``c_mid = c_free + com_mid @ z``)."""
         steps, fidx = S.pairs
-        p = len(steps)
-        cy, sy = np.cos(yaw), np.sin(yaw)
-        t1, t2, ez = np.array([cy, sy, 0.0]), np.array([-sy, cy, 0.0]), np.array([0.0, 0.0, 1.0])
-        Rh = np.stack([t1, t2, ez], axis=1)
-        M_t = Rh.T @ R_bar  # (3, 3): phase-frame τ̄' to foot-frame moment
-        r = feet[steps, fidx] - c_bar[steps]  # (p, 3)
-        M_f = -(Rh.T @ skew(r))  # (p, 3, 3): force to foot-frame moment, −Rhᵀ [r]×
-        # foot moment τ_F = M_t τ̄' + M_f f + M_c (c_mid − c̄), M_c = −Rhᵀ [f̄]×, c_mid = c_free + G z
-        M_c = -(Rh.T @ skew(f_bar[steps, fidx]))  # (p, 3, 3)
-        G = M_c @ S.com_mid_w[steps]  # (p, 3, nz), whitened
-        shift = (M_c @ (c_free[steps] - c_bar[steps])[:, :, None])[:, :, 0]  # (p, 3)
-        mu, l_toe, l_heel, mut = self.mu, self.l_toe, self.l_heel, self.mu_torsion
-        rows_f = np.stack([t1 - mu * ez, -t1 - mu * ez, t2 - mu * ez, -t2 - mu * ez, ez])  # (5, 3)
-        Cf = rows_f @ S.W_blocks[:, :3, :]  # (n_used, 5, nz)
-        sign = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
-        comp = np.array([0, 0, 1, 1, 2, 2])
-        lim = np.array([self.w_half, self.w_half, l_heel, l_toe, mut, mut])
-        own = np.empty((p, MOMENT_ROWS, 6))
-        own[:, :, :3] = sign[None, :, None] * M_f[:, comp, :] - lim[None, :, None] * ez
-        own[:, :, 3:] = sign[:, None] * M_t[comp]
-        Cm = own @ S.W_pairs  # (p, 6, nz)
-        Cm += sign[None, :, None] * G[:, comp, :]
-        hi_m = -sign[None, :] * shift[:, comp]
-        C = np.vstack([Cf.reshape(-1, S.nz), Cm.reshape(-1, S.nz)])
-        n_used = S.nz // 6
-        lo = np.concatenate([np.tile(self._force_lower, n_used), np.full(p * MOMENT_ROWS, -INF)])
-        hi = np.concatenate([np.tile(self._force_upper, n_used), hi_m.ravel()])
-        return C, lo, hi
+        return kernels.mpc_constraints(
+            yaw, R_bar, feet, c_bar, f_bar, c_free, steps, fidx, S.com_mid_w, S.W_blocks, S.W_pairs,
+            self._limits, INF,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------- solve
     def _solve(self, plan: ModePlan) -> Reference:
@@ -341,7 +317,7 @@ class MPCOracle(Oracle):
         for it in range(self.iterations):
             A, lo, hi = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free)
             hessian = self._identity(S.nz) if self.whiten else S.H
-            result = self.backend.solve(S.key, hessian, q_w, A, lo, hi, S.pattern)
+            result = self.backend.solve(S.key, hessian, q_w, A, lo, hi, S.pattern, slot=it)
             info["solver_status"] = result.status
             info["iterations"].append(result.iterations)
             z = None if result.x is None else S.W @ result.x

@@ -46,8 +46,23 @@ class QPBackend:
     #: a dense solver: it factorises the Hessian itself, so the MPC hands it an identity Hessian
     dense = False
 
-    def solve(self, key: Any, H: Array, q: Array, A: Array, l: Array, u: Array, pattern: NDArray[np.bool_]) -> QPResult:
-        """Solve one QP; ``key`` identifies ``pattern`` (the non-zeros of ``A``) and the fixed ``H``."""
+    def solve(
+        self,
+        key: Any,
+        H: Array,
+        q: Array,
+        A: Array,
+        l: Array,
+        u: Array,
+        pattern: NDArray[np.bool_],
+        slot: int = 0,
+    ) -> QPResult:
+        """Solve one QP; ``key`` identifies ``pattern`` (the non-zeros of ``A``) and the fixed ``H``.
+
+        ``slot`` names a warm-start slot within ``key``: the MPC passes its SQP iteration, so that each
+        iteration starts from the same iteration of the previous query (the closest problem), or from
+        the latest solution of ``key`` when its slot is still empty. Backends without warm starts ignore it.
+        """
         raise NotImplementedError
 
 
@@ -72,11 +87,11 @@ class DAQPBackend(QPBackend):
         self.settings = settings
         self._start: dict[Any, tuple[Array, Array]] = {}
 
-    def solve(self, key, H, q, A, l, u, pattern):
+    def solve(self, key, H, q, A, l, u, pattern, slot=0):
         sense = np.where((l == u), 5, 0).astype(np.int32)  # 5: equality constraint
         lo = np.where(l <= -INF, -DAQP_INF, l)  # DAQP reads ±1e30 as "no bound"
         hi = np.where(u >= INF, DAQP_INF, u)
-        start = self._start.get(key)
+        start = self._start.get((key, slot), self._start.get((key, None)))
         kwargs = dict(self.settings)
         if start is not None and len(start[1]) == len(lo):
             kwargs.update(primal_start=start[0], dual_start=start[1])
@@ -91,9 +106,9 @@ class DAQPBackend(QPBackend):
         ok = exitflag >= 1
         x = np.asarray(x)
         if ok and np.all(np.isfinite(x)):
-            self._start[key] = (x.copy(), np.asarray(info["lam"]).copy())
+            self._start[(key, slot)] = self._start[(key, None)] = (x.copy(), np.asarray(info["lam"]).copy())
         else:
-            self._start.pop(key, None)
+            self._start.pop((key, slot), None)
         status = {
             1: "solved",
             2: "solved (soft)",
@@ -132,8 +147,9 @@ class OSQPBackend(QPBackend):
             **settings,
         }
         self._solvers: dict[Any, Any] = {}
+        self._starts: dict[Any, tuple[Array, Array]] = {}
 
-    def solve(self, key, H, q, A, l, u, pattern):
+    def solve(self, key, H, q, A, l, u, pattern, slot=0):
         A = _csc(A, pattern)
         solver = self._solvers.get(key)
         if solver is None:
@@ -145,10 +161,15 @@ class OSQPBackend(QPBackend):
             self._solvers[key] = solver
         else:  # H is fixed per key (it depends only on the contact pattern): update vectors and A
             solver.update(q=q, l=l, u=u, Ax=A.data)
+            start = self._starts.get((key, slot))
+            if start is not None:  # else OSQP starts from its own latest solution
+                solver.warm_start(x=start[0], y=start[1])
         res = solver.solve(raise_error=False)
         status = str(res.info.status)
         ok = res.info.status_val == 1
         x = None if res.x is None or not np.all(np.isfinite(res.x)) else np.asarray(res.x)
+        if x is not None and res.y is not None and np.all(np.isfinite(res.y)):
+            self._starts[(key, slot)] = (x.copy(), np.asarray(res.y).copy())
         return QPResult(x=x, ok=ok, status=status, iterations=int(res.info.iter))
 
 
@@ -169,7 +190,7 @@ class QPSolversBackend(QPBackend):
         self.name = solver
         self.settings = settings
 
-    def solve(self, key, H, q, A, l, u, pattern):
+    def solve(self, key, H, q, A, l, u, pattern, slot=0):
         eq = (l == u) & (np.abs(u) < INF)
         upper = (~eq) & (u < INF)
         lower = (~eq) & (l > -INF)
@@ -217,7 +238,7 @@ class CasadiBackend(QPBackend):
         self.options = {**defaults, **options}
         self._solvers: dict[Any, Any] = {}
 
-    def solve(self, key, H, q, A, l, u, pattern):
+    def solve(self, key, H, q, A, l, u, pattern, slot=0):
         ca = self._ca
         A = _csc(A, pattern)
         a_sparsity = ca.Sparsity(A.shape[0], A.shape[1], A.indptr.tolist(), A.indices.tolist())

@@ -4,6 +4,7 @@ against the defining identities of the wrench split."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -80,3 +81,53 @@ def test_split_wrench_reproduces_the_total_wrench(n, n_feet, seed):
     off = ~contact[:n]
     assert not forces[off].any() and not moments[off].any()
     assert not forces[~stance].any()
+
+
+def test_mpc_constraint_rows_evaluate_the_foot_frame_limits(robot):
+    """For random wrenches, the compiled constraint rows give exactly the friction-pyramid, normal-force
+    and linearised foot-moment margins computed directly from the forces, moments and CoM path."""
+    from ogmp.oracles import MPCOracle
+    from ogmp.oracles.srb_common import midpoints, start_state
+
+    oracle = MPCOracle(robot)
+    rng = np.random.default_rng(3)
+    state = np.array([0.0, 0.0, robot.nominal_base_height, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
+    plan = oracle.plan(state, "jump", {"w": 0.5, "h": 0.2})
+    S = oracle._structure(plan)
+    n = plan.n
+    yaw = 0.4  # any heading: the foot frame turns with it
+    feet = plan.foot_positions[: n + 1] + rng.normal(0.0, 0.05, plan.foot_positions[: n + 1].shape)
+    c_bar = midpoints(plan.com[: n + 1]) + rng.normal(0.0, 0.01, (n, 3))
+    f_bar = rng.normal(0.0, 30.0, (n, oracle.n_feet, 3))
+    x0 = start_state(plan)
+    A_pow, drift = oracle._powers(n)
+    c_free = midpoints(np.vstack([x0[3:6], (A_pow[1:] @ x0 + drift[1:])[:, 3:6]]))
+    C, lo, hi = oracle._constraints(S, yaw, plan.R_bar, feet, c_bar, f_bar, c_free)
+    y = rng.normal(0.0, 20.0, S.nz)
+    z = S.W @ y
+    wrench = z.reshape(-1, 6)  # (n_used, 6) = [f world, τ̄' phase frame]
+    c_mid = c_free + S.com_mid @ z  # (n, 3)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    t1, t2, ez = np.array([cy, sy, 0.0]), np.array([-sy, cy, 0.0]), np.array([0.0, 0.0, 1.0])
+    n_used = len(wrench)
+    f = wrench[:, :3]
+    mu = oracle.mu
+    force_margins = np.stack(
+        [f @ (t1 - mu * ez), f @ (-t1 - mu * ez), f @ (t2 - mu * ez), f @ (-t2 - mu * ez), f[:, 2]], axis=1
+    )
+    np.testing.assert_allclose((C @ y)[: 5 * n_used], force_margins.ravel(), atol=1e-8)
+    np.testing.assert_array_equal(hi[: 5 * n_used].reshape(-1, 5)[:, 4], oracle.f_max)
+    np.testing.assert_array_equal(lo[: 5 * n_used].reshape(-1, 5)[:, 4], 0.0)
+    steps, feet_idx = S.pairs
+    own = wrench[S.var_of_pair // 6]  # (p, 6) the wrench acting at each stance (step, foot)
+    arm = feet[steps, feet_idx] - c_bar[steps]
+    moment = (
+        own[:, 3:] @ plan.R_bar.T - cross(arm, own[:, :3]) + cross(c_mid[steps] - c_bar[steps], f_bar[steps, feet_idx])
+    )
+    Rh = np.stack([t1, t2, ez], axis=1)
+    tau_foot = moment @ Rh  # foot-frame components
+    limits = np.array([oracle.w_half, oracle.l_heel, oracle.mu_torsion])
+    margins = np.stack([s * tau_foot[:, c] - limits[c] * own[:, 2] for c in range(3) for s in (1.0, -1.0)], axis=1)
+    if oracle.l_heel != oracle.l_toe:
+        pytest.skip("asymmetric foot: the tau_y limits differ")
+    np.testing.assert_allclose((C @ y - hi)[5 * n_used :], margins.ravel(), rtol=1e-9, atol=1e-7)
