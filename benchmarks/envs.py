@@ -3,16 +3,20 @@
 For 1, 16 and 64 worlds of each task, with a fixed action (the nominal joint targets) and the preview
 oracle in the loop, the script measures env (control) steps per second of the batched environment
 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) and, in the same run, the bare
-physics ceiling: the same worlds (models, states, substeps) stepped by the same batched physics
-(:class:`~ogmp.envs.BatchedSim`, MuJoCo's rollout thread pool) with no env code at all. It prints the
-ratio, then the extra cost of each oracle backend in the loop (the same batched env with li, lqr, prev
-and mpc), and the speed-up over the paper's code, which stepped its
-parkour env at about 53 and its dive env at about 66 control steps per second on this machine
-(``shared/reference``; not re-measured here).
+physics ceiling: the time spent inside MuJoCo's rollout call (:class:`mujoco.rollout.Rollout`:
+``mj_step`` only, ``substeps`` per control step, on MuJoCo's thread pool) for exactly the models and
+states the env stepped. Everything else, the oracle queries, resets, rewards, observations and
+Python, is the env's overhead, so the ratio env rate / ceiling is the share of the time the env
+spends in physics. (An independent rollout of the same worlds would not see the env's resets, whose
+fresh impacts cost the constraint solver more than robots at rest, and would flatter the ratio or
+not depending on where its robots come to lie.) It prints the ratio, then the extra cost of each
+oracle backend in the loop (the same batched env with li, lqr, prev and mpc, 16 worlds), and the
+speed-up over the paper's code, which stepped its parkour env at about 53 and its dive env at about
+66 control steps per second on this machine (``shared/reference``; not re-measured here).
 
 Usage::
 
-    python benchmarks/envs.py [--seconds S]
+    python benchmarks/envs.py [--seconds S] [--worlds N ...]
 """
 
 from __future__ import annotations
@@ -22,35 +26,67 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import time
 
 import gymnasium as gym
 import numpy as np
-from common import steps_per_second
+from mujoco import rollout
 
 import ogmp.envs  # noqa: F401  (registers the environments)
+from ogmp.envs.sim import BatchedSim
 
 PAPER_RATE = {"ogmp/Parkour-v0": 53.0, "ogmp/Dive-v0": 66.0}
 WORLDS = (1, 16, 64)
 
 
+class TimedRollout:
+    """Stands in for a :class:`BatchedSim`'s rollout pool and adds up the seconds spent in MuJoCo."""
+
+    def __init__(self, pool: rollout.Rollout) -> None:
+        self.pool = pool
+        self.seconds = 0.0
+
+    def rollout(self, *args, **kwargs):
+        start = time.perf_counter()
+        out = self.pool.rollout(*args, **kwargs)
+        self.seconds += time.perf_counter() - start
+        return out
+
+
+def rates(env, action: np.ndarray, n: int, seconds: float) -> tuple[float, float]:
+    """World-steps per second of ``env.step(action)`` and of the physics inside it, over ``seconds``."""
+    sim: BatchedSim = env.unwrapped.core.sim
+    timed = TimedRollout(sim._pool)
+    sim._pool = timed
+    try:
+        count, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            env.step(action)
+            count += 1
+        elapsed = time.perf_counter() - start
+    finally:
+        sim._pool = timed.pool
+    return count * n / elapsed, count * n / timed.seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--seconds", type=float, default=2.0)
+    parser.add_argument("--seconds", type=float, default=4.0, help="timing per configuration")
+    parser.add_argument("--worlds", type=int, nargs="+", default=list(WORLDS), help="world counts (preview oracle)")
+    parser.add_argument("--oracles", nargs="+", default=["prev", "li", "lqr", "mpc"], help="oracles in the loop")
     args = parser.parse_args()
     print(f"{os.cpu_count()} CPUs; fixed action = nominal joint targets; episodes reset as they end")
     header = f"{'env':<18} {'oracle':<6} {'worlds':>6} {'env steps/s':>12} {'bare physics':>13} {'ratio':>6}"
     print(f"{header} {'vs paper':>9}")
     for env_id in PAPER_RATE:
-        for oracle in ("prev", "li", "lqr", "mpc"):
-            for n in WORLDS if oracle == "prev" else (16,):
+        for oracle in args.oracles:
+            for n in args.worlds if oracle == "prev" else (16,):
                 env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", oracle=oracle)
                 env.reset(seed=0)
                 action = np.repeat(env.unwrapped.core.nominal_q[7:][None], n, axis=0)
-                rate = steps_per_second(lambda env=env, a=action: env.step(a), n, args.seconds)
-                # the ceiling: the same worlds (models, states, substeps) stepped by the same batched
-                # physics with no env code around it
-                sim = env.unwrapped.core.sim
-                ceiling = steps_per_second(lambda sim=sim, a=action: sim.step(a), n, args.seconds / 2)
+                for _ in range(5):  # warm-up
+                    env.step(action)
+                rate, ceiling = rates(env, action, n, args.seconds)
                 print(
                     f"{env_id:<18} {oracle:<6} {n:>6} {rate:>12,.0f} {ceiling:>13,.0f} {rate / ceiling:>6.2f}"
                     f" {rate / PAPER_RATE[env_id]:>8.1f}×"

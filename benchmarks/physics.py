@@ -6,8 +6,8 @@ For each physics configuration (the paper's 0.5 ms PGS + Euler, and Newton + imp
 
 * ``bare``: a Python loop of ``mj_step(model, data)`` one physics step at a time (the paper's code
   pattern, without its Python PD law), the baseline;
-* ``nstep``: ``BatchedSim(nthread=0)``: ``mj_step(..., nstep=substeps)`` per world;
-* ``pool``: ``BatchedSim()``: :func:`mujoco.rollout.rollout` on a thread pool over all worlds,
+* ``nstep``: ``BatchedSim(nthread=0)``: MuJoCo's rollout of all worlds on the calling thread;
+* ``pool``: ``BatchedSim()``: the same rollout on a thread pool of one thread per CPU,
 
 with zero joint targets from the nominal stance, and prints each as a ratio to ``bare`` measured in the
 same run. It also reports the base height after 1 s, which shows whether the PD gains hold the robot.

@@ -13,19 +13,20 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from ogmp.envs import kernels
 from ogmp.envs.scene import Scene, platform_boxes, track_boxes
 from ogmp.envs.sim import BatchedSim
 from ogmp.oracles import MODES, TASK_MODES, Reference, Track, make_oracle, select_mode
 from ogmp.oracles.plan import FLIP_VECTORS
-from ogmp.rotations import quat_conjugate, quat_multiply, quat_to_matrix, rotvec_from_quat
 
 Array = NDArray[np.float64]
 
 __all__ = ["OBSERVATION_PARTS", "TaskConfig", "TaskCore"]
+
+_DIRECTIONS = tuple(FLIP_VECTORS)
 
 #: observation parts: proprioception is always there; the rest can be chosen (paper Table II)
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
@@ -107,21 +108,28 @@ class TaskConfig:
 
 @dataclass
 class _World:
+    """Per-world task state that is not an array (the arrays live in :class:`TaskCore`)."""
+
     rng: np.random.Generator
     track: Track | None = None
     height: float = 0.0
     direction: str = "front"
-    step: int = 0
     ref: Reference | None = None
-    ref_start: int = 0
     start_x: float = 0.0
     command: tuple[str, dict[str, Any]] | None = None
-    mode_code: Array | None = None
     latent: Array | None = None
 
 
 class TaskCore:
-    """``n_worlds`` worlds of one task with the oracle in the loop (see the module docstring)."""
+    """``n_worlds`` worlds of one task with the oracle in the loop (see the module docstring).
+
+    Per-world quantities that the step needs are kept as arrays over the worlds, so that reward,
+    termination and observation are computed with no per-world Python loop: ``steps`` and
+    ``ref_starts`` (env steps since the reset, and the step of the current reference's query),
+    the current reference's base positions, quaternions and phases padded to a common length, the
+    mode commands, and the terrain (platform heights and directions, or the tracks' element edges
+    and heights). A world's entries change only when it resets or re-plans.
+    """
 
     def __init__(self, config: TaskConfig, n_worlds: int = 1, *, nthread: int | None = None) -> None:
         self.config = config
@@ -137,9 +145,6 @@ class TaskCore:
         self.modes = TASK_MODES[config.task]
         self.worlds = [_World(np.random.default_rng()) for _ in range(n_worlds)]
         m0 = self.sim.models[0]
-        self._foot_geom_ids = np.array(
-            [mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("L_foot", "R_foot")]
-        )
         self.nominal_q = m0.key("nominal").qpos.copy()
         self.encoder = None
         if config.encoder is not None:
@@ -148,6 +153,25 @@ class TaskCore:
             self.encoder = load_encoder(config.encoder)
         self.obs_size = 31 + 2 * ("clock" in config.observations) + self._mode_size() * ("mode" in config.observations)
         self.obs_size += config.heightmap_samples * ("heightmap" in config.observations)
+        N = n_worlds
+        #: (N,) env steps since each world's reset
+        self.steps = np.zeros(N, dtype=np.int64)
+        #: (N,) the env step at which each world's current reference was queried
+        self.ref_starts = np.zeros(N, dtype=np.int64)
+        self._ref_horizon = np.zeros(N, dtype=np.int64)
+        self._ref_position = np.zeros((N, 1, 3))
+        self._ref_quaternion = np.zeros((N, 1, 4))
+        self._ref_phase = np.zeros((N, 1))
+        self._mode_codes = np.zeros((N, self._mode_size()))
+        self._start_x = np.zeros(N)
+        # terrain: the dive platform, or every track's element edges and heights (padded)
+        self._platform_height = np.zeros(N)
+        self._platform_direction = np.zeros((N, 2))
+        self._track_edges = np.full((N, 1), np.inf)
+        self._track_heights = np.zeros((N, 1))
+        self._heightmap_ahead = np.linspace(0.0, config.heightmap_length, config.heightmap_samples)
+        self._rows = np.arange(N)
+        self._last_ref: tuple[Array, Array] = (np.zeros((N, 3)), np.zeros((N, 4)))
 
     def _mode_size(self) -> int:
         return self.encoder.model.latent if self.encoder is not None else len(self.modes) + 2
@@ -158,8 +182,9 @@ class TaskCore:
 
         ``options``: ``track`` (a :class:`Track`, parkour), ``height`` and ``direction`` (dive),
         ``qpos`` / ``qvel`` (the initial state), ``mode`` and ``params`` (command this mode at every
-        re-plan instead of the task's mode sequence, as the analyses do), ``latent`` (a fixed mode command
-``(mode_size,)`` given to the policy instead of the encoded reference: the latent-space analyses).
+        re-plan instead of the task's mode sequence, as the analyses do), ``latent`` (a fixed mode
+        command ``(mode_size,)`` given to the policy instead of the encoded reference: the latent-space
+        analyses).
         """
         options = dict(options or {})
         world = self.worlds[i]
@@ -170,21 +195,23 @@ class TaskCore:
         if cfg.task == "parkour":
             world.track = options.get("track") or Track.random(world.rng, cfg.track_length, **cfg.track_options)
             self.sim.set_terrain(i, *track_boxes(world.track))
+            self._set_track(i, world.track)
             qpos[0] = world.track.x0
         else:
             low, high = cfg.platform_heights
             world.height = float(options.get("height", world.rng.uniform(low, high)))
-            world.direction = str(options.get("direction", world.rng.choice(list(FLIP_VECTORS))))
+            world.direction = str(options.get("direction") or _DIRECTIONS[world.rng.integers(len(_DIRECTIONS))])
             if world.direction not in FLIP_VECTORS:
                 raise ValueError(f"direction: {world.direction!r} is not one of {list(FLIP_VECTORS)}")
-            self.sim.set_terrain(
-                i, *platform_boxes(world.height, edge=cfg.platform_edge, direction=FLIP_VECTORS[world.direction])
-            )
+            direction = FLIP_VECTORS[world.direction]
+            self.sim.set_terrain(i, *platform_boxes(world.height, edge=cfg.platform_edge, direction=direction))
+            self._platform_height[i] = world.height
+            self._platform_direction[i] = direction
             qpos[2] += world.height
         qpos = options.get("qpos", qpos)
         self.sim.reset(i, qpos=qpos, qvel=options.get("qvel"))
-        world.step = 0
-        world.start_x = float(self.sim.datas[i].qpos[0])
+        self.steps[i] = 0
+        world.start_x = self._start_x[i] = float(self.sim.state[i, 1])
         world.ref = None
         world.command = (str(options["mode"]), dict(options.get("params") or {})) if "mode" in options else None
         world.latent = None
@@ -197,16 +224,30 @@ class TaskCore:
             world.latent = latent
         self._replan(i)
 
-    def _terrain_height(self, i: int, x: Array, y: Array | None = None) -> Array:
-        """Terrain height [m] under world ``i``'s points ``x`` (and ``y``, for the dive platform)."""
-        world = self.worlds[i]
-        x = np.atleast_1d(np.asarray(x, dtype=float))
-        if world.track is not None:
-            return world.track.height_at(x)
-        y = np.zeros_like(x) if y is None else np.atleast_1d(np.asarray(y, dtype=float))
-        d = np.array(FLIP_VECTORS[world.direction])
-        along = x * d[0] + y * d[1]  # distance ahead along the flip direction
-        return np.where(along <= self.config.platform_edge, world.height, 0.0)
+    def _set_track(self, i: int, track: Track) -> None:
+        edges = track.edges
+        heights = np.array([e.height for e in track.elements])
+        if len(edges) > self._track_edges.shape[1]:
+            grow = len(edges) - self._track_edges.shape[1]
+            self._track_edges = np.pad(self._track_edges, ((0, 0), (0, grow)), constant_values=np.inf)
+            self._track_heights = np.pad(self._track_heights, ((0, 0), (0, grow)))
+        self._track_edges[i] = np.inf
+        self._track_edges[i, : len(edges)] = edges
+        self._track_heights[i] = 0.0  # past the last edge (and before the first): the ground at 0
+        self._track_heights[i, : len(heights)] = heights
+
+    def terrain_height(self, x: Array, y: Array, worlds: NDArray[np.int64] | None = None) -> Array:
+        """Terrain height [m] under the points ``x, y (n, P)`` [m, world] of ``worlds`` (default all):
+        the track's :meth:`Track.height_at` for parkour, the platform or the ground for the dive."""
+        idx = self._rows if worlds is None else np.asarray(worlds, dtype=np.int64)
+        if self.config.task == "parkour":
+            edges = self._track_edges[idx]  # (n, K+1), +inf padded
+            element = (edges[:, None, :] <= x[:, :, None]).sum(axis=2) - 1  # searchsorted(right) − 1
+            inside = element >= 0
+            return np.where(inside, np.take_along_axis(self._track_heights[idx], np.maximum(element, 0), 1), 0.0)
+        d = self._platform_direction[idx]
+        along = x * d[:, :1] + y * d[:, 1:]  # distance ahead along the flip direction
+        return np.where(along <= self.config.platform_edge, self._platform_height[idx, None], 0.0)
 
     def _replan(self, i: int) -> None:
         world = self.worlds[i]
@@ -226,64 +267,76 @@ class TaskCore:
             ref = self.oracle.query(state, "flip", {"direction": world.direction, "h": world.height})
         else:
             ref = self.oracle.query(state, "settle", {})
-        world.ref, world.ref_start = ref, world.step
+        world.ref = ref
+        self.ref_starts[i] = self.steps[i]
+        n1 = len(ref.t)
+        if n1 > self._ref_phase.shape[1]:
+            grow = ((0, 0), (0, n1 - self._ref_phase.shape[1]))
+            self._ref_position = np.pad(self._ref_position, (*grow, (0, 0)))
+            self._ref_quaternion = np.pad(self._ref_quaternion, (*grow, (0, 0)))
+            self._ref_phase = np.pad(self._ref_phase, grow)
+        self._ref_horizon[i] = ref.horizon
+        self._ref_position[i, :n1] = ref.position
+        self._ref_quaternion[i, :n1] = ref.quaternion
+        self._ref_phase[i, :n1] = ref.phase
         if world.latent is not None:
-            world.mode_code = world.latent
+            self._mode_codes[i] = world.latent
         else:
-            world.mode_code = self.encoder.encode(ref) if self.encoder is not None else self.mode_encoding(ref)
+            self._mode_codes[i] = self.encoder.encode(ref) if self.encoder is not None else self.mode_encoding(ref)
 
     # ------------------------------------------------------------------- step
     def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Apply joint targets ``actions (N, 10)`` [rad] for one control period in every world.
 
         Returns observations, rewards, terminated, truncated and an info dict of ``(N,)`` arrays (the
-        reward terms and errors, ``displacement``, ``mode`` and ``params`` per world, and the reference
-        sample compared with: ``ref_position (N, 3)``, ``ref_quaternion (N, 4)``); finished worlds are
-        *not* reset here (the caller decides).
+        reward terms and errors, ``displacement``, ``landed``, ``mode`` and ``params`` per world, and the
+        reference sample compared with: ``ref_position (N, 3)``, ``ref_quaternion (N, 4)``); finished
+        worlds are *not* reset here (the caller decides).
         """
         self.sim.step(actions)
-        for world in self.worlds:
-            world.step += 1
+        self.steps += 1
         rewards, terms = self.reward(actions)
         terminated = self.terminated(rewards, terms)
-        truncated = np.array([w.step >= self.config.episode_steps for w in self.worlds]) & ~terminated
+        truncated = (self.steps >= self.config.episode_steps) & ~terminated
         info: dict[str, Any] = dict(terms)
-        info["displacement"] = np.array([d.qpos[0] for d in self.sim.datas]) - np.array(
-            [w.start_x for w in self.worlds]
-        )
+        qpos = self.sim.state[:, self.sim._qpos]
+        info["displacement"] = qpos[:, 0] - self._start_x
         info["mode"] = [w.ref.mode.mode for w in self.worlds]
         info["params"] = [dict(w.ref.mode.params) for w in self.worlds]
         # a flip has landed when the robot stands upright (tilt < 30°) on the ground below the platform
         heights = terms["base_height"]
-        off_platform = np.isclose(self.sim.qpos[:, 2] - heights, 0.0, atol=1e-9)  # the terrain under it is the ground
-        upright = np.array([1 - 2 * (d.qpos[4] ** 2 + d.qpos[5] ** 2) for d in self.sim.datas]) > np.cos(np.radians(30))
+        off_platform = np.abs(qpos[:, 2] - heights) <= 1e-9  # the terrain under it is the ground
+        upright = 1 - 2 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2) > np.cos(np.radians(30))
         info["landed"] = off_platform & upright & (heights > self.config.fall_height)
-        info["ref_position"] = self._last_ref[0]
-        info["ref_quaternion"] = self._last_ref[1]
+        info["ref_position"], info["ref_quaternion"] = self._last_ref
         # a new reference once the current one is used up (parkour every Δt; dive: flip, then settle)
-        for i, world in enumerate(self.worlds):
-            if world.step - world.ref_start >= world.ref.horizon and not (terminated[i] or truncated[i]):
-                self._replan(i)
+        used_up = (self.steps - self.ref_starts >= self._ref_horizon) & ~(terminated | truncated)
+        for i in np.flatnonzero(used_up):
+            self._replan(int(i))
         return self.observations(), rewards, terminated, truncated, info
 
     def _ref_sample(self, i: int) -> int:
-        world = self.worlds[i]
-        return min(world.step - world.ref_start, world.ref.horizon)
+        return int(min(self.steps[i] - self.ref_starts[i], self._ref_horizon[i]))
+
+    def _ref_samples(self, idx: NDArray[np.int64]) -> NDArray[np.int64]:
+        return np.minimum(self.steps[idx] - self.ref_starts[idx], self._ref_horizon[idx])
 
     # ----------------------------------------------------------------- reward
     def reward(self, actions: Array) -> tuple[Array, dict[str, Array]]:
         """Paper Eq. 11 (code weights): 0.475 e^{-5 e_o} + 0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 ·
-        [a non-foot body touches the ground]; maximum 1."""
-        states = self.sim.base_states()
-        samples = [(w.ref, self._ref_sample(i)) for i, w in enumerate(self.worlds)]
-        ref_pos = np.array([ref.position[j] for ref, j in samples])
-        ref_quat = np.array([ref.quaternion[j] for ref, j in samples])
+        [a non-foot body touches the ground]; maximum 1.
+
+        ``τ`` are the actuator forces at the state after the step; body contact counts if it happens at
+        any physics substep of the control period (so a brief touch is not missed between samples)."""
+        j = self._ref_samples(self._rows)
+        ref_pos = self._ref_position[self._rows, j]
+        ref_quat = self._ref_quaternion[self._rows, j]
         self._last_ref = (ref_pos, ref_quat)
-        dx = states[:, 0:3] - ref_pos
-        e_p = np.sqrt(np.einsum("ij,ij->i", dx, dx))
-        e_o = np.linalg.norm(rotvec_from_quat(quat_multiply(quat_conjugate(ref_quat), states[:, 3:7])), axis=1)
-        torque = np.array([np.sqrt(d.actuator_force @ d.actuator_force) for d in self.sim.datas])
-        contact = np.array([self._body_contact(m, d) for m, d in zip(self.sim.models, self.sim.datas, strict=True)])
+        base, _, e_p, e_o = kernels.base_readout(self.sim.state, self._rows, self.sim.nq, ref_pos, ref_quat)
+        dx = base[:, 0:3] - ref_pos
+        forces = self.sim.actuator_forces()
+        torque = np.sqrt(np.einsum("ij,ij->i", forces, forces))
+        contact = self.sim.body_contact().astype(float)
         terms = {
             "orientation": 0.475 * np.exp(-5.0 * e_o),
             "position": 0.475 * np.exp(-5.0 * e_p),
@@ -297,16 +350,6 @@ class TaskCore:
         reward = terms["orientation"] + terms["position"] + terms["torque"] + terms["contact"]
         return reward, terms
 
-    def _body_contact(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
-        """1 if a robot geom other than a foot touches the terrain (a world-body geom), else 0."""
-        if data.ncon == 0:
-            return 0.0
-        pairs = data.contact.geom[: data.ncon]
-        on_terrain = model.geom_bodyid[pairs] == 0  # (ncon, 2)
-        robot = np.where(on_terrain[:, 0], pairs[:, 1], pairs[:, 0])[on_terrain.any(axis=1)]
-        feet = self._foot_geom_ids
-        return float(((robot != feet[0]) & (robot != feet[1])).any())
-
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:
         """Eq. 12 in training: reward < 0.5 or ‖x − x_ref‖_W > ρ; in the test environment a fall only."""
         if self.config.test:
@@ -315,45 +358,47 @@ class TaskCore:
 
     def base_height(self) -> Array:
         """Base height above the terrain under it ``(N,)`` [m]."""
-        pos = self.sim.qpos[:, 0:3]
-        return np.array(
-            [pos[i, 2] - float(self._terrain_height(i, pos[i, 0], pos[i, 1])[0]) for i in range(self.n_worlds)]
-        )
+        pos = self.sim.state[:, self.sim._qpos][:, 0:3]
+        return pos[:, 2] - self.terrain_height(pos[:, :1], pos[:, 1:2])[:, 0]
 
     # ------------------------------------------------------------ observation
     def observations(self, worlds: NDArray[np.int64] | None = None) -> NDArray[np.float32]:
         """``(n, obs_size)`` for ``worlds`` (default all): base height above terrain (1), quaternion (4),
         joint positions (10), base linear (3) and angular (3) velocity in the body frame, joint
         velocities (10); then, as configured, the clock (sin, cos of 2π·phase), the mode command, the
-        height map ahead."""
+        height map ahead (terrain heights at the points ahead along x, relative to the terrain under
+        the base)."""
         cfg = self.config
-        idx = np.arange(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=int)
-        qpos = np.stack([self.sim.datas[i].qpos for i in idx])
-        qvel = np.stack([self.sim.datas[i].qvel for i in idx])
-        R = quat_to_matrix(qpos[:, 3:7])
+        idx = self._rows if worlds is None else np.asarray(worlds, dtype=np.int64)
+        state = self.sim.state[idx]
+        qpos, qvel = state[:, self.sim._qpos], state[:, self.sim._qvel]
+        j = self._ref_samples(idx)
+        _, v_body, _, _ = kernels.base_readout(
+            self.sim.state, idx, self.sim.nq, self._ref_position[idx, j], self._ref_quaternion[idx, j]
+        )
         use_map = "heightmap" in cfg.observations
-        ahead = np.linspace(0.0, cfg.heightmap_length, cfg.heightmap_samples) if use_map else np.zeros(0)
-        ground = np.empty(len(idx))
-        maps = np.empty((len(idx), len(ahead)))
-        for k, i in enumerate(idx):  # one terrain lookup per world: under the base, then ahead
-            h = self._terrain_height(i, np.r_[qpos[k, 0], qpos[k, 0] + ahead], np.full(len(ahead) + 1, qpos[k, 1]))
-            ground[k], maps[k] = h[0], h[1:] - h[0]
-        parts = [
-            (qpos[:, 2] - ground)[:, None],
-            qpos[:, 3:7],
-            qpos[:, 7:17],
-            np.einsum("nji,nj->ni", R, qvel[:, 0:3]),  # Rᵀ v: world to body
-            qvel[:, 3:6],  # MuJoCo's free-joint angular velocity is already in the body frame
-            qvel[:, 6:16],
-        ]
+        ahead = self._heightmap_ahead if use_map else self._heightmap_ahead[:0]
+        x = qpos[:, :1] + np.concatenate([[0.0], ahead])[None, :]  # under the base, then ahead
+        h = self.terrain_height(x, np.broadcast_to(qpos[:, 1:2], x.shape), idx)
+        out = np.empty((len(idx), self.obs_size), dtype=np.float32)
+        out[:, 0] = qpos[:, 2] - h[:, 0]
+        out[:, 1:5] = qpos[:, 3:7]
+        out[:, 5:15] = qpos[:, 7:17]
+        out[:, 15:18] = v_body  # Rᵀ v: world to body
+        out[:, 18:21] = qvel[:, 3:6]  # MuJoCo's free-joint angular velocity is already in the body frame
+        out[:, 21:31] = qvel[:, 6:16]
+        col = 31
         if "clock" in cfg.observations:
-            phase = np.array([self.worlds[i].ref.phase[self._ref_sample(i)] for i in idx])
-            parts.append(np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], axis=1))
+            phase = self._ref_phase[idx, j]
+            out[:, col] = np.sin(2 * np.pi * phase)
+            out[:, col + 1] = np.cos(2 * np.pi * phase)
+            col += 2
         if "mode" in cfg.observations:
-            parts.append(np.stack([self.worlds[i].mode_code for i in idx]))
+            out[:, col : col + self._mode_codes.shape[1]] = self._mode_codes[idx]
+            col += self._mode_codes.shape[1]
         if use_map:
-            parts.append(maps)
-        return np.concatenate(parts, axis=1).astype(np.float32)
+            out[:, col:] = h[:, 1:] - h[:, :1]
+        return out
 
     def mode_encoding(self, ref: Reference) -> Array:
         """The mode command without an encoder: one-hot of the task's modes (all zero for a commanded

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 
 import mujoco
 import numpy as np
@@ -43,9 +44,14 @@ class Scene:
         Terrain boxes available to a terrain (a 10 m track needs about 30).
     timestep : float
         Physics step [s].
+    foot_geoms : tuple of str
+        The robot's foot geoms; every other robot body gets a contact sensor for the terrain
+        (``touch_<body>``, :attr:`touch_sensor_slice` of the sensor data).
     """
 
-    def __init__(self, max_boxes: int = 48, timestep: float = 0.002) -> None:
+    def __init__(
+        self, max_boxes: int = 48, timestep: float = 0.002, foot_geoms: tuple[str, ...] = ("L_foot", "R_foot")
+    ) -> None:
         if not (isinstance(max_boxes, int) and max_boxes >= 1):
             raise ValueError(f"max_boxes: must be a positive integer, got {max_boxes!r}")
         if not (np.isfinite(timestep) and timestep > 0):
@@ -64,7 +70,31 @@ class Scene:
             box.contype = 1
             box.conaffinity = 1
             box.rgba = [0.62, 0.6, 0.55, 1.0]
+        # contact sensors: one per robot body with collision geoms other than the feet, counting its
+        # contacts with the terrain (every terrain geom belongs to the world body)
+        touch_bodies = [
+            body.name
+            for body in spec.bodies
+            if body.name != "world" and body.geoms and not any(g.name in foot_geoms for g in body.geoms)
+        ]
+        first_sensor = len(spec.sensors)
+        for name in touch_bodies:
+            spec.add_sensor(
+                name=f"touch_{name}",
+                type=mujoco.mjtSensor.mjSENS_CONTACT,
+                objtype=mujoco.mjtObj.mjOBJ_BODY,
+                objname=name,
+                reftype=mujoco.mjtObj.mjOBJ_BODY,
+                refname="world",
+                intprm=[1, 1, 1],  # data "found" (the number of contacts), reduce "mindist", num 1
+            )
         self.template = spec.compile()
+        self.touch_bodies = tuple(touch_bodies)
+        adr = self.template.sensor_adr[first_sensor : first_sensor + len(touch_bodies)]
+        if len(adr) and not np.array_equal(adr, adr[0] + np.arange(len(adr))):  # pragma: no cover
+            raise RuntimeError("touch sensors are not contiguous in sensordata")
+        #: the touch sensors' slice of ``sensordata``
+        self.touch_sensor_slice = slice(int(adr[0]), int(adr[0]) + len(adr)) if len(adr) else slice(0, 0)
         # the parked boxes would inflate the model's extent, which sets the renderer's clipping planes:
         # keep the robot's scale (near plane 3 cm, far plane 150 m)
         self.template.stat.extent = 3.0
@@ -77,6 +107,10 @@ class Scene:
         # coincide with the world frame (MuJoCo's "same frame" shortcut)
         self.template.geom_sameframe[self.box_ids] = 0
         self.template.geom_sameframe[self.floor_id] = 0
+        self._parked_pos = np.zeros((max_boxes, 3))
+        self._parked_pos[:, 2] = PARKED
+        self._parked_size = np.full((max_boxes, 3), 0.5)
+        self._parked_aabb = np.zeros((max_boxes, 6))
 
     def model(self) -> mujoco.MjModel:
         """A fresh copy of the scene's model (every box parked, the ground plane at 0)."""
@@ -88,17 +122,18 @@ class Scene:
         boxes = np.asarray(boxes, dtype=float).reshape(-1, 6)
         if len(boxes) > self.max_boxes:
             raise ValueError(f"boxes: {len(boxes)} terrain boxes exceed max_boxes={self.max_boxes}")
-        if not np.all(np.isfinite(boxes)) or np.any(boxes[:, 3:] <= 0):
+        if not np.isfinite(boxes).all() or (boxes[:, 3:] <= 0).any():
             raise ValueError("boxes: centres must be finite and half-sizes positive")
-        pos = np.zeros((self.max_boxes, 3))
-        size = np.full((self.max_boxes, 3), 0.5)
-        pos[:, 2] = PARKED
-        pos[: len(boxes)] = boxes[:, :3]
-        size[: len(boxes)] = boxes[:, 3:]
+        k = len(boxes)
+        pos, size = self._parked_pos.copy(), self._parked_size.copy()
+        pos[:k] = boxes[:, :3]
+        size[:k] = boxes[:, 3:]
         model.geom_pos[self.box_ids] = pos
         model.geom_size[self.box_ids] = size
-        model.geom_rbound[self.box_ids] = np.linalg.norm(size, axis=1)
-        model.geom_aabb[self.box_ids] = np.hstack([np.zeros((self.max_boxes, 3)), size])
+        model.geom_rbound[self.box_ids] = np.sqrt((size * size).sum(axis=1))
+        aabb = self._parked_aabb.copy()
+        aabb[:, 3:] = size
+        model.geom_aabb[self.box_ids] = aabb
         model.geom_pos[self.floor_id, 2] = ground
 
 
@@ -133,8 +168,8 @@ def platform_boxes(
     if not (np.isfinite(height) and height > 0):
         raise ValueError(f"height: must be a positive platform height in m, got {height!r}")
     d = np.asarray(direction, dtype=float)
-    if d.shape != (2,) or not np.isclose(np.linalg.norm(d), 1.0):
-        raise ValueError(f"direction: expected a horizontal unit vector (2,), got {d.tolist()}")
-    centre = (edge - size / 2) * d
-    half = [size / 2, size / 2, height / 2]
-    return np.array([[centre[0], centre[1], height / 2, *half]]), 0.0
+    dx, dy = (float(d[0]), float(d[1])) if d.shape == (2,) else (math.nan, math.nan)
+    if not abs(math.hypot(dx, dy) - 1.0) < 1e-8:
+        raise ValueError(f"direction: expected a horizontal unit vector (2,), got {np.asarray(direction).tolist()}")
+    c = edge - size / 2
+    return np.array([[c * dx, c * dy, height / 2, size / 2, size / 2, height / 2]]), 0.0

@@ -1,11 +1,26 @@
 """Batched physics: ``N`` worlds of the biped scene stepped together at the control period.
 
 Each world has its own :class:`mujoco.MjModel` (its own terrain; every model has the scene's size
-signature) and :class:`mujoco.MjData`. A control step holds the joint targets ``ctrl (N, 10)`` for
-``substeps`` physics steps; the PD law runs inside MuJoCo's position actuators, so the substeps never
-return to Python. Worlds are stepped by :func:`mujoco.rollout.rollout` on a thread pool (``nthread``),
-or one after another with ``mj_step(..., nstep)`` when ``nthread=0``. Each path is deterministic
-(bitwise); the two agree to the constraint solver's tolerance (they warm-start it differently).
+signature). The physical state of all worlds lives in one array, ``state (N, nstate)`` (MuJoCo's
+``mjSTATE_FULLPHYSICS``: time, qpos, qvel, ...). A control step holds the joint targets
+``ctrl (N, nu)`` for ``substeps`` physics steps, with the PD law inside MuJoCo's position actuators,
+through one call of a persistent :class:`mujoco.rollout.Rollout` (a thread pool of ``nthread``
+threads, or the calling thread for ``nthread=0``); the step writes the final states and the sensor
+data of every substep straight into arrays, so the hot path has no per-world Python loop at all.
+
+What the tasks read after a step comes from those arrays:
+
+* positions and velocities: :attr:`qpos`, :attr:`qvel`, :meth:`base_states`;
+* the actuator forces at the current state, :meth:`actuator_forces` (the position-actuator law
+  ``gain·ctrl + b0 + b1·length + b2·velocity`` clamped to the force range, as MuJoCo computes it);
+* body contact, :meth:`body_contact`: the scene's contact sensors (a non-foot robot body touching
+  the terrain) over the substeps of the last control period.
+
+The per-world :class:`mujoco.MjData` (:attr:`datas`) are brought up to the state array on access
+(``mj_setState`` + ``mj_forward``), so anything that needs MuJoCo's derived quantities (rendering,
+contacts, tests) sees the current state. The constraint solver is warm-started at each control step
+from the last substep's acceleration (a finite difference of the velocities). Stepping is
+deterministic (bitwise) for any ``nthread``; the thread pool and ``nthread=0`` agree bitwise too.
 """
 
 from __future__ import annotations
@@ -18,13 +33,14 @@ from mujoco import rollout
 from numpy.typing import ArrayLike, NDArray
 
 from ogmp.envs.scene import Scene
-from ogmp.rotations import quat_rotate, quat_to_matrix
+from ogmp.rotations import quat_rotate
 
 Array = NDArray[np.float64]
 
 __all__ = ["BatchedSim"]
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CONTROL = int(mujoco.mjtState.mjSTATE_CTRL)
 
 
 class BatchedSim:
@@ -35,11 +51,11 @@ class BatchedSim:
     n_worlds : int
         Number of worlds ``N``.
     scene : Scene, optional
-        The scene (terrain boxes, physics step); default ``Scene()``.
+        The scene (terrain boxes, physics step, contact sensors); default ``Scene()``.
     control_dt : float
         Control period [s]; must be a whole number of physics steps.
     nthread : int, optional
-        Threads for batched stepping; default the CPU count; 0 steps the worlds in a Python loop.
+        Threads of the rollout pool; default the CPU count; 0 steps on the calling thread.
     """
 
     def __init__(
@@ -54,17 +70,49 @@ class BatchedSim:
             raise ValueError(f"control_dt: {control_dt!r} s is not a whole number of physics steps of {timestep} s")
         self.substeps = round(substeps)
         self.control_dt = float(control_dt)
+        self.timestep = timestep
         self.n_worlds = n_worlds
-        self.models = [self.scene.model() for _ in range(n_worlds)]
-        self.datas = [mujoco.MjData(m) for m in self.models]
         self.nthread = (os.cpu_count() or 1) if nthread is None else int(nthread)
         if self.nthread < 0:
             raise ValueError(f"nthread: must be >= 0, got {nthread!r}")
+        self.models = [self.scene.model() for _ in range(n_worlds)]
+        self._datas = [mujoco.MjData(m) for m in self.models]
         self._thread_datas = [mujoco.MjData(self.models[0]) for _ in range(max(self.nthread, 1))]
+        self._pool = rollout.Rollout(nthread=self.nthread)
         m0 = self.models[0]
         self.nu, self.nq, self.nv = m0.nu, m0.nq, m0.nv
         self._nstate = mujoco.mj_stateSize(m0, _STATE)
         self._key = m0.key("nominal").id
+        #: (N, nstate) the physical state of every world (time, qpos, qvel, ...)
+        self.state = np.zeros((n_worlds, self._nstate))
+        #: (N, nu) the joint targets held in the last control step [rad]
+        self.ctrl = np.zeros((n_worlds, self.nu))
+        self._warmstart = np.zeros((n_worlds, self.nv))
+        self._trajectory = np.zeros((n_worlds, self.substeps, self._nstate))
+        self._controls = np.zeros((n_worlds, self.substeps, self.nu))
+        #: (N, substeps, nsensordata) sensor data of every substep of the last control step
+        self.sensordata = np.zeros((n_worlds, self.substeps, m0.nsensordata))
+        self._stale = np.ones(n_worlds, dtype=bool)
+        self._sensors_stale = np.zeros(n_worlds, dtype=bool)
+        self._qpos = slice(1, 1 + self.nq)
+        self._qvel = slice(1 + self.nq, 1 + self.nq + self.nv)
+        self._touch = self.scene.touch_sensor_slice
+        # the actuators' force law, per actuator (all worlds share the actuators)
+        self._gain = m0.actuator_gainprm[:, 0].copy()
+        self._bias = m0.actuator_biasprm[:, :3].copy()
+        self._gear = m0.actuator_gear[:, 0].copy()
+        joints = m0.actuator_trnid[:, 0]
+        self._act_qpos = m0.jnt_qposadr[joints].copy()
+        self._act_dof = m0.jnt_dofadr[joints].copy()
+        self._ctrl_limited = m0.actuator_ctrllimited.astype(bool)
+        self._ctrl_range = m0.actuator_ctrlrange.copy()
+        self._force_limited = m0.actuator_forcelimited.astype(bool)
+        self._force_range = m0.actuator_forcerange.copy()
+        # the keyframe's state (time, qpos, qvel, ...), the start of every reset
+        probe = self._datas[0]
+        mujoco.mj_resetDataKeyframe(m0, probe, self._key)
+        self._key_state = np.empty(self._nstate)
+        mujoco.mj_getState(m0, probe, self._key_state, _STATE)
         for world in range(n_worlds):
             self.reset(world)
 
@@ -72,28 +120,58 @@ class BatchedSim:
     def set_terrain(self, world: int, boxes: ArrayLike, ground: float = 0.0) -> None:
         """Give ``world`` the terrain ``boxes (k, 6)`` and ground height (see :class:`Scene`)."""
         self.scene.set_terrain(self.models[self._check(world)], boxes, ground)
+        self._stale[world] = True
 
     def reset(self, world: int, qpos: ArrayLike | None = None, qvel: ArrayLike | None = None) -> None:
-        """Reset ``world`` to the nominal keyframe, or to ``qpos (nq,)`` / ``qvel (nv,)``."""
-        model, data = self.models[self._check(world)], self.datas[world]
-        mujoco.mj_resetDataKeyframe(model, data, self._key)
+        """Reset ``world`` to the nominal keyframe, or to ``qpos (nq,)`` / ``qvel (nv,)``.
+
+        The joint targets become the joint positions (the robot holds its pose). Only the state array
+        changes; the world's MjData and its sensors follow when they are read (:attr:`datas`,
+        :meth:`body_contact` then reports contact at the reset state)."""
+        self.state[self._check(world)] = self._key_state
         if qpos is not None:
             qpos = np.asarray(qpos, dtype=float)
-            if qpos.shape != (self.nq,) or not np.all(np.isfinite(qpos)):
+            if qpos.shape != (self.nq,) or not np.isfinite(qpos).all():
                 raise ValueError(f"qpos: expected a finite array of shape ({self.nq},), got {qpos.shape}")
-            data.qpos[:] = qpos
+            self.state[world, self._qpos] = qpos
         if qvel is not None:
             qvel = np.asarray(qvel, dtype=float)
-            if qvel.shape != (self.nv,) or not np.all(np.isfinite(qvel)):
+            if qvel.shape != (self.nv,) or not np.isfinite(qvel).all():
                 raise ValueError(f"qvel: expected a finite array of shape ({self.nv},), got {qvel.shape}")
-            data.qvel[:] = qvel
-        data.ctrl[:] = data.qpos[7:] if self.nu == self.nq - 7 else 0.0
-        mujoco.mj_forward(model, data)
+            self.state[world, self._qvel] = qvel
+        self.ctrl[world] = self.state[world, self._qpos][self._act_qpos]
+        self._warmstart[world] = 0.0
+        self._stale[world] = True
+        self._sensors_stale[world] = True
 
     def _check(self, world: int) -> int:
         if not (isinstance(world, int | np.integer) and 0 <= world < self.n_worlds):
             raise ValueError(f"world: expected an index in [0, {self.n_worlds}), got {world!r}")
         return int(world)
+
+    @property
+    def datas(self) -> list[mujoco.MjData]:
+        """The per-world :class:`mujoco.MjData`, brought up to the current state (``mj_forward``)."""
+        for world in np.flatnonzero(self._stale):
+            self._sync(int(world))
+        return self._datas
+
+    def data(self, world: int) -> mujoco.MjData:
+        """World ``world``'s :class:`mujoco.MjData` at the current state."""
+        if self._stale[self._check(world)]:
+            self._sync(world)
+        return self._datas[world]
+
+    def _sync(self, world: int) -> None:
+        model, data = self.models[world], self._datas[world]
+        mujoco.mj_setState(model, data, self.state[world], _STATE)
+        data.ctrl[:] = self.ctrl[world]
+        data.qacc_warmstart[:] = self._warmstart[world]
+        mujoco.mj_forward(model, data)
+        self._stale[world] = False
+        if self._sensors_stale[world]:  # a reset world: its sensors at the reset state
+            self.sensordata[world] = data.sensordata
+            self._sensors_stale[world] = False
 
     # ------------------------------------------------------------------- step
     def step(self, ctrl: ArrayLike) -> None:
@@ -103,51 +181,86 @@ class BatchedSim:
             raise ValueError(f"ctrl: expected shape ({self.n_worlds}, {self.nu}), got {ctrl.shape}")
         if not np.all(np.isfinite(ctrl)):
             raise ValueError("ctrl: joint targets must be finite")
-        if self.nthread == 0:
-            for model, data, target in zip(self.models, self.datas, ctrl, strict=True):
-                data.ctrl[:] = target
-                mujoco.mj_step(model, data, nstep=self.substeps)
-            return
-        start = np.empty((self.n_worlds, self._nstate))
-        for i, (model, data) in enumerate(zip(self.models, self.datas, strict=True)):
-            mujoco.mj_getState(model, data, start[i], _STATE)
-        controls = np.broadcast_to(ctrl[:, None, :], (self.n_worlds, self.substeps, self.nu))
-        states, _ = rollout.rollout(
+        self.ctrl[:] = ctrl
+        self._controls[:] = ctrl[:, None, :]
+        self._pool.rollout(
             self.models,
             self._thread_datas,
-            start,
-            np.ascontiguousarray(controls),
-            initial_warmstart=np.stack([d.qacc_warmstart for d in self.datas]),
+            self.state,
+            self._controls,
+            control_spec=_CONTROL,
+            skip_checks=True,  # shapes and types are fixed here; outputs are written in place
+            nstep=self.substeps,
+            initial_warmstart=self._warmstart,
+            state=self._trajectory,
+            sensordata=self.sensordata,
         )
-        for model, data, state, target in zip(self.models, self.datas, states[:, -1], ctrl, strict=True):
-            mujoco.mj_setState(model, data, state, _STATE)
-            data.ctrl[:] = target
-            mujoco.mj_forward(model, data)
+        last = self._trajectory[:, -1]
+        before = self._trajectory[:, -2] if self.substeps > 1 else self.state
+        # warm start of the next step: the last substep's acceleration, from the velocity change
+        np.subtract(last[:, self._qvel], before[:, self._qvel], out=self._warmstart)
+        self._warmstart *= 1.0 / self.timestep
+        self.state[:] = last
+        self._stale[:] = True
+        self._sensors_stale[:] = False
 
     # ---------------------------------------------------------------- readout
     @property
     def qpos(self) -> Array:
         """``(N, nq)`` generalised positions (copy)."""
-        return np.stack([d.qpos for d in self.datas])
+        return self.state[:, self._qpos].copy()
 
     @property
     def qvel(self) -> Array:
         """``(N, nv)`` generalised velocities (copy)."""
-        return np.stack([d.qvel for d in self.datas])
+        return self.state[:, self._qvel].copy()
+
+    def actuator_forces(self) -> Array:
+        """``(N, nu)`` actuator forces [N·m] at the current state and joint targets: MuJoCo's position
+        actuator law ``gain·ctrl + b0 + b1·length + b2·velocity`` (length = gear·q), the targets and
+        forces clamped to their ranges where the actuator is limited."""
+        ctrl = self.ctrl
+        if self._ctrl_limited.any():
+            ctrl = np.where(
+                self._ctrl_limited, np.clip(ctrl, self._ctrl_range[:, 0], self._ctrl_range[:, 1]), ctrl
+            )
+        q = self.state[:, self._qpos][:, self._act_qpos]
+        qd = self.state[:, self._qvel][:, self._act_dof]
+        force = self._gain * ctrl + self._bias[:, 0] + self._bias[:, 1] * (self._gear * q)
+        force += self._bias[:, 2] * (self._gear * qd)
+        if self._force_limited.any():
+            clipped = np.clip(force, self._force_range[:, 0], self._force_range[:, 1])
+            force = np.where(self._force_limited, clipped, force)
+        return force
+
+    def body_contact(self) -> NDArray[np.bool_]:
+        """``(N,)`` whether a robot body other than the feet touched the terrain during the last control
+        period (at any of its substeps' states; after a reset: at the reset state)."""
+        for world in np.flatnonzero(self._sensors_stale):
+            self._sync(int(world))
+        return (self.sensordata[:, :, self._touch] > 0).any(axis=(1, 2))
 
     def base_state(self, world: int) -> Array:
         """``(13,)`` base state of one world (see :meth:`base_states`)."""
-        data = self.datas[self._check(world)]
+        s = self.state[self._check(world)]
+        qpos, qvel = s[self._qpos], s[self._qvel]
         out = np.empty(13)
-        out[0:7] = data.qpos[0:7]
-        out[7:10] = data.qvel[0:3]
-        out[10:13] = quat_to_matrix(data.qpos[3:7]) @ data.qvel[3:6]
+        out[0:7] = qpos[0:7]
+        out[7:10] = qvel[0:3]
+        w, x, y, z = qpos[3:7].tolist()
+        n2 = w * w + x * x + y * y + z * z
+        w, x, y, z = (c / n2**0.5 for c in (w, x, y, z))
+        wx, wy, wz = qvel[3:6].tolist()  # body frame
+        # R(q) ω: the quaternion rotation written out (the array helpers cost more for one vector)
+        out[10] = (1 - 2 * (y * y + z * z)) * wx + 2 * (x * y - w * z) * wy + 2 * (x * z + w * y) * wz
+        out[11] = 2 * (x * y + w * z) * wx + (1 - 2 * (x * x + z * z)) * wy + 2 * (y * z - w * x) * wz
+        out[12] = 2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz
         return out
 
     def base_states(self) -> Array:
         """``(N, 13)`` base states as :class:`~ogmp.oracles.BaseState` orders them: position,
         quaternion (w, x, y, z), linear and angular velocity, all in the world frame."""
-        qpos, qvel = self.qpos, self.qvel
+        qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
         out = np.empty((self.n_worlds, 13))
         out[:, 0:7] = qpos[:, 0:7]
         out[:, 7:10] = qvel[:, 0:3]  # a free joint's linear velocity is in the world frame

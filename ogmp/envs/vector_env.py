@@ -50,9 +50,8 @@ class BipedTaskVectorEnv(gym.vector.VectorEnv):
             info["final_obs"] = np.where(done[:, None], obs, 0.0).astype(np.float32)
             info["_final_obs"] = done
             ended = np.flatnonzero(done)
-            for i in ended:
-                child = self._seeds.spawn(1)[0]
-                self.core.reset_world(int(i), seed=int(child.generate_state(1)[0]))
+            for i in ended:  # each world draws its next episode from its own generator (seeded at reset)
+                self.core.reset_world(int(i))
             obs = obs.copy()
             obs[ended] = self.core.observations(ended)
         return obs, rewards, terminated, truncated, info

@@ -103,32 +103,29 @@ def plan_demand(
     com0: np.ndarray,
     com_velocity0: np.ndarray,
     angular_velocity0: np.ndarray,
-    heading: np.ndarray,
-    knots_t: np.ndarray,
-    knots_v: np.ndarray,
-    knot_counts: np.ndarray,
+    yaw: float,
+    knots: np.ndarray,
     level: np.ndarray,
     level_time: float,
     axis: np.ndarray,
-    phase_start: np.ndarray,
-    phase_contact: np.ndarray,
-    phase_height: np.ndarray,
+    phases: np.ndarray,
     stance_anchor: np.ndarray,
-    foot_offsets: np.ndarray,
+    foot_offsets_com: np.ndarray,
     duration: float,
     R0: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The Ξ_li demand, contact schedule and frozen orientation of one plan.
 
     Inputs: sample times ``t (m,)`` [s] at ``dt``; the start CoM ``com0``, its velocity and the
-    angular velocity (3,) (world); ``heading (2, 2)`` = rows ex[:2], ey[:2] of the heading frame;
-    piecewise-linear knots of the forward, lateral, height and flip-angle profiles stacked in
-    ``knots_t, knots_v (4, K)`` with ``knot_counts (4,)`` used entries each (times non-decreasing);
-    the levelling rotation ``level (3,)`` [rad] reached at ``level_time`` [s] and the flip ``axis (3,)``;
-    contact phases ``phase_start (P,)`` [s] (increasing, first 0), ``phase_contact (P,)`` (1 = stance),
-    ``phase_height (P,)`` [m]; ``stance_anchor (2,)`` where the first stance's feet stand (NaN: under
-    the CoM); ``foot_offsets (f, 2)`` heading-aligned nominal foot offsets from the CoM; ``duration``
-    [s] of the mode (the clock); ``R0 (3, 3)`` the query orientation.
+    angular velocity (3,) (world); the heading ``yaw`` [rad] (x forward, y left of the heading frame);
+    piecewise-linear knots ``knots (2, 4, K)`` = (times [s], values) of the forward and lateral travel
+    [m], the CoM height [m] and the flip angle [rad] (times non-decreasing; a profile with fewer knots
+    repeats its last one); the levelling rotation ``level (3,)`` [rad] reached at ``level_time`` [s] and
+    the flip ``axis (3,)``; contact phases ``phases (3, P)`` = (start [s], increasing from 0; 1 in
+    stance, 0 in flight; surface height [m]); ``stance_anchor (2,)`` where the first stance's feet
+    stand (NaN: under the CoM); ``foot_offsets_com (f, 3)`` the nominal foot offsets from the CoM in
+    the base frame (turned to the heading); ``duration`` [s] of the mode (the clock); ``R0 (3, 3)``
+    the query orientation.
 
     Returns ``pose (m, 6)`` = [CoM, rotation vector], ``rates (m, 6)`` (central differences, sample 0
     the measured velocities), ``contact (m, f)`` bool (all feet share the schedule),
@@ -138,19 +135,20 @@ def plan_demand(
     """
     m = t.shape[0]
     pose = np.zeros((m, 6))
-    fwd = np.interp(t, knots_t[0, : knot_counts[0]], knots_v[0, : knot_counts[0]])
-    lat = np.interp(t, knots_t[1, : knot_counts[1]], knots_v[1, : knot_counts[1]])
-    height = np.interp(t, knots_t[2, : knot_counts[2]], knots_v[2, : knot_counts[2]])
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    fwd = np.interp(t, knots[0, 0], knots[1, 0])
+    lat = np.interp(t, knots[0, 1], knots[1, 1])
+    height = np.interp(t, knots[0, 2], knots[1, 2])
     rotating = False
     for i in range(3):
         if level[i] != 0.0 or axis[i] != 0.0:
             rotating = True
     for k in range(m):
-        pose[k, 0] = com0[0] + fwd[k] * heading[0, 0] + lat[k] * heading[1, 0]
-        pose[k, 1] = com0[1] + fwd[k] * heading[0, 1] + lat[k] * heading[1, 1]
+        pose[k, 0] = com0[0] + fwd[k] * cy - lat[k] * sy
+        pose[k, 1] = com0[1] + fwd[k] * sy + lat[k] * cy
         pose[k, 2] = height[k]
     if rotating:
-        angle = np.interp(t, knots_t[3, : knot_counts[3]], knots_v[3, : knot_counts[3]])
+        angle = np.interp(t, knots[0, 3], knots[1, 3])
         for k in range(m):
             s = min(t[k] * (1.0 / level_time), 1.0)
             for i in range(3):
@@ -167,6 +165,7 @@ def plan_demand(
         rates[0, i] = com_velocity0[i]
         rates[0, 3 + i] = angular_velocity0[i]
     # contact schedule: the phase of each sample, and where each phase's feet stand
+    phase_start, phase_contact, phase_height = phases[0], phases[1], phases[2]
     n_phases = phase_start.shape[0]
     phase_of = np.searchsorted(phase_start, t + 1e-9, side="right") - 1
     in_contact = np.empty(m, dtype=np.bool_)
@@ -183,7 +182,11 @@ def plan_demand(
         else:
             k = min(first[p], m - 1)
             anchors[p, 0], anchors[p, 1] = pose[k, 0], pose[k, 1]
-    n_feet = foot_offsets.shape[0]
+    n_feet = foot_offsets_com.shape[0]
+    foot_offsets = np.empty((n_feet, 2))  # heading-aligned
+    for j in range(n_feet):
+        foot_offsets[j, 0] = cy * foot_offsets_com[j, 0] - sy * foot_offsets_com[j, 1]
+        foot_offsets[j, 1] = sy * foot_offsets_com[j, 0] + cy * foot_offsets_com[j, 1]
     feet = np.empty((m, n_feet, 3))
     for k in range(m):
         p = phase_of[k]

@@ -245,8 +245,6 @@ def build_plan(
         q0, base.position, base.linear_velocity, base.angular_velocity, robot.com_offset_base
     )
     cy, sy = math.cos(yaw), math.sin(yaw)
-    Rh = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ex, ey = Rh[:, 0], Rh[:, 1]
     z_nom = float(robot.nominal_com_height)
     z0 = float(com0[2])
     ground0 = _height(terrain, float(com0[0]))
@@ -339,17 +337,17 @@ def build_plan(
         duration = timing.flip_duration(fall)
     elif mode == "settle":
         v = float(params["v"])
+        v_fwd, v_lat = float(vcom0[0] * cy + vcom0[1] * sy), float(-vcom0[0] * sy + vcom0[1] * cy)
         if not math.isfinite(v):
-            v = float(vcom0 @ ex)
+            v = v_fwd
             params = {**params, "v": v}
-        v_lat = float(vcom0 @ ey)
         T = timing.settle_time
         # the feet land at the capture point v·sqrt(z/g) ahead and the CoM comes to rest above them
         reach = math.sqrt(z_nom / g)
         fwd.append((T, v * reach))
         lat.append((T, v_lat * reach))
         z_knots.append((T, ground0 + z_nom))
-        stance_anchor = com0[:2] + (v * ex[:2] + v_lat * ey[:2]) * reach
+        stance_anchor = com0[:2] + np.array([v * cy - v_lat * sy, v * sy + v_lat * cy]) * reach
     else:  # pragma: no cover - validated upstream
         raise ValueError(f"mode: unknown mode {mode!r}")
 
@@ -359,14 +357,8 @@ def build_plan(
     # the demand where inputs act (inertia matters only there), taken as the mean of the rotation
     # vectors wrapped to angles in (-π, π] (exact for rotations about one axis: a flip's take-off near
     # 0 and landing near 2π average to near 0, not π).
-    knots_t = np.zeros((4, _MAX_KNOTS))
-    knots_v = np.zeros((4, _MAX_KNOTS))
-    for row, knots in enumerate((fwd, lat, z_knots, phi)):
-        for i, (kt, kv) in enumerate(knots):
-            knots_t[row, i], knots_v[row, i] = kt, kv
-    counts = np.array([len(fwd), len(lat), len(z_knots), len(phi)], dtype=np.int64)
-    offsets = robot.foot_offsets_com[:, :2] @ Rh[:2, :2].T  # (n_feet, 2) heading-aligned
-    heading = np.array([[cy, sy], [-sy, cy]])  # rows: ex[:2], ey[:2]
+    profiles = (fwd, lat, z_knots, phi)
+    knots = np.array([[*p, *[p[-1]] * (_MAX_KNOTS - len(p))] for p in profiles]).transpose(2, 0, 1).copy()
     pose, rates, contact, feet, R_bar, phase = kernels.plan_demand(
         t,
         dt,
@@ -374,18 +366,14 @@ def build_plan(
         com0,
         vcom0,
         base.angular_velocity,
-        heading,
-        knots_t,
-        knots_v,
-        counts,
+        yaw,
+        knots,
         level,
         timing.level_time,
         np.array(axis),
-        np.array(phase_start),
-        np.array(phase_contact, dtype=np.int64),
-        np.array(phase_height),
+        np.array([phase_start, phase_contact, phase_height], dtype=float),
         stance_anchor,
-        offsets,
+        robot.foot_offsets_com,
         float(duration),
         R0,
     )

@@ -8,6 +8,7 @@ the robot into the ``(mode, params)`` of the next oracle horizon.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -49,9 +50,9 @@ class TrackElement:
     def __post_init__(self) -> None:
         if self.kind not in ELEMENT_KINDS:
             raise ValueError(f"kind: {self.kind!r} is not one of {ELEMENT_KINDS}")
-        if not (np.isfinite(self.length) and self.length > 0):
+        if not (math.isfinite(self.length) and self.length > 0):
             raise ValueError(f"length: must be a finite positive number of metres, got {self.length!r}")
-        if not np.isfinite(self.height):
+        if not math.isfinite(self.height):
             raise ValueError(f"height: must be finite, got {self.height!r}")
         if self.kind == "flat" and self.height != 0.0:
             raise ValueError(f"height: a flat element has height 0, got {self.height!r}")

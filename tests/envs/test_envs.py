@@ -143,7 +143,7 @@ def test_reference_is_indexed_by_env_time():
         if env.reference is not first:
             break
     # the reference is replaced exactly when its samples are used up
-    assert env.core.worlds[0].ref_start in (0, env.config.horizon)
+    assert env.core.ref_starts[0] in (0, env.config.horizon)
 
 
 def test_rgb_array_frames_show_the_robot_and_its_ghost():
@@ -174,3 +174,25 @@ def test_an_encoder_latent_becomes_the_mode_command(tmp_path):
     assert env.observation_space.shape == (31 + 2 + 2,)
     obs, _ = env.reset(seed=0, options={"height": 1.3, "direction": "left"})
     np.testing.assert_allclose(obs[-2:], trained.encode(env.reference), rtol=1e-6)
+
+
+def test_batched_terrain_height_equals_each_worlds_terrain():
+    """The padded per-world arrays give Track.height_at for every parkour world (tracks of different
+    lengths) and the platform-or-ground rule for every dive world."""
+    core = TaskCore(TaskConfig.parkour(), 3, nthread=0)
+    rng = np.random.default_rng(2)
+    for i, length in enumerate((1.5, 6.0, 3.0)):
+        core.reset_world(i, options={"track": Track.random(rng, length)})
+    x = rng.uniform(-1.0, 8.0, (3, 200))
+    x[:, :5] = np.array([w.track.edges[:5] for w in core.worlds])  # exactly on element edges
+    h = core.terrain_height(x, np.zeros_like(x))
+    for i, world in enumerate(core.worlds):
+        np.testing.assert_array_equal(h[i], world.track.height_at(x[i]))
+    dive = TaskCore(TaskConfig.dive(), 2, nthread=0)
+    dive.reset_world(0, options={"height": 1.2, "direction": "left"})
+    dive.reset_world(1, options={"height": 1.6, "direction": "back"})
+    pts = rng.uniform(-1.0, 1.0, (2, 100, 2))
+    h = dive.terrain_height(pts[..., 0], pts[..., 1])
+    edge = dive.config.platform_edge
+    np.testing.assert_array_equal(h[0], np.where(pts[0, :, 1] <= edge, 1.2, 0.0))
+    np.testing.assert_array_equal(h[1], np.where(-pts[1, :, 0] <= edge, 1.6, 0.0))

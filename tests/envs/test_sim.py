@@ -22,21 +22,53 @@ def run(sim, ctrls):
     return sim.qpos, sim.qvel
 
 
-def test_thread_pool_equals_sequential_steps(scene):
+def test_thread_pool_equals_the_calling_thread_and_plain_mj_step(scene):
     ctrls = np.random.default_rng(0).normal(0.0, 0.2, (15, 3, 10))
     q_pool, v_pool = run(BatchedSim(3, scene, nthread=2), ctrls)
     q_loop, v_loop = run(BatchedSim(3, scene, nthread=0), ctrls)
-    np.testing.assert_allclose(q_pool, q_loop, atol=1e-6)
-    np.testing.assert_allclose(v_pool, v_loop, atol=1e-5)
-    # and the loop is what plain mj_step does
+    np.testing.assert_array_equal(q_pool, q_loop)
+    np.testing.assert_array_equal(v_pool, v_loop)
+    # and both are what a plain mj_step loop does, to the constraint solver's tolerance (the batched
+    # path warm-starts the solver from a finite-difference acceleration, mj_step from the exact one)
     model = scene.model()
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("nominal").id)
+    data.ctrl[:] = data.qpos[7:]
     for c in ctrls[:, 1]:
         data.ctrl[:] = c
         for _ in range(15):
             mujoco.mj_step(model, data)
-    np.testing.assert_array_equal(q_loop[1], data.qpos)
+    np.testing.assert_allclose(q_loop[1], data.qpos, atol=1e-6)
+    np.testing.assert_allclose(v_loop[1], data.qvel, atol=1e-4)
+
+
+def test_actuator_forces_and_body_contact_equal_mujocos_own(scene):
+    """The array readouts against MuJoCo's ``actuator_force`` and its contact list at the same state."""
+    sim = BatchedSim(4, scene, nthread=0)
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        sim.step(rng.normal(0.0, 1.2, (4, 10)))  # large targets: some actuators saturate
+    forces = sim.actuator_forces()
+    for world, data in enumerate(sim.datas):
+        np.testing.assert_allclose(forces[world], data.actuator_force, rtol=1e-12, atol=1e-12)
+    assert np.any(np.abs(forces) >= 30.0 - 1e-9)  # the force range was hit (and matched)
+    # a robot lying on its side touches the ground with non-foot bodies; standing, it does not
+    qpos = sim.qpos[0]
+    qpos[2] = 0.1
+    qpos[3:7] = quat_from_rotvec([np.pi / 2, 0.0, 0.0])
+    sim.reset(1, qpos=qpos)
+    sim.reset(2)
+    touching = sim.body_contact()
+    for world in (1, 2):
+        model, data = sim.models[world], sim.datas[world]
+        feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("L_foot", "R_foot")}
+        direct = any(
+            (model.geom_bodyid[c.geom1] == 0) != (model.geom_bodyid[c.geom2] == 0)
+            and (c.geom2 if model.geom_bodyid[c.geom1] == 0 else c.geom1) not in feet
+            for c in data.contact[: data.ncon]
+        )
+        assert touching[world] == direct
+    assert touching[1] and not touching[2]
 
 
 @pytest.mark.parametrize("nthread", [0, 2])

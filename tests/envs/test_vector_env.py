@@ -30,7 +30,7 @@ def test_episodes_reset_in_the_step_that_ends_them():
             i = int(np.flatnonzero(done)[0])
             assert info["_final_obs"][i]
             assert not np.array_equal(info["final_obs"][i], obs[i])
-            assert env.core.worlds[i].step == 0  # the new episode has begun
+            assert env.core.steps[i] == 0  # the new episode has begun
             assert env.core.worlds[i].ref.mode.mode == "flip"
             return
     raise AssertionError("zero actions should end a dive episode within 60 steps")
