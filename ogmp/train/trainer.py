@@ -30,8 +30,11 @@ __all__ = ["EvalResult", "TrainConfig", "evaluate", "evaluate_policy", "load_pol
 
 @dataclass
 class TrainConfig:
-    """A training run. Defaults are sized for a 2-vCPU machine (16 worlds × 64 steps = 1024 samples per
-    iteration); :meth:`paper` gives the paper's scale (about 50,000 samples per iteration).
+    """A training run. Defaults are sized for a 2-vCPU machine: 64 worlds × 24 steps = 1536 samples per
+    iteration (the batched env runs closest to its physics ceiling at 64 worlds, and rsl_rl pads every
+    recurrent trajectory to ``steps_per_env``, so with the short early episodes of the dive a long
+    rollout mostly trains on padding: 24 steps gave 2.4× the samples per second of 16 × 64,
+    ``benchmarks/train.py``); :meth:`paper` gives the paper's scale (about 50,000 samples per iteration).
 
     At every checkpoint (``save_interval`` iterations) the current policy is evaluated over
     ``eval_episodes`` episodes of the test environment (0: never): TensorBoard ``Eval/*`` and
@@ -42,8 +45,8 @@ class TrainConfig:
     rho: float | None = None
     horizon: int = 30
     observations: tuple[str, ...] | None = None
-    num_envs: int = 16
-    steps_per_env: int = 64
+    num_envs: int = 64
+    steps_per_env: int = 24
     iterations: int = 100
     learning_rate: float = 1e-4
     gamma: float = 0.95

@@ -1,0 +1,111 @@
+"""Training throughput: samples per second of oracle-guided PPO against the environment's own rate.
+
+Runs :func:`ogmp.train.train` (dive, preview oracle, the default PPO: 2-layer LSTM(128) actor and
+critic, 8 epochs) for a few iterations at each world count and, in the same run, times
+
+* the environment's own stepping inside the rollouts (``BipedTaskVectorEnv.step``: physics, oracle,
+  reward, resets), which gives the env's rate under the policy's actions;
+* the training loop (``OnPolicyRunner.learn``: the iterations, without set-up);
+* the PPO update; the rest of the loop is the collection phase (env + policy inference + rsl_rl's
+  storage and logging).
+
+It prints samples per second of the whole training loop and of the collection phase, each as a ratio
+to the env's own rate at the same number of worlds (goal: the whole loop at ≥ 60 %), and the update's
+share of the time. Usage::
+
+    python benchmarks/train.py [--worlds N ...] [--steps-per-env T ...] [--iterations K]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import tempfile
+import time
+
+from rsl_rl.algorithms import PPO
+from rsl_rl.runners import OnPolicyRunner
+
+from ogmp.envs.vector_env import BipedTaskVectorEnv
+from ogmp.train import TrainConfig, train
+
+
+class Clock:
+    """Adds up the seconds spent in a method, by wrapping it on its class for the duration of a run."""
+
+    def __init__(self, owner: type, name: str) -> None:
+        self.owner, self.name, self.seconds, self.calls = owner, name, 0.0, 0
+        self.original = getattr(owner, name)
+
+    def __enter__(self) -> Clock:
+        clock, original = self, self.original
+
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                clock.seconds += time.perf_counter() - start
+                clock.calls += 1
+
+        setattr(self.owner, self.name, timed)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        setattr(self.owner, self.name, self.original)
+
+
+def measure(worlds: int, steps_per_env: int, iterations: int) -> dict[str, float]:
+    cfg = TrainConfig(
+        task="dive",
+        oracle="prev",
+        num_envs=worlds,
+        steps_per_env=steps_per_env,
+        iterations=iterations,
+        eval_episodes=0,
+        save_interval=10**6,
+    )
+    with tempfile.TemporaryDirectory() as run_dir:
+        train(TrainConfig(**{**cfg.__dict__, "iterations": 1}), run_dir)  # warm-up: compile, caches
+    with (
+        tempfile.TemporaryDirectory() as run_dir,
+        Clock(OnPolicyRunner, "learn") as loop,
+        Clock(BipedTaskVectorEnv, "step") as env,
+        Clock(PPO, "update") as update,
+    ):
+        train(cfg, run_dir)
+    samples = worlds * steps_per_env * iterations
+    return {
+        "env_rate": samples / env.seconds,
+        "train_rate": samples / loop.seconds,  # the iterations: collection, update, logging
+        "collection_rate": samples / (loop.seconds - update.seconds),
+        "update_share": update.seconds / loop.seconds,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--worlds", type=int, nargs="+", default=[16, 64])
+    parser.add_argument("--steps-per-env", type=int, nargs="+", default=[24, 64])
+    parser.add_argument("--iterations", type=int, default=4)
+    args = parser.parse_args()
+    print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches, LSTM 2×128 actor and critic")
+    print(
+        f"{'worlds':>6} {'steps/env':>9} {'env rate':>9} {'training':>9} {'ratio':>6} "
+        f"{'collection':>10} {'ratio':>6} {'update share':>12}"
+    )
+    for worlds in args.worlds:
+        for steps in args.steps_per_env:
+            r = measure(worlds, steps, args.iterations)
+            print(
+                f"{worlds:>6} {steps:>9} {r['env_rate']:>9,.0f} {r['train_rate']:>9,.0f} "
+                f"{r['train_rate'] / r['env_rate']:>6.2f} {r['collection_rate']:>10,.0f} "
+                f"{r['collection_rate'] / r['env_rate']:>6.2f} {r['update_share']:>12.0%}"
+            )
+
+
+if __name__ == "__main__":
+    main()
