@@ -35,6 +35,12 @@ def _rho(text: str) -> float | str:
     return value
 
 
+def _train_defaults():
+    from ogmp.train.trainer import TrainConfig
+
+    return TrainConfig()
+
+
 def train_main(argv: list[str] | None = None) -> None:
     """``ogmp-train --task {parkour,dive} --oracle {li,lqr,prev,mpc} --rho R --horizon H --obs ...``"""
     parser = argparse.ArgumentParser(prog="ogmp-train", description="Oracle-guided PPO on a task environment.")
@@ -65,8 +71,11 @@ def train_main(argv: list[str] | None = None) -> None:
         default=None,
         help=f"comma-separated observation parts beyond proprioception, of {OBSERVATION_PARTS}",
     )
-    parser.add_argument("--num-envs", type=int, default=16)
-    parser.add_argument("--steps-per-env", type=int, default=64)
+    defaults = _train_defaults()
+    parser.add_argument("--num-envs", type=int, default=defaults.num_envs, help="worlds stepped together")
+    parser.add_argument(
+        "--steps-per-env", type=int, default=defaults.steps_per_env, help="rollout steps per world and iteration"
+    )
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--save-interval", type=int, default=10)
     parser.add_argument(
