@@ -1,4 +1,4 @@
-"""Environments (issue 5, in progress): the parkour and dive tasks of the biped with the oracle in the loop.
+"""Environments: the parkour and dive tasks of the biped with the oracle in the loop.
 
 Importing this package registers ``ogmp/Parkour-v0`` and ``ogmp/Dive-v0`` with Gymnasium.
 """

@@ -4,7 +4,8 @@
 keeps its task variant (a track, or a platform height and flip direction), its current oracle
 reference and the env step at which it was queried; the reference is indexed by env time exactly
 (sample ``j`` of a reference queried at step ``k0`` is compared with the state after step ``k0 + j``).
-Observation, reward and termination are computed here once for all worlds.
+Observation, reward and termination are computed here once for all worlds, over arrays (no per-world
+Python in a step except for the worlds that re-plan or reset).
 """
 
 from __future__ import annotations

@@ -32,8 +32,8 @@ import numpy as np
 from mujoco import rollout
 from numpy.typing import ArrayLike, NDArray
 
+from ogmp.envs import kernels
 from ogmp.envs.scene import Scene
-from ogmp.rotations import quat_rotate
 
 Array = NDArray[np.float64]
 
@@ -93,6 +93,7 @@ class BatchedSim:
         #: (N, substeps, nsensordata) sensor data of every substep of the last control step
         self.sensordata = np.zeros((n_worlds, self.substeps, m0.nsensordata))
         self._stale = np.ones(n_worlds, dtype=bool)
+        self._no_ref = (np.zeros((n_worlds, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n_worlds, 1)))
         self._sensors_stale = np.zeros(n_worlds, dtype=bool)
         self._qpos = slice(1, 1 + self.nq)
         self._qvel = slice(1 + self.nq, 1 + self.nq + self.nv)
@@ -221,9 +222,7 @@ class BatchedSim:
         forces clamped to their ranges where the actuator is limited."""
         ctrl = self.ctrl
         if self._ctrl_limited.any():
-            ctrl = np.where(
-                self._ctrl_limited, np.clip(ctrl, self._ctrl_range[:, 0], self._ctrl_range[:, 1]), ctrl
-            )
+            ctrl = np.where(self._ctrl_limited, np.clip(ctrl, self._ctrl_range[:, 0], self._ctrl_range[:, 1]), ctrl)
         q = self.state[:, self._qpos][:, self._act_qpos]
         qd = self.state[:, self._qvel][:, self._act_dof]
         force = self._gain * ctrl + self._bias[:, 0] + self._bias[:, 1] * (self._gear * q)
@@ -242,27 +241,12 @@ class BatchedSim:
 
     def base_state(self, world: int) -> Array:
         """``(13,)`` base state of one world (see :meth:`base_states`)."""
-        s = self.state[self._check(world)]
-        qpos, qvel = s[self._qpos], s[self._qvel]
-        out = np.empty(13)
-        out[0:7] = qpos[0:7]
-        out[7:10] = qvel[0:3]
-        w, x, y, z = qpos[3:7].tolist()
-        n2 = w * w + x * x + y * y + z * z
-        w, x, y, z = (c / n2**0.5 for c in (w, x, y, z))
-        wx, wy, wz = qvel[3:6].tolist()  # body frame
-        # R(q) ω: the quaternion rotation written out (the array helpers cost more for one vector)
-        out[10] = (1 - 2 * (y * y + z * z)) * wx + 2 * (x * y - w * z) * wy + 2 * (x * z + w * y) * wz
-        out[11] = 2 * (x * y + w * z) * wx + (1 - 2 * (x * x + z * z)) * wy + 2 * (y * z - w * x) * wz
-        out[12] = 2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz
-        return out
+        rows = np.array([self._check(world)])
+        return kernels.base_readout(self.state, rows, self.nq, self._no_ref[0][:1], self._no_ref[1][:1])[0][0]
 
     def base_states(self) -> Array:
-        """``(N, 13)`` base states as :class:`~ogmp.oracles.BaseState` orders them: position,
-        quaternion (w, x, y, z), linear and angular velocity, all in the world frame."""
-        qpos, qvel = self.state[:, self._qpos], self.state[:, self._qvel]
-        out = np.empty((self.n_worlds, 13))
-        out[:, 0:7] = qpos[:, 0:7]
-        out[:, 7:10] = qvel[:, 0:3]  # a free joint's linear velocity is in the world frame
-        out[:, 10:13] = quat_rotate(qpos[:, 3:7], qvel[:, 3:6])  # its angular velocity in the body frame
-        return out
+        """``(N, 13)`` base states as :class:`~ogmp.oracles.BaseState` orders them: position, unit
+        quaternion (w, x, y, z), linear and angular velocity, all in the world frame (MuJoCo's free joint
+        has its angular velocity in the body frame; it is rotated here)."""
+        rows = np.arange(self.n_worlds)
+        return kernels.base_readout(self.state, rows, self.nq, *self._no_ref)[0]

@@ -278,9 +278,10 @@ def lqr_rollout(
     """LQR tracking ``u_k = ū − K (x_k − x_ref,k)`` in stance, ``u = 0`` in flight, over ``n`` steps.
 
     ``pose, rates (m, 6)`` the world demand, ``R_bar (3, 3)`` the phase frame, the start CoM, CoM
-    velocity and angular velocity (3,), ``stance (n,)`` bool, the phase-frame model ``A (12, 12)``,
-    ``B (12, 6)``, ``d (12,)``, gain ``K (6, 12)`` and ``ū (6,)``. Returns phase-frame states
-    ``(n+1, 12)`` = [θ', p, ω', v] and total wrenches ``(n, 6)`` = [F (N, world), τ̄' (N·m, phase frame)].
+    velocity and angular velocity (3,), the contact schedule ``contact (≥n, f)`` bool (stance: any foot
+    in contact) and the horizon ``n``, the phase-frame model ``A (12, 12)``, ``B (12, 6)``, ``d (12,)``,
+    gain ``K (6, 12)`` and ``ū (6,)``. Returns phase-frame states ``(n+1, 12)`` = [θ', p, ω', v] and
+    total wrenches ``(n, 6)`` = [F (N, world), τ̄' (N·m, phase frame)].
     """
     stance = _stance(contact, n)
     x = np.empty((n + 1, 12))

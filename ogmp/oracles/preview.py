@@ -125,7 +125,6 @@ class PreviewOracle(Oracle):
             M = self.A_cl.T @ M
         self.preview_gains = np.array(G)  # (N_L, 6 inputs, 6 outputs)
         self.lookahead_steps = len(G)
-        self._u_bar_drift = self.B @ self.u_bar + self.d
 
     @property
     def R_mat(self) -> Array:
