@@ -9,10 +9,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import pathlib
-import re
 
 from ogmp.envs.core import OBSERVATION_PARTS
-from ogmp.io import save_figure, write_json, write_text
+from ogmp.io import safe_name, save_figure, write_atomic, write_json, write_text
 
 
 def _observations(text: str) -> tuple[str, ...]:
@@ -116,7 +115,7 @@ def train_main(argv: list[str] | None = None) -> None:
     if not args.paper:
         fields.update(num_envs=args.num_envs, steps_per_env=args.steps_per_env)
     cfg = TrainConfig.paper(**fields) if args.paper else TrainConfig(**fields)
-    run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{re.sub(r'[^A-Za-z0-9_-]+', '_', args.oracle)}"
+    run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{safe_name(args.oracle)}"
     last = train(cfg, run_dir, resume=args.resume)
     print(f"wrote {last}")
 
@@ -160,10 +159,8 @@ def _video(run_dir: pathlib.Path, checkpoint: str, path: pathlib.Path, seed: int
     rollout = pipe.rollout(seed=seed)
     pipe.close()
     images = [Image.fromarray(frame) for frame in rollout.frames]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=30, loop=0)
-    os.replace(tmp, path)
+    frames = {"format": "GIF", "save_all": True, "append_images": images[1:], "duration": 30, "loop": 0}
+    write_atomic(path, lambda tmp: images[0].save(tmp, **frames))
     print(f"wrote {path}: {len(images)} frames, return {rollout.returns[0]:.2f}, length {rollout.lengths[0]}")
 
 

@@ -1,30 +1,38 @@
 """Atomic writes: a file is written next to its destination and renamed over it, so a process killed
-while writing never leaves a truncated result (the old file, or none, stays)."""
+while writing never leaves a truncated result (the old file, or none, stays); and file-safe names."""
 
 from __future__ import annotations
 
 import json
 import os
 import pathlib
+import re
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-__all__ = ["save_figure", "write_json", "write_text"]
+__all__ = ["safe_name", "save_figure", "write_atomic", "write_json", "write_text"]
 
 
 def _temporary(path: pathlib.Path) -> pathlib.Path:
     return path.with_name(f".{path.stem}.tmp{path.suffix}")
 
 
-def write_text(path: str | os.PathLike, text: str) -> pathlib.Path:
-    """Write ``text`` to ``path`` atomically (parent folders are made)."""
+def write_atomic(path: str | os.PathLike, write: Callable[[pathlib.Path], object]) -> pathlib.Path:
+    """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it over ``path`` (parent
+    folders are made). The temporary is ``.<stem>.tmp<suffix>``, so format-sniffing writers keep the suffix."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temporary(path)
-    tmp.write_text(text)
+    write(tmp)
     os.replace(tmp, path)
     return path
+
+
+def write_text(path: str | os.PathLike, text: str) -> pathlib.Path:
+    """Write ``text`` to ``path`` atomically (parent folders are made)."""
+    return write_atomic(path, lambda tmp: tmp.write_text(text))
 
 
 def _json_default(value: object) -> object:
@@ -44,10 +52,13 @@ def save_figure(fig: Any, path: str | os.PathLike, dpi: int = 110) -> pathlib.Pa
     """Save a matplotlib figure atomically and close it."""
     import matplotlib.pyplot as plt
 
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary(path)
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    try:
+        return write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi))
+    finally:
+        plt.close(fig)
+
+
+def safe_name(text: str) -> str:
+    """``text`` with every run of characters other than letters, digits, ``_`` and ``-`` made one ``_``
+    (an oracle spec ``path/to/file.py:Class`` becomes ``path_to_file_py_Class``), for file names."""
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", text)

@@ -22,6 +22,7 @@ import numpy as np
 
 from ogmp.encoder.dataset import FEATURE_NAMES, build_dataset
 from ogmp.encoder.train import EncoderConfig, save_encoder, train_encoder
+from ogmp.io import write_text
 from ogmp.oracles import make_oracle
 
 
@@ -110,9 +111,7 @@ def main(argv: list[str] | None = None) -> None:
         "silhouette_by_mode": score,
         "seconds": time.perf_counter() - start,
     }
-    tmp = args.out / ".summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2, default=str))
-    os.replace(tmp, args.out / "summary.json")
+    write_text(args.out / "summary.json", json.dumps(summary, indent=2, default=str))
     print(
         f"loss {history[0]:.4f} → {history[-1]:.4f} ({summary['loss_ratio']:.1f}×), silhouette {score:.2f}; "
         f"wrote {args.out}/"

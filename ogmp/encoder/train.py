@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from ogmp.encoder.dataset import FEATURE_NAMES, ModeDataset, reference_features
 from ogmp.encoder.model import ModeEncoder
+from ogmp.io import write_atomic
 from ogmp.oracles import Reference
 
 __all__ = ["EncoderConfig", "TrainedEncoder", "load_encoder", "save_encoder", "train_encoder"]
@@ -128,10 +129,7 @@ def save_encoder(path: str | os.PathLike, encoder: TrainedEncoder) -> pathlib.Pa
         "oracle": encoder.oracle,
         "feature_names": list(FEATURE_NAMES),
     }
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, lambda tmp: torch.save(payload, tmp))
 
 
 def load_encoder(path: str | os.PathLike) -> TrainedEncoder:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import os
 import pathlib
-import re
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -21,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ogmp.epsilon.feasible import FeasibilityModel, check_reference, nearest_feasible
-from ogmp.io import write_json
+from ogmp.io import safe_name, write_json
 from ogmp.oracles import TASK_MODES, Oracle, Track, TrackElement, sample_params
 from ogmp.oracles.consistency import constraint_violation
 from ogmp.oracles.terrain import Terrain
@@ -145,7 +144,7 @@ class EpsilonEstimate:
 
 def epsilon_filename(task: str, oracle: str) -> str:
     """``epsilon_<task>_<oracle>.json`` with the oracle spec made file-safe (``a/b.py:C`` → ``a_b_py_C``)."""
-    return f"epsilon_{task}_{re.sub(r'[^A-Za-z0-9_-]+', '_', oracle)}.json"
+    return f"epsilon_{task}_{safe_name(oracle)}.json"
 
 
 def oracle_name(oracle: Oracle) -> str:

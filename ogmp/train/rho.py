@@ -16,7 +16,6 @@ import json
 import math
 import os
 import pathlib
-import re
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -24,7 +23,7 @@ from typing import Any
 import numpy as np
 from sklearn.isotonic import IsotonicRegression
 
-from ogmp.io import write_json
+from ogmp.io import safe_name, write_json
 
 __all__ = ["AlphaFit", "Trial", "best_rho", "fit_alpha", "oracle_epsilon", "resolve_auto_rho", "run_sweep"]
 
@@ -218,7 +217,7 @@ def run_sweep(
             "num_envs": num_envs,
             "steps_per_env": steps_per_env,
             "episodes": episodes,
-            "run_dir": str((out / f"{re.sub(r'[^A-Za-z0-9_-]+', '_', oracle)}_rho{rho:g}_seed{seed}").resolve()),
+            "run_dir": str((out / f"{safe_name(oracle)}_rho{rho:g}_seed{seed}").resolve()),
         }
         for oracle in oracles
         for rho in rhos

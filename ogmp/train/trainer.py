@@ -22,7 +22,7 @@ from rsl_rl.runners import OnPolicyRunner
 
 from ogmp.envs.core import TaskConfig
 from ogmp.envs.vector_env import BipedTaskVectorEnv
-from ogmp.io import write_text
+from ogmp.io import write_atomic, write_json, write_text
 from ogmp.train.rsl_env import RslVecEnv
 
 __all__ = ["EvalResult", "TrainConfig", "evaluate", "evaluate_policy", "load_policy", "ppo_config", "train"]
@@ -167,15 +167,11 @@ class _Runner(OnPolicyRunner):
 
     def _save_atomic(self, path: str, infos: dict | None = None) -> None:
         path = pathlib.Path(path)
-        tmp = path.with_name(f".{path.name}.tmp")
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
         saved["infos"] = infos
-        torch.save(saved, tmp)
-        os.replace(tmp, path)
-        last_tmp = path.with_name(".last.pt.tmp")
-        shutil.copyfile(path, last_tmp)
-        os.replace(last_tmp, path.with_name("last.pt"))
+        write_atomic(path, lambda tmp: torch.save(saved, tmp))
+        write_atomic(path.with_name("last.pt"), lambda tmp: shutil.copyfile(path, tmp))
 
     def resume(self, path: str | os.PathLike) -> int:
         """Load ``path`` and continue after its iteration; returns the next iteration index."""
@@ -203,9 +199,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False)
         saved.update(iterations=cfg.iterations)
         cfg = TrainConfig(**{**saved, "observations": tuple(saved["observations"]) if saved["observations"] else None})
     else:
-        tmp = run_dir / ".config.json.tmp"
-        tmp.write_text(json.dumps(asdict(cfg), indent=2))
-        os.replace(tmp, config_path)
+        write_json(config_path, asdict(cfg))
     torch.manual_seed(cfg.seed)  # the environments are seeded through RslVecEnv
     env = RslVecEnv(_make_env(cfg), seed=cfg.seed)
     runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device="cpu")
