@@ -33,3 +33,12 @@ def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
         write_text(path, "new content")
     monkeypatch.undo()
     assert path.read_text() == "old"
+
+
+def test_safe_name_makes_oracle_specs_file_safe():
+    from ogmp.epsilon.estimate import epsilon_filename
+    from ogmp.io import safe_name
+
+    assert safe_name("examples/my_oracle.py:Ballistic-2") == "examples_my_oracle_py_Ballistic-2"
+    assert safe_name("prev") == "prev"
+    assert epsilon_filename("dive", "a/b.py:C") == "epsilon_dive_a_b_py_C.json"

@@ -116,7 +116,6 @@ class _World:
     height: float = 0.0
     direction: str = "front"
     ref: Reference | None = None
-    start_x: float = 0.0
     command: tuple[str, dict[str, Any]] | None = None
     latent: Array | None = None
 
@@ -212,7 +211,7 @@ class TaskCore:
         qpos = options.get("qpos", qpos)
         self.sim.reset(i, qpos=qpos, qvel=options.get("qvel"))
         self.steps[i] = 0
-        world.start_x = self._start_x[i] = float(self.sim.state[i, 1])
+        self._start_x[i] = self.sim.state[i, self.sim.qpos_columns][0]
         world.ref = None
         world.command = (str(options["mode"]), dict(options.get("params") or {})) if "mode" in options else None
         world.latent = None
@@ -300,7 +299,7 @@ class TaskCore:
         terminated = self.terminated(rewards, terms)
         truncated = (self.steps >= self.config.episode_steps) & ~terminated
         info: dict[str, Any] = dict(terms)
-        qpos = self.sim.state[:, self.sim._qpos]
+        qpos = self.sim.state[:, self.sim.qpos_columns]
         info["displacement"] = qpos[:, 0] - self._start_x
         info["mode"] = [w.ref.mode.mode for w in self.worlds]
         info["params"] = [dict(w.ref.mode.params) for w in self.worlds]
@@ -317,7 +316,7 @@ class TaskCore:
         return self.observations(), rewards, terminated, truncated, info
 
     def _ref_sample(self, i: int) -> int:
-        return int(min(self.steps[i] - self.ref_starts[i], self._ref_horizon[i]))
+        return int(self._ref_samples(np.array([i]))[0])
 
     def _ref_samples(self, idx: NDArray[np.int64]) -> NDArray[np.int64]:
         return np.minimum(self.steps[idx] - self.ref_starts[idx], self._ref_horizon[idx])
@@ -333,7 +332,8 @@ class TaskCore:
         ref_pos = self._ref_position[self._rows, j]
         ref_quat = self._ref_quaternion[self._rows, j]
         self._last_ref = (ref_pos, ref_quat)
-        base, _, e_p, e_o = kernels.base_readout(self.sim.state, self._rows, self.sim.nq, ref_pos, ref_quat)
+        base, _ = kernels.base_readout(self.sim.state, self._rows, self.sim.nq)
+        e_p, e_o = kernels.tracking_errors(base, ref_pos, ref_quat)
         dx = base[:, 0:3] - ref_pos
         forces = self.sim.actuator_forces()
         torque = np.sqrt(np.einsum("ij,ij->i", forces, forces))
@@ -359,7 +359,7 @@ class TaskCore:
 
     def base_height(self) -> Array:
         """Base height above the terrain under it ``(N,)`` [m]."""
-        pos = self.sim.state[:, self.sim._qpos][:, 0:3]
+        pos = self.sim.state[:, self.sim.qpos_columns][:, 0:3]
         return pos[:, 2] - self.terrain_height(pos[:, :1], pos[:, 1:2])[:, 0]
 
     # ------------------------------------------------------------ observation
@@ -372,11 +372,8 @@ class TaskCore:
         cfg = self.config
         idx = self._rows if worlds is None else np.asarray(worlds, dtype=np.int64)
         state = self.sim.state[idx]
-        qpos, qvel = state[:, self.sim._qpos], state[:, self.sim._qvel]
-        j = self._ref_samples(idx)
-        _, v_body, _, _ = kernels.base_readout(
-            self.sim.state, idx, self.sim.nq, self._ref_position[idx, j], self._ref_quaternion[idx, j]
-        )
+        qpos, qvel = state[:, self.sim.qpos_columns], state[:, self.sim.qvel_columns]
+        _, v_body = kernels.base_readout(self.sim.state, idx, self.sim.nq)
         use_map = "heightmap" in cfg.observations
         ahead = self._heightmap_ahead if use_map else self._heightmap_ahead[:0]
         x = qpos[:, :1] + np.concatenate([[0.0], ahead])[None, :]  # under the base, then ahead
@@ -390,7 +387,7 @@ class TaskCore:
         out[:, 21:31] = qvel[:, 6:16]
         col = 31
         if "clock" in cfg.observations:
-            phase = self._ref_phase[idx, j]
+            phase = self._ref_phase[idx, self._ref_samples(idx)]
             out[:, col] = np.sin(2 * np.pi * phase)
             out[:, col + 1] = np.cos(2 * np.pi * phase)
             col += 2

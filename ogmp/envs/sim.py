@@ -93,10 +93,10 @@ class BatchedSim:
         #: (N, substeps, nsensordata) sensor data of every substep of the last control step
         self.sensordata = np.zeros((n_worlds, self.substeps, m0.nsensordata))
         self._stale = np.ones(n_worlds, dtype=bool)
-        self._no_ref = (np.zeros((n_worlds, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n_worlds, 1)))
         self._sensors_stale = np.zeros(n_worlds, dtype=bool)
-        self._qpos = slice(1, 1 + self.nq)
-        self._qvel = slice(1 + self.nq, 1 + self.nq + self.nv)
+        #: the columns of :attr:`state` holding qpos and qvel
+        self.qpos_columns = slice(1, 1 + self.nq)
+        self.qvel_columns = slice(1 + self.nq, 1 + self.nq + self.nv)
         self._touch = self.scene.touch_sensor_slice
         # the actuators' force law, per actuator (all worlds share the actuators)
         self._gain = m0.actuator_gainprm[:, 0].copy()
@@ -134,13 +134,13 @@ class BatchedSim:
             qpos = np.asarray(qpos, dtype=float)
             if qpos.shape != (self.nq,) or not np.isfinite(qpos).all():
                 raise ValueError(f"qpos: expected a finite array of shape ({self.nq},), got {qpos.shape}")
-            self.state[world, self._qpos] = qpos
+            self.state[world, self.qpos_columns] = qpos
         if qvel is not None:
             qvel = np.asarray(qvel, dtype=float)
             if qvel.shape != (self.nv,) or not np.isfinite(qvel).all():
                 raise ValueError(f"qvel: expected a finite array of shape ({self.nv},), got {qvel.shape}")
-            self.state[world, self._qvel] = qvel
-        self.ctrl[world] = self.state[world, self._qpos][self._act_qpos]
+            self.state[world, self.qvel_columns] = qvel
+        self.ctrl[world] = self.state[world, self.qpos_columns][self._act_qpos]
         self._warmstart[world] = 0.0
         self._stale[world] = True
         self._sensors_stale[world] = True
@@ -199,7 +199,7 @@ class BatchedSim:
         last = self._trajectory[:, -1]
         before = self._trajectory[:, -2] if self.substeps > 1 else self.state
         # warm start of the next step: the last substep's acceleration, from the velocity change
-        np.subtract(last[:, self._qvel], before[:, self._qvel], out=self._warmstart)
+        np.subtract(last[:, self.qvel_columns], before[:, self.qvel_columns], out=self._warmstart)
         self._warmstart *= 1.0 / self.timestep
         self.state[:] = last
         self._stale[:] = True
@@ -209,12 +209,12 @@ class BatchedSim:
     @property
     def qpos(self) -> Array:
         """``(N, nq)`` generalised positions (copy)."""
-        return self.state[:, self._qpos].copy()
+        return self.state[:, self.qpos_columns].copy()
 
     @property
     def qvel(self) -> Array:
         """``(N, nv)`` generalised velocities (copy)."""
-        return self.state[:, self._qvel].copy()
+        return self.state[:, self.qvel_columns].copy()
 
     def actuator_forces(self) -> Array:
         """``(N, nu)`` actuator forces [N·m] at the current state and joint targets: MuJoCo's position
@@ -223,8 +223,8 @@ class BatchedSim:
         ctrl = self.ctrl
         if self._ctrl_limited.any():
             ctrl = np.where(self._ctrl_limited, np.clip(ctrl, self._ctrl_range[:, 0], self._ctrl_range[:, 1]), ctrl)
-        q = self.state[:, self._qpos][:, self._act_qpos]
-        qd = self.state[:, self._qvel][:, self._act_dof]
+        q = self.state[:, self.qpos_columns][:, self._act_qpos]
+        qd = self.state[:, self.qvel_columns][:, self._act_dof]
         force = self._gain * ctrl + self._bias[:, 0] + self._bias[:, 1] * (self._gear * q)
         force += self._bias[:, 2] * (self._gear * qd)
         if self._force_limited.any():
@@ -241,12 +241,10 @@ class BatchedSim:
 
     def base_state(self, world: int) -> Array:
         """``(13,)`` base state of one world (see :meth:`base_states`)."""
-        rows = np.array([self._check(world)])
-        return kernels.base_readout(self.state, rows, self.nq, self._no_ref[0][:1], self._no_ref[1][:1])[0][0]
+        return kernels.base_readout(self.state, np.array([self._check(world)]), self.nq)[0][0]
 
     def base_states(self) -> Array:
         """``(N, 13)`` base states as :class:`~ogmp.oracles.BaseState` orders them: position, unit
         quaternion (w, x, y, z), linear and angular velocity, all in the world frame (MuJoCo's free joint
         has its angular velocity in the body frame; it is rotated here)."""
-        rows = np.arange(self.n_worlds)
-        return kernels.base_readout(self.state, rows, self.nq, *self._no_ref)[0]
+        return kernels.base_readout(self.state, np.arange(self.n_worlds), self.nq)[0]

@@ -26,6 +26,7 @@ __all__ = [
     "mpc_constraints",
     "plan_demand",
     "preview_rollout",
+    "quat_matrix",
     "query_frame",
     "split_wrench",
     "srb_trajectory",
@@ -54,6 +55,16 @@ def _rotvec_matrix(x: float, y: float, z: float) -> np.ndarray:
 
 
 @_jit
+def quat_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
+    """Rotation matrix (3, 3) of the unit quaternion (w, x, y, z)."""
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R
+
+
+@_jit
 def query_frame(
     quaternion: np.ndarray,
     position: np.ndarray,
@@ -69,10 +80,7 @@ def query_frame(
     the orientation upright at that heading (``q_yaw ⊗ q0⁻¹``, angle in [0, π]).
     """
     w, x, y, z = quaternion[0], quaternion[1], quaternion[2], quaternion[3]
-    R0 = np.empty((3, 3))
-    R0[0, 0], R0[0, 1], R0[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-    R0[1, 0], R0[1, 1], R0[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-    R0[2, 0], R0[2, 1], R0[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    R0 = quat_matrix(w, x, y, z)
     offset = R0 @ com_offset_body
     com0 = position + offset
     wx, wy, wz = angular_velocity[0], angular_velocity[1], angular_velocity[2]

@@ -1,4 +1,4 @@
-"""The compiled per-step readout against the array rotations of :mod:`ogmp.rotations`."""
+"""The compiled per-step readout and tracking errors against the array rotations of :mod:`ogmp.rotations`."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ogmp.envs.kernels import base_readout
+from ogmp.envs.kernels import base_readout, tracking_errors
 from ogmp.rotations import quat_conjugate, quat_multiply, quat_normalize, quat_rotate, rotvec_from_quat
 
 
@@ -20,7 +20,8 @@ def test_base_readout_equals_the_array_rotations(n, seed):
     rows = rng.permutation(n)[: max(1, n // 2)]
     ref_pos = rng.normal(size=(len(rows), 3))
     ref_quat = quat_normalize(rng.normal(size=(len(rows), 4)))
-    base, v_body, e_p, e_o = base_readout(state, rows, nq, ref_pos, ref_quat)
+    base, v_body = base_readout(state, rows, nq)
+    e_p, e_o = tracking_errors(base, ref_pos, ref_quat)
     qpos, qvel = state[rows, 1 : 1 + nq], state[rows, 1 + nq :]
     q = quat_normalize(qpos[:, 3:7])
     np.testing.assert_allclose(base[:, 0:3], qpos[:, 0:3], atol=1e-14)
