@@ -38,7 +38,11 @@ class TrainConfig:
 
     At every checkpoint (``save_interval`` iterations) the current policy is evaluated over
     ``eval_episodes`` episodes of the test environment (0: never): TensorBoard ``Eval/*`` and
-    ``eval_periodic.csv`` in the run directory."""
+    ``eval_periodic.csv`` in the run directory.
+
+    ``packed_update`` runs the PPO update's LSTM passes over packed episodes
+    (:class:`~ogmp.train.packed_rnn.PackedRNNModel`: the same result as rsl_rl's padded pass without
+    the compute on padding); ``False`` gives rsl_rl's own ``RNNModel``."""
 
     task: str = "dive"
     oracle: str = "prev"
@@ -58,6 +62,7 @@ class TrainConfig:
     min_std: float = 1e-6
     rnn_hidden: int = 128
     rnn_layers: int = 2
+    packed_update: bool = True
     save_interval: int = 10
     eval_episodes: int = 10
     seed: int = 0
@@ -81,7 +86,7 @@ class TrainConfig:
 def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
     """rsl_rl (5.x) runner configuration: separate 2-layer LSTM actor and critic, GAE, a learned std."""
     rnn = {
-        "class_name": "RNNModel",
+        "class_name": "ogmp.train.packed_rnn:PackedRNNModel" if cfg.packed_update else "RNNModel",
         "hidden_dims": [cfg.rnn_hidden],
         "activation": "elu",
         "rnn_type": "lstm",
