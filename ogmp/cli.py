@@ -75,6 +75,13 @@ def train_main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--steps-per-env", type=int, default=defaults.steps_per_env, help="rollout steps per world and iteration"
     )
+    parser.add_argument(
+        "--mini-batches",
+        type=int,
+        default=defaults.mini_batches,
+        help="PPO mini-batches per epoch (must divide --num-envs: each holds whole worlds)",
+    )
+    parser.add_argument("--epochs", type=int, default=defaults.epochs, help="PPO epochs per iteration")
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--save-interval", type=int, default=10)
     parser.add_argument(
@@ -113,8 +120,13 @@ def train_main(argv: list[str] | None = None) -> None:
         seed=args.seed,
     )
     if not args.paper:
-        fields.update(num_envs=args.num_envs, steps_per_env=args.steps_per_env)
-    cfg = TrainConfig.paper(**fields) if args.paper else TrainConfig(**fields)
+        fields.update(
+            num_envs=args.num_envs, steps_per_env=args.steps_per_env, mini_batches=args.mini_batches, epochs=args.epochs
+        )
+    try:
+        cfg = TrainConfig.paper(**fields) if args.paper else TrainConfig(**fields)
+    except ValueError as err:
+        parser.error(str(err))
     run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{safe_name(args.oracle)}"
     last = train(cfg, run_dir, resume=args.resume)
     print(f"wrote {last}")

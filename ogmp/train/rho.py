@@ -65,6 +65,8 @@ def run_trial(spec: dict[str, Any]) -> dict[str, Any]:
         iterations=int(spec["iterations"]),
         num_envs=int(spec["num_envs"]),
         steps_per_env=int(spec["steps_per_env"]),
+        # the default mini-batch count, or the largest count that divides a smaller number of worlds
+        mini_batches=math.gcd(TrainConfig.mini_batches, int(spec["num_envs"])),
         save_interval=max(int(spec["iterations"]), 1),
     )
     start = time.perf_counter()

@@ -68,10 +68,34 @@ class TrainConfig:
     seed: int = 0
     env_overrides: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        if self.task not in ("dive", "parkour"):
+            raise ValueError(f"task: expected 'dive' or 'parkour', got {self.task!r}")
+        for name in ("num_envs", "steps_per_env", "iterations", "epochs", "mini_batches", "rnn_hidden", "rnn_layers"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+        if self.num_envs % self.mini_batches:
+            # rsl_rl cuts a recurrent rollout into mini-batches of whole worlds: num_envs // mini_batches each
+            raise ValueError(
+                f"mini_batches: must divide num_envs = {self.num_envs} (each mini-batch holds whole worlds), "
+                f"got {self.mini_batches}"
+            )
+        for name in ("learning_rate", "init_std"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be positive, got {value!r}")
+        for name in ("gamma", "lam"):
+            value = getattr(self, name)
+            if not (0.0 < value <= 1.0):
+                raise ValueError(f"{name}: must lie in (0, 1], got {value!r}")
+
     @classmethod
     def paper(cls, **overrides: Any) -> TrainConfig:
-        """The paper's scale: 64 worlds × 800 steps ≈ 51,200 samples per iteration (needs many cores)."""
-        return cls(**{"num_envs": 64, "steps_per_env": 800, "mini_batches": 800, **overrides})
+        """The paper's scale: 128 worlds × 400 steps = 51,200 samples per iteration in 2 mini-batches of
+        64 worlds' trajectories (paper: about 50,000 samples, mini-batches of 64 trajectories; needs many
+        cores)."""
+        return cls(**{"num_envs": 128, "steps_per_env": 400, "mini_batches": 2, **overrides})
 
     def task_config(self) -> TaskConfig:
         base = TaskConfig.parkour() if self.task == "parkour" else TaskConfig.dive()

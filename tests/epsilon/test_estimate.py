@@ -63,7 +63,10 @@ def test_ogmp_epsilon_rollout_from_a_training_run(tmp_path, capsys):
     from ogmp.cli import train_main
 
     run = tmp_path / "run"
-    tiny = ["--task", "dive", "--num-envs", "2", "--steps-per-env", "4", "--iterations", "1", "--eval-episodes", "0"]
+    tiny = [
+        *("--task", "dive", "--num-envs", "2", "--mini-batches", "1"),
+        *("--steps-per-env", "4", "--iterations", "1", "--eval-episodes", "0"),
+    ]
     train_main([*tiny, "--run-dir", str(run)])
     epsilon_main(["--rollout", str(run), "--episodes", "2", "--out", str(tmp_path / "eps")])
     result = json.loads((tmp_path / "eps" / "rollout_dive_prev.json").read_text())

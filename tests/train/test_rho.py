@@ -92,7 +92,8 @@ def test_a_tiny_sweep_runs_end_to_end_and_train_uses_rho_auto(tmp_path, capsys):
     run = tmp_path / "auto"
     (out / "epsilon_dive_lqr.json").write_text(json.dumps({"epsilon": 0.15}))
     auto = ["--task", "dive", "--oracle", "lqr", "--rho", "auto", "--alpha-fit", str(out / "alpha_fit.json")]
-    train_main([*auto, "--num-envs", "2", "--steps-per-env", "4", "--iterations", "1", "--run-dir", str(run)])
+    tiny = ["--num-envs", "2", "--mini-batches", "1", "--steps-per-env", "4", "--iterations", "1"]
+    train_main([*auto, *tiny, "--run-dir", str(run)])
     assert json.loads((run / "config.json").read_text())["rho"] == pytest.approx(expected)
 
 

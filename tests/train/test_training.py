@@ -10,7 +10,10 @@ import torch
 
 from ogmp.cli import eval_main, train_main
 
-TINY = ["--task", "dive", "--oracle", "prev", "--num-envs", "2", "--steps-per-env", "8", "--save-interval", "1"]
+TINY = [
+    *("--task", "dive", "--oracle", "prev", "--num-envs", "2", "--mini-batches", "1"),
+    *("--steps-per-env", "8", "--save-interval", "1"),
+]
 
 
 def test_train_resume_and_eval(tmp_path, capsys):
@@ -55,6 +58,24 @@ def test_bad_arguments_are_named(tmp_path):
         train_main(["--obs", "lidar"])
     with pytest.raises(ValueError, match="resume: no checkpoint"):
         train(TrainConfig(iterations=1), tmp_path / "empty", resume=True)
+    # rsl_rl gives each mini-batch num_envs // mini_batches whole worlds: 2 // 4 would be empty batches
+    with pytest.raises(ValueError, match="mini_batches: must divide num_envs = 2"):
+        TrainConfig(num_envs=2)
+    with pytest.raises(ValueError, match="gamma: must lie in"):
+        TrainConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="task: expected"):
+        TrainConfig(task="swim")
+    with pytest.raises(SystemExit):
+        train_main(["--num-envs", "6", "--mini-batches", "4"])  # argparse-style exit with the message
+
+
+def test_paper_scale_is_the_papers_batch():
+    from ogmp.train import TrainConfig
+
+    cfg = TrainConfig.paper()
+    assert cfg.num_envs * cfg.steps_per_env == 51_200  # paper: about 50,000 samples per iteration
+    assert cfg.num_envs // cfg.mini_batches == 64  # mini-batches of 64 trajectories
+    assert (cfg.epochs, cfg.learning_rate, cfg.gamma) == (8, 1e-4, 0.95)
 
 
 def test_eval_curve_over_checkpoints(tmp_path):
