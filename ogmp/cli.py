@@ -93,6 +93,9 @@ def train_main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--min-std", type=float, default=1e-6, help="floor of the learned action std (the paper fixed it at 0.13)"
     )
+    parser.add_argument(
+        "--device", default="cpu", help="torch device of the policy and the PPO update, e.g. cuda (worlds: CPU)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -117,6 +120,7 @@ def train_main(argv: list[str] | None = None) -> None:
         eval_episodes=args.eval_episodes,
         entropy_coef=args.entropy_coef,
         min_std=args.min_std,
+        device=args.device,
         seed=args.seed,
     )
     if not args.paper:

@@ -4,7 +4,7 @@
 
 Writes ``encoder.pt`` (atomically), ``latent.png`` (the latent points coloured by mode, paper Fig. 2c),
 ``reconstruction.png`` (trajectories and their decodings) and ``summary.json`` (losses, the silhouette
-score of the latent by mode label).
+score of the latent by mode label and its leave-one-out 1-nearest-neighbour mode accuracy).
 """
 
 from __future__ import annotations
@@ -48,6 +48,16 @@ def silhouette(z: np.ndarray, labels: np.ndarray) -> float:
     return float(silhouette_score(z, labels, metric="euclidean"))
 
 
+def nearest_neighbour_accuracy(z: np.ndarray, labels: np.ndarray) -> float:
+    """Leave-one-out 1-nearest-neighbour accuracy of ``labels`` from ``z`` (Euclidean): the fraction of
+    points whose nearest other point has their label. 1.0 means no point lies inside another mode's
+    points, however elongated the modes are (which the silhouette penalises)."""
+    from sklearn.model_selection import LeaveOneOut, cross_val_score
+    from sklearn.neighbors import KNeighborsClassifier
+
+    return float(cross_val_score(KNeighborsClassifier(n_neighbors=1), z, labels, cv=LeaveOneOut()).mean())
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     import matplotlib
@@ -71,6 +81,7 @@ def main(argv: list[str] | None = None) -> None:
     save_encoder(args.out / "encoder.pt", encoder)
     z = encoder.encode_features(dataset.features)
     score = silhouette(z, dataset.labels) if len(dataset.modes) > 1 else float("nan")
+    nn_accuracy = nearest_neighbour_accuracy(z, dataset.labels) if len(dataset.modes) > 1 else float("nan")
 
     fig, ax = plt.subplots(figsize=(5, 4.5))
     for k, mode in enumerate(dataset.modes):
@@ -109,12 +120,13 @@ def main(argv: list[str] | None = None) -> None:
         "loss_final": history[-1],
         "loss_ratio": history[0] / history[-1],
         "silhouette_by_mode": score,
+        "nearest_neighbour_accuracy_by_mode": nn_accuracy,
         "seconds": time.perf_counter() - start,
     }
     write_text(args.out / "summary.json", json.dumps(summary, indent=2, default=str))
     print(
-        f"loss {history[0]:.4f} → {history[-1]:.4f} ({summary['loss_ratio']:.1f}×), silhouette {score:.2f}; "
-        f"wrote {args.out}/"
+        f"loss {history[0]:.4f} → {history[-1]:.4f} ({summary['loss_ratio']:.1f}×), silhouette {score:.2f}, "
+        f"1-NN mode accuracy {nn_accuracy:.2f}; wrote {args.out}/"
     )
 
 

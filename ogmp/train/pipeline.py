@@ -39,8 +39,10 @@ def policy_actions(policy: Any, observations: NDArray[np.float32]) -> NDArray[np
 def reset_policy(policy: Any, done: NDArray[np.bool_] | None = None) -> None:
     """Clear a recurrent policy's memory: every world's, or only those marked in ``done (N,)``."""
     if hasattr(policy, "reset"):
+        params = next(policy.parameters(), None) if hasattr(policy, "parameters") else None
+        device = params.device if params is not None else None
         with torch.inference_mode():  # the hidden state was made under inference mode
-            policy.reset(None if done is None else torch.as_tensor(done))
+            policy.reset(None if done is None else torch.as_tensor(done, device=device))
 
 
 @dataclass

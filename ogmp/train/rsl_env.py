@@ -56,7 +56,7 @@ class RslVecEnv(VecEnv):
         self._obs = self._tensor(obs)
         done = terminated | truncated
         self.episode_length_buf += 1
-        self.episode_length_buf[torch.as_tensor(done)] = 0
+        self.episode_length_buf[torch.as_tensor(done, device=self.device)] = 0
         extras = {
             "time_outs": torch.as_tensor(truncated, device=self.device),
             "log": {f"/reward_{k}": float(np.mean(info[k])) for k in ("orientation", "position", "torque", "contact")},

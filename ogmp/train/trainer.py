@@ -42,7 +42,10 @@ class TrainConfig:
 
     ``packed_update`` runs the PPO update's LSTM passes over packed episodes
     (:class:`~ogmp.train.packed_rnn.PackedRNNModel`: the same result as rsl_rl's padded pass without
-    the compute on padding); ``False`` gives rsl_rl's own ``RNNModel``."""
+    the compute on padding); ``False`` gives rsl_rl's own ``RNNModel``.
+
+    ``device`` is where the policy, the critic and the PPO update live (a torch device, e.g. ``"cuda"``;
+    the MuJoCo worlds always step on the CPU). Evaluation and :func:`load_policy` run on the CPU."""
 
     task: str = "dive"
     oracle: str = "prev"
@@ -63,6 +66,7 @@ class TrainConfig:
     rnn_hidden: int = 128
     rnn_layers: int = 2
     packed_update: bool = True
+    device: str = "cpu"
     save_interval: int = 10
     eval_episodes: int = 10
     seed: int = 0
@@ -85,6 +89,12 @@ class TrainConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be positive, got {value!r}")
+        try:
+            device = torch.device(self.device)
+        except RuntimeError as err:
+            raise ValueError(f"device: not a torch device, got {self.device!r}") from err
+        if device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"device: {self.device!r} asked for, but torch sees no CUDA device here")
         for name in ("gamma", "lam"):
             value = getattr(self, name)
             if not (0.0 < value <= 1.0):
@@ -172,7 +182,7 @@ class _Runner(OnPolicyRunner):
         assert cfg is not None
         if self._eval_env is None:
             n = min(cfg.eval_episodes, 10)
-            self._eval_env = RslVecEnv(_make_env(cfg, test=True, num_envs=n), seed=cfg.seed + 7919)
+            self._eval_env = RslVecEnv(_make_env(cfg, test=True, num_envs=n), seed=cfg.seed + 7919, device=cfg.device)
         policy = self.alg.get_policy()
         # the actor's memory belongs to the training rollout: set it aside and put it back afterwards
         saved = policy.get_hidden_state() if hasattr(policy, "get_hidden_state") else None
@@ -230,8 +240,8 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False)
     else:
         write_json(config_path, asdict(cfg))
     torch.manual_seed(cfg.seed)  # the environments are seeded through RslVecEnv
-    env = RslVecEnv(_make_env(cfg), seed=cfg.seed)
-    runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device="cpu")
+    env = RslVecEnv(_make_env(cfg), seed=cfg.seed, device=cfg.device)
+    runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device=cfg.device)
     runner.ogmp_cfg = cfg
     if resume:
         runner.resume(run_dir / "last.pt")
@@ -246,10 +256,11 @@ def load_policy(run_dir: str | os.PathLike, checkpoint: str = "last.pt", num_env
     if not path.is_file():
         raise ValueError(f"checkpoint: no file {str(path)!r}")
     saved = json.loads((run_dir / "config.json").read_text())
+    saved["device"] = "cpu"  # a run trained on a GPU is evaluated here on the CPU
     cfg = TrainConfig(**{**saved, "observations": tuple(saved["observations"]) if saved["observations"] else None})
     env = RslVecEnv(_make_env(cfg, test=True, num_envs=num_envs), seed=cfg.seed + 1)
     runner = _Runner(env, ppo_config(cfg), log_dir=None, device="cpu")
-    runner.load(str(path))
+    runner.load(str(path), map_location="cpu")
     return runner.get_inference_policy(), env, cfg
 
 
@@ -298,9 +309,9 @@ def evaluate_policy(policy: Any, env: RslVecEnv, episodes: int, task: str, *, se
         with torch.inference_mode():
             actions = policy(obs)
         obs, rewards, dones, extras = env.step(actions)
-        running += rewards.numpy()
+        running += rewards.cpu().numpy()
         steps += 1
-        done = dones.numpy().astype(bool)
+        done = dones.cpu().numpy().astype(bool)
         for i in np.flatnonzero(done):
             returns.append(float(running[i]))
             lengths.append(int(steps[i]))

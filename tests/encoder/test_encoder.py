@@ -44,14 +44,42 @@ def test_dive_dataset_has_all_flip_directions():
     assert np.bincount(dive.labels).tolist() == [len(flips), len(dive) - len(flips)]
 
 
-def test_reconstruction_loss_falls_tenfold(parkour):
-    trained, history = train_encoder(parkour, EncoderConfig(epochs=800, lr=5e-3, seed=0))
+@pytest.fixture(scope="module")
+def trained_parkour(parkour):
+    return train_encoder(parkour, EncoderConfig(epochs=800, lr=5e-3, seed=0))
+
+
+def test_reconstruction_loss_falls_tenfold(parkour, trained_parkour):
+    trained, history = trained_parkour
     assert history[0] / history[-1] >= 10.0
     recon = trained.reconstruct(parkour.features)
     assert recon.shape == parkour.features.shape
     # the decoded forward distance follows the true one (it spans 0 to 1.35 m)
     error = np.abs(recon[:, -1, 0] - parkour.features[:, -1, 0])
     assert error.mean() < 0.06 and error.max() < 0.25
+
+
+def test_latent_keeps_every_reference_among_its_own_mode(parkour, trained_parkour):
+    """Every reference's nearest latent neighbour is of its own mode, as in the references themselves.
+
+    (The silhouette by mode is not asserted: over seeds it ranges 0.3–0.7 for this data, whose own
+    silhouette is about 0.2 — a pace family spread along its speed is long next to the gaps between modes.)
+    """
+    from ogmp.encoder.cli import nearest_neighbour_accuracy, silhouette
+
+    flat = parkour.normalized().reshape(len(parkour), -1)
+    assert nearest_neighbour_accuracy(flat, parkour.labels) == 1.0  # the oracle's references: separable
+    z = trained_parkour[0].encode_features(parkour.features)
+    assert nearest_neighbour_accuracy(z, parkour.labels) == 1.0
+    assert silhouette(z, parkour.labels) > silhouette(flat, parkour.labels)  # tighter by mode than the data
+
+
+def test_nearest_neighbour_accuracy_by_hand():
+    from ogmp.encoder.cli import nearest_neighbour_accuracy
+
+    # on a line 0, 1 | 1.4, 5: point 1's nearest is 1.4 (the other label), the rest are right
+    z = np.array([[0.0], [1.0], [1.4], [5.0]])
+    assert nearest_neighbour_accuracy(z, np.array([0, 0, 1, 1])) == pytest.approx(0.5)  # 1 and 1.4 both wrong
 
 
 def test_training_is_seeded(parkour):

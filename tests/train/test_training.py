@@ -65,6 +65,11 @@ def test_bad_arguments_are_named(tmp_path):
         TrainConfig(gamma=1.5)
     with pytest.raises(ValueError, match="task: expected"):
         TrainConfig(task="swim")
+    with pytest.raises(ValueError, match="device: not a torch device"):
+        TrainConfig(device="gpu0")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA device"):
+            TrainConfig(device="cuda")
     with pytest.raises(SystemExit):
         train_main(["--num-envs", "6", "--mini-batches", "4"])  # argparse-style exit with the message
 
