@@ -31,10 +31,11 @@ __all__ = ["EvalResult", "TrainConfig", "evaluate", "evaluate_policy", "load_pol
 @dataclass
 class TrainConfig:
     """A training run. Defaults are sized for a 2-vCPU machine: 64 worlds × 24 steps = 1536 samples per
-    iteration (the batched env runs closest to its physics ceiling at 64 worlds, and rsl_rl pads every
-    recurrent trajectory to ``steps_per_env``, so with the short early episodes of the dive a long
-    rollout mostly trains on padding: 24 steps gave 2.4× the samples per second of 16 × 64,
-    ``benchmarks/train.py``); :meth:`paper` gives the paper's scale (about 50,000 samples per iteration).
+    iteration (the batched env runs closest to its physics ceiling at 64 worlds). The 24 steps were
+    chosen when the update used rsl_rl's padded recurrent pass, which made long rollouts of the dive's
+    short episodes train mostly on padding; with the packed update (the default) 64 × 64 trains at 1.2×
+    the samples per second of 64 × 24 on a fresh policy (``benchmarks/train.py``), but its learning has
+    not been compared yet. :meth:`paper` gives the paper's scale (51,200 samples per iteration).
 
     At every checkpoint (``save_interval`` iterations) the current policy is evaluated over
     ``eval_episodes`` episodes of the test environment (0: never): TensorBoard ``Eval/*`` and
