@@ -1,4 +1,4 @@
-"""rsl_rl's recurrent model with a packed-sequence policy update (no compute on padding).
+"""rsl_rl's recurrent model with an update pass that skips most of the padding.
 
 rsl_rl's PPO update cuts every rollout of ``T`` steps into episodes at the ``dones`` and pads each
 episode to ``T`` steps (``split_and_pad_trajectories``), then runs the LSTM over the padded
@@ -7,9 +7,9 @@ episode lasts 6–16 control steps early in training) the block is mostly paddin
 64-world × 24-step dive rollout there were about 300 trajectories, so the LSTM stepped
 300 × 24 = 7,200 rows for 1,536 samples.
 
-:class:`PackedRNNModel` is rsl_rl's ``RNNModel`` whose update pass packs the trajectories by their
-lengths (``torch.nn.utils.rnn.pack_padded_sequence``), so the LSTM computes only the valid steps.
-The LSTM is causal, so every valid output — and so every gradient — is the one the padded pass
+:class:`PackedRNNModel` is rsl_rl's ``RNNModel`` whose update pass groups the trajectories by length
+(:func:`length_groups`) and runs each group as one dense (fused) LSTM call over its longest length
+only. The LSTM is causal, so every valid output — and so every gradient — is the one the padded pass
 gives (checked against rsl_rl's own module in ``tests/train/test_packed_rnn.py``). Rollout
 inference (one step at a time) is rsl_rl's, and the parameters have rsl_rl's names, so checkpoints
 of either model load into the other.
@@ -25,6 +25,7 @@ from typing import Any
 import torch
 from rsl_rl.models import RNNModel
 from rsl_rl.modules import RNN, HiddenState
+from rsl_rl.utils import unpad_trajectories
 
 __all__ = ["PackedRNN", "PackedRNNModel", "length_groups"]
 
@@ -83,11 +84,10 @@ class PackedRNN(RNN):
             raise ValueError("hidden_state: the update pass needs the trajectories' initial hidden states")
         if masks.shape != input.shape[:2]:
             raise ValueError(f"masks: expected shape {tuple(input.shape[:2])}, got {tuple(masks.shape)}")
-        steps = input.shape[0]
         lengths = masks.sum(dim=0)
         if bool((lengths < 1).any()):
             raise ValueError("masks: every trajectory needs at least one valid step")
-        out = input.new_zeros(steps, input.shape[1], self.rnn.hidden_size)
+        out = input.new_zeros(*input.shape[:2], self.rnn.hidden_size)
         for lo, hi in length_groups(lengths.tolist()):
             idx = torch.nonzero((lengths >= lo) & (lengths <= hi)).squeeze(1)
             h0 = (
@@ -97,9 +97,7 @@ class PackedRNN(RNN):
             )
             group_out, _ = self.rnn(input[:hi].index_select(1, idx), h0)
             out[:hi, idx] = group_out
-        # rsl_rl's unpad: the valid steps in trajectory order, re-cut into (T, n_envs) columns
-        valid = out.transpose(1, 0)[masks.transpose(1, 0)]
-        return valid.view(-1, steps, out.shape[-1]).transpose(1, 0)
+        return unpad_trajectories(out, masks)
 
 
 class PackedRNNModel(RNNModel):
