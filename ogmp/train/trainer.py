@@ -23,6 +23,7 @@ from rsl_rl.runners import OnPolicyRunner
 from ogmp.envs.core import TaskConfig
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.io import write_atomic, write_json, write_text
+from ogmp.oracles import TASK_MODES
 from ogmp.train.rsl_env import RslVecEnv
 
 __all__ = ["EvalResult", "TrainConfig", "evaluate", "evaluate_policy", "load_policy", "ppo_config", "train"]
@@ -34,8 +35,9 @@ class TrainConfig:
     iteration (the batched env runs closest to its physics ceiling at 64 worlds). The 24 steps were
     chosen when the update used rsl_rl's padded recurrent pass, which made long rollouts of the dive's
     short episodes train mostly on padding; with the packed update (the default) 64 × 64 trains at 1.2×
-    the samples per second of 64 × 24 on a fresh policy (``benchmarks/train.py``), but its learning has
-    not been compared yet. :meth:`paper` gives the paper's scale (51,200 samples per iteration).
+    the samples per second of 64 × 24 on a fresh policy (``benchmarks/train.py``), though in two seeds at
+    equal samples it learned a little less per sample. :meth:`paper` gives the paper's scale (51,200
+    samples per iteration).
 
     At every checkpoint (``save_interval`` iterations) the current policy is evaluated over
     ``eval_episodes`` episodes of the test environment (0: never): TensorBoard ``Eval/*`` and
@@ -74,8 +76,8 @@ class TrainConfig:
     env_overrides: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.task not in ("dive", "parkour"):
-            raise ValueError(f"task: expected 'dive' or 'parkour', got {self.task!r}")
+        if self.task not in TASK_MODES:
+            raise ValueError(f"task: unknown task {self.task!r}; expected one of {sorted(TASK_MODES)}")
         for name in ("num_envs", "steps_per_env", "iterations", "epochs", "mini_batches", "rnn_hidden", "rnn_layers"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -90,16 +92,16 @@ class TrainConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be positive, got {value!r}")
+        for name in ("gamma", "lam"):
+            value = getattr(self, name)
+            if not (0.0 < value <= 1.0):
+                raise ValueError(f"{name}: must lie in (0, 1], got {value!r}")
         try:
             device = torch.device(self.device)
         except RuntimeError as err:
             raise ValueError(f"device: not a torch device, got {self.device!r}") from err
         if device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"device: {self.device!r} asked for, but torch sees no CUDA device here")
-        for name in ("gamma", "lam"):
-            value = getattr(self, name)
-            if not (0.0 < value <= 1.0):
-                raise ValueError(f"{name}: must lie in (0, 1], got {value!r}")
 
     @classmethod
     def paper(cls, **overrides: Any) -> TrainConfig:
@@ -227,6 +229,14 @@ def _make_env(cfg: TrainConfig, *, test: bool = False, num_envs: int | None = No
     return BipedTaskVectorEnv(task, num_envs or cfg.num_envs)
 
 
+def _read_config(run_dir: pathlib.Path, **overrides: Any) -> TrainConfig:
+    """The :class:`TrainConfig` a run wrote to ``config.json``, with ``overrides``."""
+    saved = {**json.loads((run_dir / "config.json").read_text()), **overrides}
+    if saved["observations"]:
+        saved["observations"] = tuple(saved["observations"])  # JSON gave a list
+    return TrainConfig(**saved)
+
+
 def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False) -> pathlib.Path:
     """Train (or, with ``resume``, continue) a policy in ``run_dir``; returns the path of ``last.pt``."""
     run_dir = pathlib.Path(run_dir)
@@ -235,9 +245,7 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False)
     if resume:
         if not (run_dir / "last.pt").is_file():
             raise ValueError(f"resume: no checkpoint last.pt in {str(run_dir)!r}")
-        saved = json.loads(config_path.read_text())
-        saved.update(iterations=cfg.iterations)
-        cfg = TrainConfig(**{**saved, "observations": tuple(saved["observations"]) if saved["observations"] else None})
+        cfg = _read_config(run_dir, iterations=cfg.iterations)
     else:
         write_json(config_path, asdict(cfg))
     torch.manual_seed(cfg.seed)  # the environments are seeded through RslVecEnv
@@ -256,9 +264,7 @@ def load_policy(run_dir: str | os.PathLike, checkpoint: str = "last.pt", num_env
     path = run_dir / checkpoint
     if not path.is_file():
         raise ValueError(f"checkpoint: no file {str(path)!r}")
-    saved = json.loads((run_dir / "config.json").read_text())
-    saved["device"] = "cpu"  # a run trained on a GPU is evaluated here on the CPU
-    cfg = TrainConfig(**{**saved, "observations": tuple(saved["observations"]) if saved["observations"] else None})
+    cfg = _read_config(run_dir, device="cpu")  # a run trained on a GPU is evaluated here on the CPU
     env = RslVecEnv(_make_env(cfg, test=True, num_envs=num_envs), seed=cfg.seed + 1)
     runner = _Runner(env, ppo_config(cfg), log_dir=None, device="cpu")
     runner.load(str(path), map_location="cpu")

@@ -63,7 +63,7 @@ def test_bad_arguments_are_named(tmp_path):
         TrainConfig(num_envs=2)
     with pytest.raises(ValueError, match="gamma: must lie in"):
         TrainConfig(gamma=1.5)
-    with pytest.raises(ValueError, match="task: expected"):
+    with pytest.raises(ValueError, match="task: unknown task 'swim'"):
         TrainConfig(task="swim")
     with pytest.raises(ValueError, match="device: not a torch device"):
         TrainConfig(device="gpu0")
