@@ -22,7 +22,7 @@ import numpy as np
 
 from ogmp.encoder.dataset import FEATURE_NAMES, build_dataset
 from ogmp.encoder.train import EncoderConfig, save_encoder, train_encoder
-from ogmp.io import write_text
+from ogmp.io import save_figure, write_text
 from ogmp.oracles import make_oracle
 
 
@@ -92,8 +92,7 @@ def main(argv: list[str] | None = None) -> None:
     ax.set_title(f"{args.task} latent modes ({args.oracle}); silhouette {score:.2f}")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(args.out / "latent.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, args.out / "latent.png", dpi=110)
 
     recon = encoder.reconstruct(dataset.features)
     picks = [
@@ -108,8 +107,7 @@ def main(argv: list[str] | None = None) -> None:
             ax.set_title(f"{dataset.params[i]['mode']}: {FEATURE_NAMES[channel]}")
         row[0].legend()
     fig.tight_layout()
-    fig.savefig(args.out / "reconstruction.png", dpi=100)
-    plt.close(fig)
+    save_figure(fig, args.out / "reconstruction.png", dpi=100)
 
     summary = {
         "task": args.task,
