@@ -17,7 +17,14 @@ searched). IPOPT finds a local minimum of a non-convex problem; the bound is exa
 global one (a local minimum over-estimates the distance).
 
 The problem is solved by CasADi + IPOPT in epigraph form, multiple shooting over the reference's
-samples (RK4 with ``substeps`` per control period), warm-started from the reference and its wrenches.
+samples (RK4 with ``substeps`` per control period). The max-norm problem has local minima (a flight
+that leaves the reference early and crosses it later is one), so it is solved from several starts
+(:data:`DEFAULT_STARTS`, any of :data:`STARTS`) and the smallest distance found is kept: the reference
+and its wrenches; the reference translated so that its first sample is the start state; the
+reference's wrenches replayed from the start state through the model (a dynamically consistent guess);
+the nearest feasible trajectory in the mean-square sense (a smoother problem, solved first). The
+transcription is built once per structure (contact schedule, robot, model, weights, solver settings)
+and re-solved with each reference's numbers as parameters.
 """
 
 from __future__ import annotations
@@ -25,7 +32,10 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -50,7 +60,20 @@ FACETS: tuple[tuple[float, float], ...] = tuple(
     (math.cos(2 * math.pi * j / 8), math.sin(2 * math.pi * j / 8)) for j in range(8)
 )
 
-__all__ = ["FeasibilityModel", "NearestFeasible", "check_reference", "nearest_feasible", "weighted_distance"]
+#: the warm starts :func:`nearest_feasible` can solve from (see the module docstring)
+STARTS: tuple[str, ...] = ("reference", "shifted", "replay", "mean_square")
+#: the starts :func:`nearest_feasible` tries by default (``"mean_square"`` costs two solves; ask for it)
+DEFAULT_STARTS: tuple[str, ...] = ("reference", "shifted", "replay")
+
+__all__ = [
+    "DEFAULT_STARTS",
+    "STARTS",
+    "FeasibilityModel",
+    "NearestFeasible",
+    "check_reference",
+    "nearest_feasible",
+    "weighted_distance",
+]
 
 
 @dataclass(frozen=True)
@@ -91,7 +114,9 @@ class NearestFeasible:
         ``(n, n_feet, 3)`` held over each period; ``footholds (n, n_feet, 3)``. ``success`` and ``status``
         report IPOPT; ``resimulation_error`` [m] is the largest CoM drift when the wrenches are replayed
         through :meth:`SRBModel.simulate` (an independent integrator), ``resimulation_rotation_error`` [rad]
-    the same for the orientation: checks on the transcription.
+    the same for the orientation: checks on the transcription. ``start`` names the warm start that
+    gave the result and ``start_epsilons`` the distance reached from each start tried (``nan`` where
+    IPOPT failed from it).
     """
 
     epsilon: float
@@ -110,6 +135,8 @@ class NearestFeasible:
     solve_seconds: float
     resimulation_error: float
     resimulation_rotation_error: float
+    start: str = "reference"
+    start_epsilons: dict[str, float] = field(default_factory=dict)
 
 
 def check_reference(ref: object, oracle: str, horizon: int | None = None) -> Reference:
@@ -255,6 +282,167 @@ def _stance_runs(contact: NDArray[np.bool_]) -> list[tuple[int, int, int]]:
     return runs
 
 
+@dataclass
+class _Problem:
+    """One transcription of the nearest-feasible NLP, built once per structure and re-solved with new
+    numbers: the reference, the start state, the heading and the planned footholds are parameters."""
+
+    opti: ca.Opti
+    X: ca.MX  # (13, n+1) states [p_com, q, v, ω_body]
+    t_eps: ca.MX  # epigraph variable: the largest squared W-distance
+    footholds: list[ca.MX]  # (2,) per stance run
+    wrenches: list[tuple[int, int, ca.MX]]  # (step, foot, (6,) wrench in units of the weight)
+    runs: list[tuple[int, int, int]]  # (foot, k0, k1) of each stance run
+    p_x0: ca.MX  # (13,)
+    p_position: ca.MX  # (3, n+1) reference base positions
+    p_quaternion: ca.MX  # (4, n+1) reference orientations (sign-continuous)
+    p_heading: ca.MX  # (2,) cos, sin of the heading
+    p_planned: ca.MX  # (3, n_runs) planned foothold of each run
+    p_max_norm: ca.MX  # 1: the max-norm objective; 0: the mean-square one
+
+
+#: built problems by structure (contact schedule, robot, model, weights, solver settings), most recent last
+_PROBLEMS: OrderedDict[tuple, _Problem] = OrderedDict()
+_PROBLEM_CACHE_SIZE = 32
+
+
+def _build_problem(
+    contact: NDArray[np.bool_],
+    dt: float,
+    srb: SRBModel,
+    robot: RobotModel,
+    model: FeasibilityModel,
+    w_pos: Array,
+    orientation_weight: float,
+    ipopt: dict[str, object],
+) -> _Problem:
+    n, n_feet = contact.shape
+    c_body = np.asarray(robot.com_offset_base, dtype=float)
+    step = _step_function(srb, n_feet, dt, model.substeps)
+    runs = _stance_runs(contact)
+
+    opti = ca.Opti()
+    X = opti.variable(13, n + 1)
+    t_eps = opti.variable()
+    p_x0 = opti.parameter(13)
+    p_position = opti.parameter(3, n + 1)
+    p_quaternion = opti.parameter(4, n + 1)
+    p_heading = opti.parameter(2)
+    p_planned = opti.parameter(3, max(len(runs), 1))
+    p_max_norm = opti.parameter()
+    cy, sy = p_heading[0], p_heading[1]
+    weight = srb.mass * srb.gravity
+    f_max = model.f_max_factor * weight
+    l, w_half, mu = float(robot.foot_half_length), float(robot.foot_half_width), model.mu
+    mu_inner = mu * math.cos(math.pi / len(FACETS))
+    anchor_body = c_body + np.asarray(robot.foot_offsets_com, dtype=float)  # nominal feet, base frame
+    nominal_leg = np.abs(anchor_body[:, 2])
+    reach = nominal_leg + model.reach_margin
+    anchor_body[:, 2] = 0.0  # the point of the base above each nominal foot
+
+    # footholds: one variable point per stance run, on the planned surface height
+    objective_track = 0
+    footholds: list[ca.MX] = []
+    foot_at: list[list[ca.MX | None]] = [[None] * n_feet for _ in range(n)]
+    for j, (i, k0, k1) in enumerate(runs):
+        xy = opti.variable(2)
+        planned = p_planned[:, j]
+        opti.subject_to(opti.bounded(planned[0:2] - model.foothold_slack, xy, planned[0:2] + model.foothold_slack))
+        objective_track += PULL * ca.sumsqr(xy - planned[0:2])
+        point = ca.vertcat(xy, planned[2])
+        footholds.append(xy)
+        for k in range(k0, k1):
+            foot_at[k][i] = point
+
+    wrenches: list[tuple[int, int, ca.MX]] = []
+    for k in range(n):
+        parts, feet_k = [], []
+        for i in range(n_feet):
+            if contact[k, i]:
+                u_scaled = opti.variable(6)  # wrench in units of the weight (N and N·m per m·g)
+                wrenches.append((k, i, u_scaled))
+                u = weight * u_scaled
+                f, tau = u[0:3], u[3:6]
+                fz = f[2]
+                # foot (heading) frame: x forward, y left
+                fx, fy = cy * f[0] + sy * f[1], -sy * f[0] + cy * f[1]
+                tx, ty = cy * tau[0] + sy * tau[1], -sy * tau[0] + cy * tau[1]
+                opti.subject_to(opti.bounded(0.0, fz, f_max))
+                for c_j, s_j in FACETS:  # the cone, by an inscribed 8-sided pyramid
+                    opti.subject_to(c_j * fx + s_j * fy <= mu_inner * fz)
+                opti.subject_to(opti.bounded(-w_half * fz, tx, w_half * fz))
+                opti.subject_to(opti.bounded(-l * fz, ty, l * fz))
+                opti.subject_to(opti.bounded(-mu * l / 2 * fz, tau[2], mu * l / 2 * fz))
+                parts.append(u)
+                feet_k.append(foot_at[k][i])
+                objective_track += PULL * 1e-2 * (ca.sumsqr(u_scaled[0:3]) + ca.sumsqr(u_scaled[3:6]))
+            else:
+                parts.append(ca.MX.zeros(6))
+                feet_k.append(ca.MX.zeros(3))
+        opti.subject_to(X[:, k + 1] == step(X[:, k], ca.vertcat(*parts), ca.vertcat(*feet_k)))
+
+    opti.subject_to(X[:, 0] == p_x0)
+    distances_sq = []
+    for k in range(n + 1):
+        p, q = X[0:3, k], X[3:7, k]
+        R = _quat_matrix(q)
+        p_base = p - R @ c_body
+        dp = p_base - p_position[:, k]
+        d2 = ca.sum1(ca.DM(w_pos) * dp**2)
+        if orientation_weight > 0:
+            d2 = d2 + orientation_weight * 4.0 * (1.0 - ca.dot(q, p_quaternion[:, k]) ** 2)
+        distances_sq.append(d2)
+        opti.subject_to(d2 <= t_eps)
+        # a faint pull on the full state picks one trajectory among the W-equivalent ones
+        objective_track += PULL / (n + 1) * (ca.sumsqr(dp) + 0.1 * ca.sumsqr(q - p_quaternion[:, k]))
+        if k < n:
+            for i in range(n_feet):
+                if contact[k, i]:
+                    leg = foot_at[k][i] - (p_base + R @ anchor_body[i])  # anchor to foot, world
+                    opti.subject_to(ca.sumsqr(leg) <= reach[i] ** 2)
+                    opti.subject_to(ca.dot(R[:, 2], leg) <= -model.min_leg_fraction * nominal_leg[i])
+    opti.subject_to(t_eps >= 0)
+    mean_sq = sum(distances_sq) / (n + 1)
+    # max norm (p_max_norm = 1): the epigraph variable, a little of the mean to pick among equals;
+    # mean square (0): the mean alone (a faint weight keeps the epigraph variable at its bound)
+    opti.minimize(
+        (p_max_norm + 1e-6) * t_eps + (1e-2 * p_max_norm + (1.0 - p_max_norm)) * mean_sq + objective_track
+    )
+    opti.solver("ipopt", {"expand": True, "print_time": False}, {"print_level": 0, "sb": "yes", **ipopt})
+    return _Problem(
+        opti, X, t_eps, footholds, wrenches, runs, p_x0, p_position, p_quaternion, p_heading, p_planned, p_max_norm
+    )
+
+
+def _problem(
+    contact: NDArray[np.bool_],
+    dt: float,
+    robot: RobotModel,
+    model: FeasibilityModel,
+    w_pos: Array,
+    orientation_weight: float,
+    ipopt: dict[str, object],
+) -> _Problem:
+    """The cached :class:`_Problem` of this structure (built on first use)."""
+    srb = SRBModel.from_robot(robot)
+    key = (
+        contact.shape, contact.tobytes(), float(dt), float(srb.mass), srb.inertia_body.tobytes(),
+        np.asarray(robot.com_offset_base, dtype=float).tobytes(),
+        np.asarray(robot.foot_offsets_com, dtype=float).tobytes(),
+        float(robot.foot_half_length), float(robot.foot_half_width), model, w_pos.tobytes(),
+        float(orientation_weight), tuple(sorted(ipopt.items())),
+    )  # fmt: skip
+    problem = _PROBLEMS.get(key)
+    if problem is None:
+        problem = _build_problem(contact, dt, srb, robot, model, w_pos, orientation_weight, ipopt)
+        _PROBLEMS[key] = problem
+        if len(_PROBLEMS) > _PROBLEM_CACHE_SIZE:
+            _PROBLEMS.popitem(last=False)
+    else:
+        _PROBLEMS.move_to_end(key)
+    return problem
+
+
 def nearest_feasible(
     ref: Reference,
     robot: RobotModel,
@@ -265,8 +453,13 @@ def nearest_feasible(
     model: FeasibilityModel | None = None,
     max_iter: int = 500,
     tol: float = 1e-7,
+    starts: Sequence[str] = DEFAULT_STARTS,
 ) -> NearestFeasible:
     """The feasible trajectory nearest to ``ref`` in ``max_k ‖x_k − x^Ξ_k‖_W`` from ``start``.
+
+    The NLP's transcription depends only on the contact schedule, the robot, ``model``, the weights and
+    the solver settings; it is built once for each such structure and re-solved with new numbers for
+    every reference that shares it (the per-call cost is then IPOPT's alone).
 
     Parameters
     ----------
@@ -283,16 +476,31 @@ def nearest_feasible(
         The initial state (the query state); default the reference's sample 0.
     model : FeasibilityModel, optional
         Contact and integration settings.
+    max_iter, tol : IPOPT's iteration limit and tolerance.
+    starts : names from :data:`STARTS`
+        The warm starts to solve from, in order; the smallest distance found is kept. A start that would
+        repeat an earlier one (``"shifted"`` when the reference already begins at ``start``) is skipped,
+        and the search stops once a solution reaches the distance of sample 0, which no trajectory from
+        ``start`` can beat.
     """
     check_reference(ref, ref.oracle)
+    starts = tuple(starts)
+    unknown = [name for name in starts if name not in STARTS]
+    if not starts or unknown:
+        raise ValueError(f"starts: expected a non-empty sequence of {list(STARTS)}, got {list(starts)!r}")
     w_pos = _as_weights(weights)
     if not (math.isfinite(orientation_weight) and orientation_weight >= 0):
         raise ValueError(f"orientation_weight: must be a non-negative number, got {orientation_weight!r}")
+    if not (isinstance(max_iter, int) and max_iter >= 0):
+        raise ValueError(f"max_iter: must be a non-negative integer, got {max_iter!r}")
+    if not (math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol: must be a positive number, got {tol!r}")
     model = model or FeasibilityModel()
     srb = SRBModel.from_robot(robot)
     n, n_feet = ref.horizon, ref.contact.shape[1]
     dt = float(ref.dt)
     c_body = np.asarray(robot.com_offset_base, dtype=float)
+    weight = srb.mass * srb.gravity
 
     base = BaseState.coerce(ref.state(0) if start is None else start, name="start")
     R0 = quat_to_matrix(base.quaternion)
@@ -307,138 +515,162 @@ def nearest_feasible(
     ref_q = _continuous_quaternions(ref.quaternion)
     if ref_q[0] @ x0[3:7] < 0:
         ref_q = -ref_q
-    contact = np.asarray(ref.contact[:n], dtype=bool)
-    step = _step_function(srb, n_feet, dt, model.substeps)
-
-    opti = ca.Opti()
-    X = opti.variable(13, n + 1)
-    t_eps = opti.variable()
+    contact = np.ascontiguousarray(ref.contact[:n], dtype=bool)
     yaw = float(heading_yaw(ref.quaternion[0]))
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    weight = srb.mass * srb.gravity
-    f_max = model.f_max_factor * weight
-    l, w_half, mu = float(robot.foot_half_length), float(robot.foot_half_width), model.mu
-    mu_inner = mu * math.cos(math.pi / len(FACETS))
-    anchor_body = c_body + np.asarray(robot.foot_offsets_com, dtype=float)  # nominal feet, base frame
-    nominal_leg = np.abs(anchor_body[:, 2])
-    reach = nominal_leg + model.reach_margin
-    anchor_body[:, 2] = 0.0  # the point of the base above each nominal foot
+    runs = _stance_runs(contact)
+    planned = np.zeros((3, max(len(runs), 1)))
+    for j, (i, k0, _) in enumerate(runs):
+        planned[:, j] = np.asarray(ref.foot_positions[k0, i], dtype=float)
 
-    # footholds: one variable point per stance run, on the planned surface height
-    foothold_pull = 0
-    foot_at = [[None] * n_feet for _ in range(n)]
-    for i, k0, k1 in _stance_runs(contact):
-        planned = np.asarray(ref.foot_positions[k0, i], dtype=float)
-        xy = opti.variable(2)
-        opti.set_initial(xy, planned[:2])
-        opti.subject_to(opti.bounded(planned[:2] - model.foothold_slack, xy, planned[:2] + model.foothold_slack))
-        point = ca.vertcat(xy, planned[2])
-        foothold_pull += PULL * ca.sumsqr(xy - planned[:2])
-        for k in range(k0, k1):
-            foot_at[k][i] = point
+    def numbers(problem: _Problem, max_norm: float) -> None:
+        opti = problem.opti
+        opti.set_value(problem.p_x0, x0)
+        opti.set_value(problem.p_position, np.asarray(ref.position, dtype=float).T)
+        opti.set_value(problem.p_quaternion, ref_q.T)
+        opti.set_value(problem.p_heading, [math.cos(yaw), math.sin(yaw)])
+        opti.set_value(problem.p_planned, planned)
+        opti.set_value(problem.p_max_norm, max_norm)
 
+    # the warm starts: states (n+1, 13) and wrenches (n, n_feet, 6) in N and N·m
     init_f, init_m, _ = implied_wrenches(ref, robot)
-    U_vars: list[list[ca.MX | None]] = []
-    objective_track = foothold_pull
-    for k in range(n):
-        parts, feet_k, row = [], [], []
-        for i in range(n_feet):
-            if contact[k, i]:
-                u_scaled = opti.variable(6)  # wrench in units of the weight (N and N·m per m·g)
-                opti.set_initial(u_scaled, np.concatenate([init_f[k, i], init_m[k, i]]) / weight)
-                u = weight * u_scaled
-                f, tau = u[0:3], u[3:6]
-                fz = f[2]
-                # foot (heading) frame: x forward, y left
-                fx, fy = cy * f[0] + sy * f[1], -sy * f[0] + cy * f[1]
-                tx, ty = cy * tau[0] + sy * tau[1], -sy * tau[0] + cy * tau[1]
-                opti.subject_to(opti.bounded(0.0, fz, f_max))
-                for c_j, s_j in FACETS:  # the cone, by an inscribed 8-sided pyramid
-                    opti.subject_to(c_j * fx + s_j * fy <= mu_inner * fz)
-                opti.subject_to(opti.bounded(-w_half * fz, tx, w_half * fz))
-                opti.subject_to(opti.bounded(-l * fz, ty, l * fz))
-                opti.subject_to(opti.bounded(-mu * l / 2 * fz, tau[2], mu * l / 2 * fz))
-                parts.append(u)
-                feet_k.append(foot_at[k][i])
-                row.append(u)
-                objective_track += PULL * 1e-2 * (ca.sumsqr(u_scaled[0:3]) + ca.sumsqr(u_scaled[3:6]))
-            else:
-                parts.append(ca.MX.zeros(6))
-                feet_k.append(ca.MX.zeros(3))
-                row.append(None)
-        U_vars.append(row)
-        opti.subject_to(X[:, k + 1] == step(X[:, k], ca.vertcat(*parts), ca.vertcat(*feet_k)))
-
-    opti.subject_to(X[:, 0] == x0)
-    distances_sq = []
-    for k in range(n + 1):
-        p, q = X[0:3, k], X[3:7, k]
-        R = _quat_matrix(q)
-        p_base = p - R @ c_body
-        dp = p_base - ref.position[k]
-        d2 = ca.sum1(ca.DM(w_pos) * dp**2)
-        if orientation_weight > 0:
-            d2 = d2 + orientation_weight * 4.0 * (1.0 - ca.dot(q, ref_q[k]) ** 2)
-        distances_sq.append(d2)
-        opti.subject_to(d2 <= t_eps)
-        # a faint pull on the full state picks one trajectory among the W-equivalent ones
-        objective_track += PULL / (n + 1) * (ca.sumsqr(p_base - ref.position[k]) + 0.1 * ca.sumsqr(q - ref_q[k]))
-        if k < n:
-            for i in range(n_feet):
-                if contact[k, i]:
-                    leg = foot_at[k][i] - (p_base + R @ anchor_body[i])  # anchor to foot, world
-                    opti.subject_to(ca.sumsqr(leg) <= reach[i] ** 2)
-                    opti.subject_to(ca.dot(R[:, 2], leg) <= -model.min_leg_fraction * nominal_leg[i])
-    opti.subject_to(t_eps >= 0)
-    mean_sq = sum(distances_sq) / (n + 1)
-    opti.minimize(t_eps + 1e-2 * mean_sq + objective_track)
-
-    # warm start from the reference
     R_ref = quat_to_matrix(ref_q)
-    X_init = np.concatenate(
+    X_ref = np.concatenate(
         [ref.com_position, ref_q, ref.com_velocity, np.einsum("kji,kj->ki", R_ref, ref.angular_velocity)], axis=1
     )
-    X_init[0] = x0
-    opti.set_initial(X, X_init.T)
-    opti.set_initial(t_eps, 1e-4)
+    wrench_ref = np.concatenate([init_f, init_m], axis=2)
+
+    def reference_start() -> Array:
+        X_init = X_ref.copy()
+        X_init[0] = x0
+        return X_init
+
+    def shifted_start() -> Array | None:
+        shift = x0[0:3] - X_ref[0, 0:3]
+        if np.abs(shift).max() < 1e-9:
+            return None  # the same as the reference start
+        X_init = X_ref.copy()
+        X_init[:, 0:3] += shift
+        X_init[0] = x0
+        return X_init
+
+    def replay_start() -> Array:
+        feet = np.asarray(ref.foot_positions[:n], dtype=float)
+        sim = srb.simulate(
+            x0[0:3], x0[3:7], x0[7:10], R0 @ x0[10:13], init_f, init_m, feet, dt, substeps=model.substeps
+        )
+        R_sim = quat_to_matrix(sim.quaternion)
+        omega_body = np.einsum("kji,kj->ki", R_sim, sim.angular_velocity)
+        X_init = np.concatenate([sim.position, sim.quaternion, sim.linear_velocity, omega_body], axis=1)
+        return X_init if np.all(np.isfinite(X_init)) else reference_start()
+
+    def distances_of(X_vals: Array) -> Array:
+        quat = X_vals[:, 3:7] / np.linalg.norm(X_vals[:, 3:7], axis=1, keepdims=True)
+        position = X_vals[:, 0:3] - quat_to_matrix(quat) @ c_body
+        return weighted_distance(position, ref.position, w_pos, quat, ref_q, orientation_weight)
+
+    def warm_start(problem: _Problem, X_init: Array) -> None:
+        opti = problem.opti
+        opti.set_initial(problem.X, X_init.T)
+        for j, xy in enumerate(problem.footholds):
+            opti.set_initial(xy, planned[0:2, j])
+        for k, i, u_scaled in problem.wrenches:
+            opti.set_initial(u_scaled, wrench_ref[k, i] / weight)
+        opti.set_initial(problem.t_eps, max(float(np.max(distances_of(X_init) ** 2)), 1e-4))
+
+    def solve(initial: Callable[[_Problem], None], max_norm: float) -> tuple[_Problem, Any, bool, str, int]:
+        """IPOPT from ``initial``'s values, each barrier strategy in turn until one converges."""
+        iterations = 0
+        for attempt, options in enumerate(IPOPT_ATTEMPTS):
+            ipopt = {"max_iter": int(max_iter), "tol": float(tol), **options}
+            problem = _problem(contact, dt, robot, model, w_pos, orientation_weight, ipopt)
+            numbers(problem, max_norm)
+            initial(problem)
+            try:
+                sol = problem.opti.solve()
+                value, success = sol.value, True
+            except RuntimeError:
+                value, success = problem.opti.debug.value, False
+            stats = problem.opti.stats()
+            status = str(stats.get("return_status", "unknown"))
+            iterations += int(stats.get("iter_count", 0))
+            if success or attempt == len(IPOPT_ATTEMPTS) - 1:
+                return problem, value, success, status, iterations
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def values_of(problem: _Problem, value: Any) -> dict[str, Any]:
+        return {
+            "X": np.asarray(value(problem.X)).reshape(13, n + 1).T,
+            "t_eps": float(value(problem.t_eps)),
+            "footholds": [np.asarray(value(xy)).ravel() for xy in problem.footholds],
+            "wrenches": [np.asarray(value(u)).ravel() for _, _, u in problem.wrenches],
+        }
+
+    def initial_from(values: dict[str, Any]) -> Callable[[_Problem], None]:
+        def initial(problem: _Problem) -> None:
+            opti = problem.opti
+            opti.set_initial(problem.X, values["X"].T)
+            opti.set_initial(problem.t_eps, max(float(np.max(distances_of(values["X"]) ** 2)), 1e-4))
+            for xy, v in zip(problem.footholds, values["footholds"], strict=True):
+                opti.set_initial(xy, v)
+            for (_, _, u), v in zip(problem.wrenches, values["wrenches"], strict=True):
+                opti.set_initial(u, v)
+
+        return initial
+
+    # no trajectory from x0 is nearer than sample 0 (fixed to the start state)
+    floor = float(
+        weighted_distance(
+            base.position[None], ref.position[:1], w_pos, base.quaternion[None], ref_q[:1], orientation_weight
+        )[0]
+    )
     start_time = time.perf_counter()
     iterations = 0
-    for attempt, options in enumerate(IPOPT_ATTEMPTS):
-        # a failed attempt is retried from the same warm start with another barrier strategy
-        opti.solver(
-            "ipopt",
-            {"expand": True, "print_time": False},
-            {"print_level": 0, "max_iter": int(max_iter), "tol": tol, "sb": "yes", **options},
-        )
-        try:
-            sol = opti.solve()
-            value, success = sol.value, True
-        except RuntimeError:
-            value, success = opti.debug.value, False
-        stats = opti.stats()
-        status = str(stats.get("return_status", "unknown"))
-        iterations += int(stats.get("iter_count", 0))
-        if success or attempt == len(IPOPT_ATTEMPTS) - 1:
-            break
+    best: tuple[float, bool, str, str, dict[str, Any]] | None = None
+    start_epsilons: dict[str, float] = {}
+    builders = {"reference": reference_start, "shifted": shifted_start, "replay": replay_start}
+    for name in starts:
+        if name == "mean_square":  # first the smooth mean-square problem, then the max norm from its optimum
+            X_init = reference_start()
+            problem, value, _, _, its = solve(lambda p, X_init=X_init: warm_start(p, X_init), 0.0)
+            iterations += its
+            initial = initial_from(values_of(problem, value))
+        else:
+            X_init = builders[name]()
+            if X_init is None:  # "shifted" with nothing to shift: the reference start, unless that runs too
+                if "reference" in starts:
+                    continue
+                X_init = reference_start()
+            initial = lambda p, X_init=X_init: warm_start(p, X_init)  # noqa: E731
+        problem, value, success, status, its = solve(initial, 1.0)
+        iterations += its
+        values = values_of(problem, value)
+        eps = float(distances_of(values["X"]).max())
+        eps = eps if math.isfinite(eps) else math.inf
+        start_epsilons[name] = eps if success else math.nan
+        # a converged solution beats any failed one; among equals, the smaller distance
+        if best is None or (success, -eps) > (best[1], -best[0]):
+            best = (eps, success, status, name, {**values, "runs": problem.runs, "pairs": problem.wrenches})
+        if best[1] and best[0] <= floor * (1.0 + 1e-6) + 1e-9:
+            break  # no start can do better
+    assert best is not None
+    _, success, status, chosen, values = best
     seconds = time.perf_counter() - start_time
     if not success:
         warnings.warn(
             f"nearest_feasible: IPOPT did not converge for oracle {ref.oracle!r} mode {ref.mode.mode!r} "
-            f"({status}, {len(IPOPT_ATTEMPTS)} attempts); the last iterate is reported",
+            f"({status}, from {len(start_epsilons)} start(s)); the last iterate is reported",
             OracleWarning,
             stacklevel=2,
         )
 
-    Xs = np.asarray(value(X)).T.reshape(n + 1, 13)
+    Xs = values["X"]
     forces = np.zeros((n, n_feet, 3))
     moments = np.zeros((n, n_feet, 3))
     footholds = np.zeros((n, n_feet, 3))
-    for k in range(n):
-        for i in range(n_feet):
-            if U_vars[k][i] is not None:
-                u = np.asarray(value(U_vars[k][i])).ravel()
-                forces[k, i], moments[k, i] = u[:3], u[3:]
-                footholds[k, i] = np.asarray(value(foot_at[k][i])).ravel()
+    for (k, i, _), u in zip(values["pairs"], values["wrenches"], strict=True):
+        forces[k, i], moments[k, i] = weight * u[:3], weight * u[3:]
+    for (i, k0, k1), xy, j in zip(values["runs"], values["footholds"], range(len(runs)), strict=True):
+        footholds[k0:k1, i] = (*xy, planned[2, j])
     quat = Xs[:, 3:7] / np.linalg.norm(Xs[:, 3:7], axis=1, keepdims=True)
     R = quat_to_matrix(quat)
     com = Xs[:, 0:3]
@@ -463,4 +695,6 @@ def nearest_feasible(
         solve_seconds=seconds,
         resimulation_error=float(np.linalg.norm(resim.position - com, axis=1).max()),
         resimulation_rotation_error=float(_rotation_angle(resim.quaternion, quat).max()),
+        start=chosen,
+        start_epsilons=start_epsilons,
     )

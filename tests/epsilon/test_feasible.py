@@ -8,12 +8,11 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 from oracle_helpers import standing
 
 from ogmp.epsilon import check_reference, nearest_feasible, weighted_distance
 from ogmp.epsilon.estimate import Case, estimate_epsilon, oracle_name
+from ogmp.epsilon.feasible import STARTS
 from ogmp.models.robot import load_biped
 from ogmp.models.srb import SRBModel
 from ogmp.oracles import Oracle, Reference, make_oracle
@@ -94,16 +93,39 @@ def test_a_feasible_reference_is_at_distance_zero():
     assert est.epsilon < 2e-3
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(delta=st.floats(0.02, 0.2), axis=st.sampled_from([0, 2]))
-def test_a_feasible_reference_shifted_by_delta_gives_delta(delta: float, axis: int):
-    offset = np.zeros(3)
-    offset[axis] = delta
+#: the shifted-hop grid: δ ∈ [0.02, 0.2] m in steps of 0.005 on x and on z (74 inputs)
+DELTAS = np.round(np.arange(0.02, 0.2 + 1e-9, 0.005), 3)
+
+
+@pytest.mark.parametrize("axis", [0, 2], ids=["x", "z"])
+def test_a_feasible_reference_shifted_by_delta_gives_delta(axis: int):
+    """Sample 0 is the start state, so no trajectory is nearer than δ, and the unshifted hop is exactly δ
+    away: ε̂ = δ. Over the whole grid (this once found 0.221 for δ = 0.146 and 0.189 for δ = 0.065 on z,
+    local minima of a single start)."""
     weights = np.zeros(3)
     weights[axis] = 1.0
-    est = estimate_epsilon(ShiftedHopOracle(offset), "dive", cases=[hop_case(ROBOT)], weights=weights)
-    assert est.cases[0].success
-    assert est.epsilon == pytest.approx(delta, rel=0.10)
+    misses = {}
+    for delta in DELTAS:
+        offset = np.zeros(3)
+        offset[axis] = delta
+        est = estimate_epsilon(ShiftedHopOracle(offset), "dive", cases=[hop_case(ROBOT)], weights=weights)
+        if not (est.cases[0].success and est.epsilon == pytest.approx(delta, rel=0.10)):
+            misses[float(delta)] = (est.epsilon, est.cases[0].status)
+    assert len(DELTAS) == 37
+    assert not misses
+
+
+def test_an_mpc_flip_has_the_same_epsilon_from_every_start():
+    """A real case: each warm start alone reaches the same nearest feasible trajectory's distance."""
+    ref = make_oracle("mpc").query(standing(ROBOT, 1.25), "flip", {"direction": "back", "h": 1.25}, horizon=None)
+    found = {}
+    for start in STARTS:
+        sol = nearest_feasible(ref, ROBOT, weights=(0.0, 0.0, 1.0), starts=(start,))
+        assert sol.success and sol.start == start, (start, sol.status)
+        found[start] = sol.epsilon
+    assert max(found.values()) - min(found.values()) <= 0.02 * max(found.values()) + 1e-4, found
+    with pytest.raises(ValueError, match="starts"):
+        nearest_feasible(ref, ROBOT, starts=("nowhere",))
 
 
 def test_the_nearest_feasible_trajectory_satisfies_the_model():
