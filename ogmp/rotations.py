@@ -42,10 +42,11 @@ __all__ = [
 def quat_normalize(q: ArrayLike) -> Array:
     """Return ``q / |q|`` with shape ``(..., 4)``; raises ``ValueError`` for a zero quaternion."""
     q = np.asarray(q, dtype=float)
-    norm = np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
-    if norm.min(initial=1.0) < 1e-12:
+    scale = np.abs(q).max(axis=-1, keepdims=True, initial=0.0)  # scaled first: no overflow for huge entries
+    if scale.min(initial=1.0) < 1e-12:
         raise ValueError(f"quaternion: zero-norm quaternion {q.tolist()} cannot be normalised")
-    return q / norm
+    q = q / scale
+    return q / np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
 
 
 def quat_conjugate(q: ArrayLike) -> Array:

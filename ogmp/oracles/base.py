@@ -26,7 +26,18 @@ from ogmp.rotations import quat_normalize, quat_rotate
 
 Array = NDArray[np.float64]
 
-__all__ = ["BaseState", "Oracle", "OracleWarning", "Reference"]
+__all__ = ["QUERY_LIMITS", "BaseState", "Oracle", "OracleWarning", "Reference"]
+
+#: the largest magnitudes of a query state an oracle plans from (beyond them the SRB plans lose all
+#: precision, or overflow): |position| [m], |linear_velocity| [m/s], |angular_velocity| [rad/s]
+QUERY_LIMITS: dict[str, float] = {"position": 1e4, "linear_velocity": 100.0, "angular_velocity": 200.0}
+#: the longest horizon a query may ask for [control steps]
+MAX_HORIZON = 10_000
+#: the reference arrays that must be finite
+_REFERENCE_ARRAYS = (
+    "t", "position", "quaternion", "linear_velocity", "angular_velocity", "com_position", "com_velocity",
+    "rotation_vector", "foot_positions", "phase", "foot_forces", "foot_moments",
+)  # fmt: skip
 
 
 class OracleWarning(RuntimeWarning):
@@ -69,7 +80,7 @@ class BaseState:
                     f"{name}: expected shape (13,) = [position 3, quaternion 4 (w,x,y,z), linear_velocity 3, "
                     f"angular_velocity 3], got shape {flat.shape}"
                 )
-            if np.isfinite(flat).all() and flat[3:7] @ flat[3:7] > 1e-18:  # fast path
+            if np.isfinite(flat).all() and 1e-9 < np.abs(flat[3:7]).max() < 1e150:  # fast path
                 return cls(flat[0:3], flat[3:7] / math.sqrt(flat[3:7] @ flat[3:7]), flat[7:10], flat[10:13])
             parts = [flat[0:3], flat[3:7], flat[7:10], flat[10:13]]
         for (fname, size), value in zip(cls.FIELDS, parts, strict=True):
@@ -77,7 +88,7 @@ class BaseState:
                 raise ValueError(f"{name}.{fname}: expected shape ({size},), got {value.shape}")
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"{name}.{fname}: must be finite, got {value.tolist()}")
-        if np.linalg.norm(parts[1]) < 1e-9:
+        if np.abs(parts[1]).max() < 1e-9:
             raise ValueError(f"{name}.quaternion: zero-norm quaternion {parts[1].tolist()}")
         return cls(parts[0], quat_normalize(parts[1]), parts[2], parts[3])
 
@@ -208,13 +219,26 @@ class Oracle(ABC):
     ) -> Reference:
         """Reference for ``mode`` with ``params`` from ``state`` over ``horizon`` control steps.
 
-        Raises ``ValueError`` (naming field and value) for a NaN or wrong-shape state, an unknown
-        mode, bad parameters, or out-of-domain parameters when ``strict``.
+        Raises ``ValueError`` (naming field and value) for a NaN, wrong-shape or implausible state
+        (:data:`QUERY_LIMITS`), an unknown mode, bad parameters, out-of-domain parameters when
+        ``strict``, a terrain without finite heights, and a backend whose reference is not finite.
         """
         start = time.perf_counter()
         ref = self._solve(self.plan(state, mode, params, terrain, horizon=horizon))
+        self._check_finite(ref, mode)
         ref.info["query_seconds"] = time.perf_counter() - start
         return ref
+
+    def _check_finite(self, ref: Reference, mode: str) -> None:
+        """``ValueError`` naming the backend and the array if its reference holds a NaN or an infinity."""
+        for name in _REFERENCE_ARRAYS:
+            value = getattr(ref, name, None)
+            if value is not None and not np.all(np.isfinite(value)):
+                label = self.name if self.name != Oracle.name else type(self).__name__
+                raise ValueError(
+                    f"oracle {label!r}: reference.{name} is not finite for mode {mode!r} "
+                    "(the query state or parameters are beyond what the backend can plan)"
+                )
 
     def query_batch(
         self,
@@ -236,6 +260,8 @@ class Oracle(ABC):
         start = time.perf_counter()
         plans = [self.plan(s, mode, params, terrain, horizon=horizon) for s in states]
         refs = self._solve_many(plans)
+        for ref in refs:
+            self._check_finite(ref, mode)
         per_query = (time.perf_counter() - start) / max(len(plans), 1)
         for ref in refs:
             ref.info["query_seconds"] = per_query
@@ -256,10 +282,18 @@ class Oracle(ABC):
         """The validated :class:`~ogmp.oracles.plan.ModePlan` a query solves: the Ξ_li demand (with
         this backend's look-ahead), the contact schedule and the frozen orientation."""
         base = BaseState.coerce(state)
+        for fname, limit in QUERY_LIMITS.items():
+            value = getattr(base, fname)
+            if np.abs(value).max() > limit:
+                raise ValueError(f"state.{fname}: {value.tolist()} exceeds the oracles' limit of {limit:g} per axis")
         clean = validate_params(mode, params, strict=self.strict)
-        if horizon is not None and not (isinstance(horizon, int | np.integer) and horizon >= 1):
-            raise ValueError(f"horizon: must be a positive integer number of control steps, got {horizon!r}")
-        if terrain is not None and not hasattr(terrain, "height_at"):
+        if horizon is not None and not (
+            isinstance(horizon, int | np.integer) and not isinstance(horizon, bool) and 1 <= horizon <= MAX_HORIZON
+        ):
+            raise ValueError(
+                f"horizon: must be a positive integer number of control steps (at most {MAX_HORIZON}), got {horizon!r}"
+            )
+        if terrain is not None and not callable(getattr(terrain, "height_at", None)):
             raise ValueError(f"terrain: must provide height_at(x), got {type(terrain).__name__}")
         return build_plan(
             self.robot,

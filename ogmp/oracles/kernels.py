@@ -130,10 +130,10 @@ def plan_demand(
     [m], the CoM height [m] and the flip angle [rad] (times non-decreasing; a profile with fewer knots
     repeats its last one); the levelling rotation ``level (3,)`` [rad] reached at ``level_time`` [s] and
     the flip ``axis (3,)``; contact phases ``phases (3, P)`` = (start [s], increasing from 0; 1 in
-    stance, 0 in flight; surface height [m]); ``stance_anchor (2,)`` where the first stance's feet
-    stand (NaN: under the CoM); ``foot_offsets_com (f, 3)`` the nominal foot offsets from the CoM in
-    the base frame (turned to the heading); ``duration`` [s] of the mode (the clock); ``R0 (3, 3)``
-    the query orientation.
+    stance, 0 in flight; surface height [m]); ``stance_anchor (2,)`` where the feet of the first
+    stance phase stand (NaN: under the CoM when it begins); ``foot_offsets_com (f, 3)`` the nominal
+    foot offsets from the CoM in the base frame (turned to the heading); ``duration`` [s] of the mode
+    (the clock); ``R0 (3, 3)`` the query orientation.
 
     Returns ``pose (m, 6)`` = [CoM, rotation vector], ``rates (m, 6)`` (central differences, sample 0
     the measured velocities), ``contact (m, f)`` bool (all feet share the schedule),
@@ -181,12 +181,16 @@ def plan_demand(
         in_contact[k] = phase_contact[phase_of[k]] != 0
     first = np.searchsorted(phase_of, np.arange(n_phases), side="left")
     anchors = np.empty((n_phases, 2))
+    first_stance = -1
     for p in range(n_phases):
-        if phase_start[p] <= 0.0:
-            if math.isnan(stance_anchor[0]):
-                anchors[p, 0], anchors[p, 1] = com0[0], com0[1]
-            else:
-                anchors[p, 0], anchors[p, 1] = stance_anchor[0], stance_anchor[1]
+        if phase_contact[p] != 0:
+            first_stance = p
+            break
+    for p in range(n_phases):
+        if p == first_stance and not math.isnan(stance_anchor[0]):
+            anchors[p, 0], anchors[p, 1] = stance_anchor[0], stance_anchor[1]
+        elif phase_start[p] <= 0.0:
+            anchors[p, 0], anchors[p, 1] = com0[0], com0[1]
         else:
             k = min(first[p], m - 1)
             anchors[p, 0], anchors[p, 1] = pose[k, 0], pose[k, 1]

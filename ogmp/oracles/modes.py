@@ -45,7 +45,11 @@ FLIP_DIRECTIONS: tuple[str, ...] = ("front", "back", "left", "right")
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One mode parameter: a continuous interval ``[low, high]`` or a finite set of ``choices``."""
+    """One mode parameter: a continuous interval ``[low, high]`` or a finite set of ``choices``.
+
+    ``low``/``high`` bound the training domain (values outside it are allowed unless ``strict``);
+    ``limits`` bound what the mode's plan can mean physically at all (always enforced).
+    """
 
     name: str
     description: str
@@ -53,6 +57,7 @@ class ParamSpec:
     low: float | None = None
     high: float | None = None
     choices: tuple[str, ...] | None = None
+    limits: tuple[float, float] = (-math.inf, math.inf)
 
     @property
     def is_discrete(self) -> bool:
@@ -79,15 +84,15 @@ MODES: dict[str, ModeSpec] = {
     "pace": ModeSpec(
         "pace",
         "parkour",
-        (ParamSpec("v", "heading speed", "m/s", 0.0, 1.5),),
+        (ParamSpec("v", "heading speed", "m/s", 0.0, 1.5, limits=(-5.0, 5.0)),),
         "hop forward along the heading at speed v over flat or level terrain",
     ),
     "jump": ModeSpec(
         "jump",
         "parkour",
         (
-            ParamSpec("w", "horizontal jump length", "m", 0.3, 0.6),
-            ParamSpec("h", "terrain height change from take-off to landing", "m", -0.35, 0.35),
+            ParamSpec("w", "horizontal jump length", "m", 0.3, 0.6, limits=(0.0, 3.0)),
+            ParamSpec("h", "terrain height change from take-off to landing", "m", -0.35, 0.35, limits=(-2.0, 2.0)),
         ),
         "jump w forward onto terrain h higher (onto a block) or lower (off a block)",
     ),
@@ -95,8 +100,8 @@ MODES: dict[str, ModeSpec] = {
         "leap",
         "parkour",
         (
-            ParamSpec("w", "approach distance from the CoM to the gap edge", "m", 0.3, 0.6),
-            ParamSpec("d", "gap length to leap over", "m", 0.2, 0.35),
+            ParamSpec("w", "approach distance from the CoM to the gap edge", "m", 0.3, 0.6, limits=(0.0, 3.0)),
+            ParamSpec("d", "gap length to leap over", "m", 0.2, 0.35, limits=(0.0, 3.0)),
         ),
         "approach a gap w ahead and leap over its length d",
     ),
@@ -105,14 +110,14 @@ MODES: dict[str, ModeSpec] = {
         "dive",
         (
             ParamSpec("direction", "flip direction", "", choices=FLIP_DIRECTIONS),
-            ParamSpec("h", "fall height (platform above landing ground)", "m", 1.0, 1.75),
+            ParamSpec("h", "fall height (platform above landing ground)", "m", 1.0, 1.75, limits=(0.0, 10.0)),
         ),
         "take off from a platform, turn 2π about the direction's axis in flight, land",
     ),
     "settle": ModeSpec(
         "settle",
         "dive",
-        (ParamSpec("v", "touchdown heading speed to drive to zero", "m/s", -2.0, 2.0),),
+        (ParamSpec("v", "touchdown heading speed to drive to zero", "m/s", -2.0, 2.0, limits=(-10.0, 10.0)),),
         "land with the feet at the capture point, stop above them, level the body, stand nominally",
     ),
 }
@@ -150,12 +155,18 @@ def get_mode(mode: str) -> ModeSpec:
 def validate_params(mode: str, params: Mapping[str, object] | None, *, strict: bool = False) -> dict[str, float | str]:
     """Check ``params`` for ``mode`` and return a clean dict.
 
-    Raises ``ValueError`` naming the field and value for an unknown mode, a missing, unknown,
-    non-numeric or non-finite parameter, a discrete value outside its choices, and (when ``strict``)
-    a continuous value outside the training domain. ``settle`` may omit ``v`` (it is then taken from
-    the state by the oracle and reported as ``nan`` until then).
+    Raises ``ValueError`` naming the field and value for an unknown mode, parameters that are not a
+    mapping, a missing, unknown, non-numeric or non-finite parameter, a discrete value outside its
+    choices, a value outside the parameter's physical ``limits``, and (when ``strict``) a continuous
+    value outside the training domain. ``settle`` may omit ``v`` (it is then taken from the state by
+    the oracle and reported as ``nan`` until then).
     """
     spec = get_mode(mode)
+    if params is not None and not isinstance(params, Mapping):
+        raise ValueError(
+            f"params: expected a mapping of parameter names to values for mode {mode!r} "
+            f"(e.g. {{{', '.join(repr(p.name) + ': ...' for p in spec.params)}}}), got {params!r}"
+        )
     params = dict(params or {})
     names = {p.name for p in spec.params}
     extra = set(params) - names
@@ -180,12 +191,19 @@ def validate_params(mode: str, params: Mapping[str, object] | None, *, strict: b
             raise ValueError(f"params.{p.name}: expected a number in {p.unit}, got {value!r}") from None
         if not math.isfinite(number):
             raise ValueError(f"params.{p.name}: must be finite, got {number!r}")
-        if strict and not (p.low <= number <= p.high):
+        if not (p.limits[0] <= number <= p.limits[1]):
+            raise ValueError(
+                f"params.{p.name}: {number!r} {p.unit} is outside the limits {list(p.limits)} that mode {mode!r} "
+                f"can plan ({p.description})"
+            )
+        clean[p.name] = number
+    for p in spec.params:  # after every value is known to be plannable
+        number = clean[p.name]
+        if strict and not p.is_discrete and math.isfinite(number) and not (p.low <= number <= p.high):  # type: ignore[operator]
             raise ValueError(
                 f"params.{p.name}: {number!r} {p.unit} is outside the training domain [{p.low}, {p.high}] "
                 f"of mode {mode!r} (strict=True)"
             )
-        clean[p.name] = number
     return clean
 
 

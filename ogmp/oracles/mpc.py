@@ -117,10 +117,12 @@ class MPCOracle(Oracle):
     input_block : int
         Control steps sharing one wrench (move blocking); 1 gives a wrench per step.
     iterations : int
-        Most QP solves per query (Gauss-Newton SQP on the moment arms, see the module docstring).
+        Most QP solves per query (Gauss-Newton SQP on the moment arms, see the module docstring); on
+        the packaged biped's training domain the SQP reaches ``moment_tol`` in 2-6.
     moment_tol : float
         The SQP stops once the foot moments, taken with the solution's own moment arms, exceed the
-        line-foot limits by at most this much [N·m]; ``info["moment_excess"]`` reports the final value.
+        line-foot limits by at most this much [N·m]; ``info["moment_excess"]`` reports the final value,
+        and a query that ends above it (out of iterations) warns with an ``OracleWarning``.
     """
 
     name = "mpc"
@@ -136,7 +138,7 @@ class MPCOracle(Oracle):
         mu: float = 0.5,
         f_max: float | None = None,
         input_block: int = 4,
-        iterations: int = 3,
+        iterations: int = 10,
         moment_tol: float = 0.1,
         cache_size: int = 64,
         **kwargs: Any,
@@ -321,7 +323,10 @@ class MPCOracle(Oracle):
             info["solver_status"] = result.status
             info["iterations"].append(result.iterations)
             z = None if result.x is None else S.W @ result.x
-            if not result.ok:
+            if z is not None and not np.all(np.isfinite(z)):
+                z = None
+            failed = not result.ok or z is None  # a "solved" status with no finite solution is a failure too
+            if failed:
                 fallback = "last iterate" if z is not None else "gravity compensation"
                 warnings.warn(
                     f"MPCOracle: QP solver {self.backend.name!r} failed ({result.status}) for mode "
@@ -341,12 +346,20 @@ class MPCOracle(Oracle):
             moments = w[:, :, 3:] @ plan.R_bar.T - cross(feet[:n] - c_new[:, None, :], forces)
             excess = self._moment_excess(S, plan.yaw, forces, moments)
             info["moment_excess"] = excess
-            if excess <= self.moment_tol or not result.ok or it + 1 == self.iterations:
+            if excess <= self.moment_tol or failed or it + 1 == self.iterations:
                 break
             c_bar, f_bar = c_new, forces
             if it == 0:  # place the feet where the first solution touches down, then keep them
                 for k0, k1 in touchdowns:
                     moved = x[k0, 3:5] - plan.com[k0, :2]
                     feet[k0 : k1 + 1, :, :2] = plan.foot_positions[k0 : k1 + 1, :, :2] + moved
+        if info["moment_excess"] > self.moment_tol and "fallback" not in info:
+            warnings.warn(
+                f"MPCOracle: the foot moments of mode {plan.mode.mode!r} exceed the line-foot limits by "
+                f"{info['moment_excess']:.3g} N·m after {len(info['iterations'])} SQP iteration(s) "
+                f"(moment_tol {self.moment_tol:g}); raise iterations to tighten them",
+                OracleWarning,
+                stacklevel=3,
+            )
         com, vel, rotvec, omega = to_world_trajectory(plan, x)
         return plan.make_reference(self.name, com, vel, rotvec, omega, forces, moments, info=info, foot_positions=feet)

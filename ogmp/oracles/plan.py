@@ -70,6 +70,7 @@ class ModeTiming:
     flip_distance: float = 0.5  # m, horizontal travel during the flight
     flip_landing: float = 0.3  # s, landing stance included in the flip's natural length
     settle_time: float = 0.5  # s, time to stop and reach the nominal height
+    airborne_clearance: float = 0.05  # m, CoM above its standing height that makes a query state airborne
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
@@ -213,15 +214,27 @@ def _times(m: int, dt: float) -> Array:
 
 
 _FLAT = FlatTerrain(0.0)
-_MAX_KNOTS = 4  # most knots of any profile of build_plan
+_MAX_KNOTS = 7  # most knots of any profile of build_plan (an airborne jump: 3 in flight + 4)
 _NO_ANCHOR = np.full(2, np.nan)  # plan_demand: the first stance's feet are under the CoM
 
 
 def _height(terrain: Terrain, x: float) -> float:
-    """Ground height [m] at world ``x`` [m]."""
+    """Ground height [m] at world ``x`` [m]; ``ValueError`` naming the terrain if it gives no finite one."""
     if type(terrain) is FlatTerrain:
-        return float(terrain.height)
-    return float(terrain.height_at(np.array([x]))[0])
+        height = float(terrain.height)
+    else:
+        try:
+            heights = np.asarray(terrain.height_at(np.array([x])), dtype=float)
+        except Exception as exc:  # a user's terrain: name it, whatever it raised
+            raise ValueError(f"terrain: {type(terrain).__name__}.height_at([{x!r}]) raised {exc!r}") from exc
+        if heights.shape != (1,):
+            raise ValueError(
+                f"terrain: {type(terrain).__name__}.height_at(x) must return the shape of x, (1,); got {heights.shape}"
+            )
+        height = float(heights[0])
+    if not math.isfinite(height):
+        raise ValueError(f"terrain: {type(terrain).__name__}.height_at([{x!r}]) gave {height!r}, not a finite height")
+    return height
 
 
 def build_plan(
@@ -247,7 +260,25 @@ def build_plan(
     cy, sy = math.cos(yaw), math.sin(yaw)
     z_nom = float(robot.nominal_com_height)
     z0 = float(com0[2])
-    ground0 = _height(terrain, float(com0[0]))
+    x_here = float(com0[0])  # where the mode starts along world x (the touchdown point, if airborne)
+    ground0 = _height(terrain, x_here)
+    # an airborne start (the CoM above its standing height over the ground below): every mode but the
+    # flip begins with the ballistic flight to touchdown, when the CoM falls to its standing height
+    t_air, drift, z_air = 0.0, np.zeros(2), [(0.0, z0)]
+    if mode != "flip" and z0 - (ground0 + z_nom) > timing.airborne_clearance:
+        vz = float(vcom0[2])
+        ground_td = ground0
+        for _ in range(2):  # the ground under the touchdown point (once more where the flight ends)
+            t_air = (vz + math.sqrt(vz * vz + 2.0 * g * max(z0 - ground_td - z_nom, 0.0))) / g
+            drift = np.asarray(vcom0[:2], dtype=float) * t_air
+            ground_td = _height(terrain, float(com0[0] + drift[0]))
+        if vz > 0:
+            z_air.append((vz / g, z0 + vz * vz / (2.0 * g)))  # the apex
+        z_air.append((t_air, ground_td + z_nom))
+        x_here, ground0, z0 = float(com0[0] + drift[0]), ground_td, ground_td + z_nom
+        vcom0_mode = np.array([vcom0[0], vcom0[1], vz - g * t_air])
+    else:
+        vcom0_mode = vcom0
 
     if mode == "flip":
         fall = float(params["h"])
@@ -306,7 +337,7 @@ def build_plan(
         apex = g * t_fl**2 / 8.0
         z_lvl = ground0 + z_nom
         # land on whatever is there (a leap from block to block may land higher or lower)
-        ground_land = _height(terrain, float(com0[0]) + (x_to + span) * cy)
+        ground_land = _height(terrain, x_here + (x_to + span) * cy)
         if ground_land < ground0 - 0.1:  # never plan a landing into the pit being leapt over
             ground_land = ground0
         z_land = ground_land + z_nom
@@ -325,6 +356,12 @@ def build_plan(
         v_up = timing.flip_takeoff_speed
         ground_land = _height(terrain, float(com0[0]) + timing.flip_distance * direction[0])
         start_surface = ground_land + fall  # the platform top
+        if z0 - (start_surface + z_nom) > timing.airborne_clearance:
+            raise ValueError(
+                f"state: a flip starts with its take-off stance on the platform (top {start_surface:.3f} m for "
+                f"params.h = {fall!r}), but the CoM is {z0 - start_surface - z_nom:.3f} m above its standing "
+                "height there: an airborne state cannot start a flip (query 'settle' to land)"
+            )
         z_to = start_surface + z_nom
         D = timing.flip_distance
         fwd += [(T_s, 0.0), (T_s + t_fl, dx * D)]
@@ -337,7 +374,7 @@ def build_plan(
         duration = timing.flip_duration(fall)
     elif mode == "settle":
         v = float(params["v"])
-        v_fwd, v_lat = float(vcom0[0] * cy + vcom0[1] * sy), float(-vcom0[0] * sy + vcom0[1] * cy)
+        v_fwd, v_lat = float(vcom0_mode[0] * cy + vcom0_mode[1] * sy), float(-vcom0_mode[0] * sy + vcom0_mode[1] * cy)
         if not math.isfinite(v):
             v = v_fwd
             params = {**params, "v": v}
@@ -347,9 +384,18 @@ def build_plan(
         fwd.append((T, v * reach))
         lat.append((T, v_lat * reach))
         z_knots.append((T, ground0 + z_nom))
-        stance_anchor = com0[:2] + np.array([v * cy - v_lat * sy, v * sy + v_lat * cy]) * reach
+        stance_anchor = com0[:2] + drift + np.array([v * cy - v_lat * sy, v * sy + v_lat * cy]) * reach
     else:  # pragma: no cover - validated upstream
         raise ValueError(f"mode: unknown mode {mode!r}")
+
+    if t_air > 0:  # the mode starts at touchdown: its profiles and phases follow the flight
+        fwd = [(0.0, 0.0), *((t + t_air, x + drift[0] * cy + drift[1] * sy) for t, x in fwd)]
+        lat = [(0.0, 0.0), *((t + t_air, y - drift[0] * sy + drift[1] * cy) for t, y in lat)]
+        z_knots = [*z_air, *((t + t_air, z) for t, z in z_knots[1:])]
+        phi = [(0.0, 0.0), *((t + t_air, a) for t, a in phi)]
+        phase_start = [0.0, *(t + t_air for t in phase_start)]
+        phase_contact = [False, *phase_contact]
+        phase_height = [ground0, *phase_height]
 
     # --- the arrays (compiled): positions and rotation (level to upright heading, plus the flip angle
     # about its axis), velocities by central differences, the contact schedule and the planned foot

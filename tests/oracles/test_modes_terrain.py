@@ -35,12 +35,18 @@ def test_discretisation_is_balanced_and_in_domain(mode):
 def test_strict_domain_check(w, h):
     spec_w, spec_h = MODES["jump"].param("w"), MODES["jump"].param("h")
     inside = spec_w.low <= w <= spec_w.high and spec_h.low <= h <= spec_h.high
+    plannable = spec_w.limits[0] <= w <= spec_w.limits[1] and spec_h.limits[0] <= h <= spec_h.limits[1]
     if inside:
         assert validate_params("jump", {"w": w, "h": h}, strict=True) == {"w": w, "h": h}
-    else:
+    elif plannable:
         with pytest.raises(ValueError, match=r"params\.(w|h).*training domain"):
             validate_params("jump", {"w": w, "h": h}, strict=True)
-    assert validate_params("jump", {"w": w, "h": h}) == {"w": w, "h": h}  # non-strict allows OD
+    if plannable:
+        assert validate_params("jump", {"w": w, "h": h}) == {"w": w, "h": h}  # non-strict allows OD
+    else:  # beyond what the plan can mean: an error either way, naming the field and its limits
+        for strict in (False, True):
+            with pytest.raises(ValueError, match=r"params\.(w|h).*outside the limits"):
+                validate_params("jump", {"w": w, "h": h}, strict=strict)
 
 
 @pytest.mark.parametrize(

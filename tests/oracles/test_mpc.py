@@ -98,3 +98,59 @@ def test_heavier_robot_scales_mass_and_vertical_forces(tmp_path):
         forces[name] = ref.foot_forces[..., 2].sum(axis=1)  # total vertical force per step
         assert forces[name].mean() == pytest.approx(robot.mass * 9.81, rel=2e-3)
     assert forces["heavy"].mean() / forces["base"].mean() == pytest.approx(1.5, rel=1e-3)
+
+
+def _training_domain_cases(robot):
+    """Every mode over its training domain (9 variants each), from the task's start state; pace and
+    settle at horizons 10 and 30 as the benchmark times them."""
+    from ogmp.oracles import discretize_mode
+
+    for mode in ("pace", "jump", "leap", "flip", "settle"):
+        for params in discretize_mode(mode, 9):
+            state = standing(robot, params["h"] if mode == "flip" else 0.0)
+            if mode == "settle":
+                state[7:10] = (params["v"], 0.0, -1.0)  # just landed
+            for horizon in [None] if mode == "flip" else [10, 30]:
+                yield mode, params, state, horizon
+
+
+def test_moment_limits_hold_on_the_training_domain_without_a_warning(oracles, robot):
+    """The SQP runs until the line-foot moments are within ``moment_tol`` (it once stopped at 3 QPs and
+    left 5 N·m on pace v = 1.5 and 3 N·m on flips); checked against the constraint report's own
+    computation of the moment limits."""
+    oracle = oracles["mpc"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", OracleWarning)
+        for mode, params, state, horizon in _training_domain_cases(robot):
+            ref = oracle.query(state, mode, params, horizon=horizon)
+            assert ref.info["moment_excess"] <= oracle.moment_tol, (mode, params, horizon)
+            report = constraint_violation(ref, robot, mu=oracle.mu, f_max=oracle.f_max)
+            assert report.line_moment <= oracle.moment_tol + 1e-6, (mode, params, horizon, report.line_moment)
+
+
+def test_an_sqp_that_stops_short_of_the_moment_limits_warns(robot):
+    oracle = MPCOracle(robot, iterations=1)
+    with pytest.warns(OracleWarning, match="exceed the line-foot limits"):
+        ref = oracle.query(standing(robot), "pace", {"v": 1.5})
+    assert ref.info["moment_excess"] > oracle.moment_tol
+
+
+class _NonFiniteDAQP:
+    """DAQP whose reported success comes with a non-finite solution (seen on finite but extreme inputs)."""
+
+    def __init__(self, backend):
+        self._backend = backend
+        self.name, self.dense = backend.name, backend.dense
+
+    def solve(self, *args, **kwargs):
+        result = self._backend.solve(*args, **kwargs)
+        result.x = None if result.x is None else np.full_like(result.x, np.nan)
+        return result
+
+
+def test_a_solved_status_with_a_non_finite_solution_degrades_with_a_warning(robot):
+    oracle = MPCOracle(robot)
+    oracle.backend = _NonFiniteDAQP(oracle.backend)
+    with pytest.warns(OracleWarning, match="gravity compensation"):
+        ref = oracle.query(standing(robot), "jump", {"w": 0.5, "h": 0.3})
+    assert np.all(np.isfinite(ref.position)) and np.all(np.isfinite(ref.foot_forces))

@@ -1,0 +1,59 @@
+"""Queries from the air: the plan flies ballistically to touchdown before its mode begins."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from oracle_helpers import BACKENDS, standing
+
+from ogmp.oracles import Track, TrackElement
+
+G = 9.81
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(("mode", "params"), [("settle", {}), ("pace", {"v": 1.0}), ("jump", {"w": 0.5, "h": 0.0})])
+def test_a_state_high_above_the_ground_flies_to_touchdown_first(oracles, robot, backend, mode, params):
+    """From 4.5 m above standing height, moving forward and up: no contact and no force until the CoM
+    has fallen back to its standing height (the ballistic time, computed here by hand), then stance."""
+    state = standing(robot, 4.5)
+    state[7], state[9] = 0.5, 1.0
+    ref = oracles[backend].query(state, mode, params, horizon=45)
+    fall = state[2] + robot.com_offset_base[2] - robot.nominal_com_height
+    t_touchdown = (1.0 + math.sqrt(1.0 + 2 * G * fall)) / G
+    k_touchdown = math.ceil(t_touchdown / ref.dt - 1e-9)
+    assert not ref.contact[:k_touchdown].any()
+    assert ref.contact[k_touchdown].all()
+    if ref.foot_forces is not None:
+        assert np.abs(ref.foot_forces[:k_touchdown]).max() == 0.0
+    # the feet are planned where the body comes down, 0.5 m/s × t ahead, not under the start (settle: at
+    # the capture point, v·sqrt(z/g) further)
+    ahead = 0.5 * t_touchdown + robot.com_offset_base[0]
+    if mode == "settle":
+        ahead += 0.5 * math.sqrt(robot.nominal_com_height / G)
+    assert ref.foot_positions[k_touchdown, :, 0].mean() == pytest.approx(ahead, abs=0.06)
+    assert ref.foot_positions[k_touchdown, :, 2] == pytest.approx(0.0)
+
+
+def test_the_touchdown_ground_is_the_terrain_under_the_landing_point(oracles, robot):
+    track = Track((TrackElement("flat", 0.2), TrackElement("block", 2.0, 0.3)))
+    state = standing(robot, 1.0)
+    state[7] = 1.0
+    ref = oracles["prev"].query(state, "settle", {}, track, horizon=40)
+    k = int(np.argmax(ref.contact[:, 0]))
+    assert k > 0 and ref.foot_positions[k, :, 2] == pytest.approx(0.3)
+
+
+def test_a_flip_cannot_start_in_the_air(oracles, robot):
+    with pytest.raises(ValueError, match=r"^state: .*airborne state cannot start a flip"):
+        oracles["mpc"].query(standing(robot, 3.0), "flip", {"direction": "back", "h": 1.0})
+    # on the platform it plans as before
+    assert oracles["mpc"].query(standing(robot, 1.0), "flip", {"direction": "back", "h": 1.0}).contact[0].all()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_standing_query_is_not_airborne(oracles, robot, backend):
+    ref = oracles[backend].query(standing(robot, 0.04), "pace", {"v": 0.5})
+    assert ref.contact[0].all()
