@@ -96,7 +96,10 @@ class BipedTaskEnv(gym.Env):
         return self.core.observations()[0], info
 
     def step(self, action):
-        action = np.asarray(action, dtype=float).reshape(1, 10)
+        action = np.asarray(action, dtype=float)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action: expected shape {self.action_space.shape} (joint targets), got {action.shape}")
+        action = action[None, :]
         obs, reward, terminated, truncated, info = self.core.step(action)
         single = {k: (v[0].item() if isinstance(v, np.ndarray) and v.ndim == 1 else v[0]) for k, v in info.items()}
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), single

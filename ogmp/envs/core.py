@@ -10,6 +10,7 @@ Python in a step except for the worlds that re-plan or reset).
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -31,6 +32,8 @@ _DIRECTIONS = tuple(FLIP_VECTORS)
 
 #: observation parts: proprioception is always there; the rest can be chosen (paper Table II)
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
+#: the keys ``reset(options=...)`` understands (see :meth:`TaskCore.reset_world`)
+RESET_OPTIONS = ("track", "height", "direction", "qpos", "qvel", "mode", "params", "latent")
 
 
 @dataclass(frozen=True)
@@ -186,7 +189,7 @@ class TaskCore:
         command ``(mode_size,)`` given to the policy instead of the encoded reference: the latent-space
         analyses).
         """
-        options = dict(options or {})
+        options = self._check_options(options)
         world = self.worlds[i]
         if seed is not None:
             world.rng = np.random.default_rng(seed)
@@ -202,7 +205,7 @@ class TaskCore:
             world.height = float(options.get("height", world.rng.uniform(low, high)))
             world.direction = str(options.get("direction") or _DIRECTIONS[world.rng.integers(len(_DIRECTIONS))])
             if world.direction not in FLIP_VECTORS:
-                raise ValueError(f"direction: {world.direction!r} is not one of {list(FLIP_VECTORS)}")
+                raise ValueError(f"options.direction: {world.direction!r} is not one of {list(FLIP_VECTORS)}")
             direction = FLIP_VECTORS[world.direction]
             self.sim.set_terrain(i, *platform_boxes(world.height, edge=cfg.platform_edge, direction=direction))
             self._platform_height[i] = world.height
@@ -223,6 +226,37 @@ class TaskCore:
                 )
             world.latent = latent
         self._replan(i)
+
+    def _check_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
+        """``options`` as a dict of known keys with values of the right kind; ``ValueError`` naming the key."""
+        if options is None:
+            return {}
+        if not isinstance(options, dict):
+            raise ValueError(f"options: expected a dict with keys from {list(RESET_OPTIONS)}, got {options!r}")
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            hints = {k: difflib.get_close_matches(str(k), RESET_OPTIONS, n=1) for k in unknown}
+            said = ", ".join(f"{k!r}" + (f" (did you mean {h[0]!r}?)" if h else "") for k, h in hints.items())
+            raise ValueError(f"options: unknown key(s) {said}; {self.config.task} takes {list(RESET_OPTIONS)}")
+        task_only = {"track": "parkour", "height": "dive", "direction": "dive"}
+        for key, task in task_only.items():
+            if key in options and self.config.task != task:
+                raise ValueError(f"options.{key}: only the {task} task takes it (this is {self.config.task})")
+        if "track" in options and options["track"] is not None and not isinstance(options["track"], Track):
+            raise ValueError(
+                f"options.track: expected an ogmp.oracles.Track (e.g. Track.random(rng)), got {options['track']!r}"
+            )
+        if "height" in options:
+            height = options["height"]
+            if isinstance(height, bool) or not isinstance(height, int | float | np.floating | np.integer) or not (
+                math.isfinite(height) and height > 0
+            ):
+                raise ValueError(f"options.height: expected a positive platform height in m, got {height!r}")
+        if "params" in options and options["params"] is not None and not isinstance(options["params"], dict):
+            raise ValueError(f"options.params: expected a dict of mode parameters, got {options['params']!r}")
+        if "params" in options and "mode" not in options:
+            raise ValueError("options.params: given without options.mode (the mode it parameterises)")
+        return dict(options)
 
     def _set_track(self, i: int, track: Track) -> None:
         edges = track.edges
@@ -293,6 +327,13 @@ class TaskCore:
         reference sample compared with: ``ref_position (N, 3)``, ``ref_quaternion (N, 4)``); finished
         worlds are *not* reset here (the caller decides).
         """
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.n_worlds, self.sim.nu):
+            raise ValueError(
+                f"action: expected shape ({self.n_worlds}, {self.sim.nu}) (worlds × joint targets), got {actions.shape}"
+            )
+        if not np.all(np.isfinite(actions)):
+            raise ValueError("action: joint targets must be finite")
         self.sim.step(actions)
         self.steps += 1
         rewards, terms = self.reward(actions)

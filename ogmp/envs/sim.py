@@ -129,21 +129,40 @@ class BatchedSim:
         The joint targets become the joint positions (the robot holds its pose). Only the state array
         changes; the world's MjData and its sensors follow when they are read (:attr:`datas`,
         :meth:`body_contact` then reports contact at the reset state)."""
-        self.state[self._check(world)] = self._key_state
+        world = self._check(world)
+        qpos = None if qpos is None else self._check_vector("qpos", qpos, self.nq)
+        qvel = None if qvel is None else self._check_vector("qvel", qvel, self.nv)
         if qpos is not None:
-            qpos = np.asarray(qpos, dtype=float)
-            if qpos.shape != (self.nq,) or not np.isfinite(qpos).all():
-                raise ValueError(f"qpos: expected a finite array of shape ({self.nq},), got {qpos.shape}")
+            quat = qpos[3:7]  # the free joint's orientation (w, x, y, z)
+            scale = np.abs(quat).max()
+            if not scale > 1e-9:
+                raise ValueError(f"qpos[3:7]: the base quaternion must not be zero, got {quat.tolist()}")
+            if abs(np.linalg.norm(quat / scale) * scale - 1.0) > 1e-12:  # MuJoCo expects a unit quaternion
+                quat = quat / scale
+                qpos = qpos.copy()
+                qpos[3:7] = quat / np.sqrt(quat @ quat)
+        self.state[world] = self._key_state
+        if qpos is not None:
             self.state[world, self.qpos_columns] = qpos
         if qvel is not None:
-            qvel = np.asarray(qvel, dtype=float)
-            if qvel.shape != (self.nv,) or not np.isfinite(qvel).all():
-                raise ValueError(f"qvel: expected a finite array of shape ({self.nv},), got {qvel.shape}")
             self.state[world, self.qvel_columns] = qvel
         self.ctrl[world] = self.state[world, self.qpos_columns][self._act_qpos]
         self._warmstart[world] = 0.0
         self._stale[world] = True
         self._sensors_stale[world] = True
+
+    @staticmethod
+    def _check_vector(name: str, value: ArrayLike, size: int) -> Array:
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: expected {size} numbers, got {value!r}") from None
+        if array.shape != (size,):
+            raise ValueError(f"{name}: expected shape ({size},), got {array.shape}")
+        bad = np.flatnonzero(~np.isfinite(array))
+        if len(bad):
+            raise ValueError(f"{name}: must be finite, got {array[bad].tolist()} at index {bad.tolist()}")
+        return array
 
     def _check(self, world: int) -> int:
         if not (isinstance(world, int | np.integer) and 0 <= world < self.n_worlds):

@@ -43,7 +43,11 @@ class BipedTaskVectorEnv(gym.vector.VectorEnv):
         return self.core.observations(), {}
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 10)
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != self.action_space.shape:
+            raise ValueError(
+                f"actions: expected shape {self.action_space.shape} (worlds × joint targets), got {actions.shape}"
+            )
         obs, rewards, terminated, truncated, info = self.core.step(actions)
         done = terminated | truncated
         if done.any():
