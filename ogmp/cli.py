@@ -8,8 +8,10 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import math
 import pathlib
 
+from ogmp.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
 from ogmp.envs.core import OBSERVATION_PARTS
 from ogmp.io import safe_name, save_figure, write_atomic, write_json, write_text
 
@@ -28,9 +30,9 @@ def _rho(text: str) -> float | str:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--rho: expected a number of metres or 'auto', got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"--rho: must be positive, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a number of metres or 'auto', got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number of metres, got {text!r}")
     return value
 
 
@@ -63,7 +65,7 @@ def train_main(argv: list[str] | None = None) -> None:
         default=None,
         help="--rho auto: where ogmp-epsilon wrote the oracle's ε̂ (default: the fit's folder; estimated if absent)",
     )
-    parser.add_argument("--horizon", type=int, default=30, help="oracle horizon Δt [control steps]")
+    parser.add_argument("--horizon", type=positive_int, default=30, help="oracle horizon Δt [control steps]")
     parser.add_argument(
         "--obs",
         type=_observations,
@@ -71,27 +73,39 @@ def train_main(argv: list[str] | None = None) -> None:
         help=f"comma-separated observation parts beyond proprioception, of {OBSERVATION_PARTS}",
     )
     defaults = _train_defaults()
-    parser.add_argument("--num-envs", type=int, default=defaults.num_envs, help="worlds stepped together")
+    parser.add_argument("--num-envs", type=positive_int, default=defaults.num_envs, help="worlds stepped together")
     parser.add_argument(
-        "--steps-per-env", type=int, default=defaults.steps_per_env, help="rollout steps per world and iteration"
+        "--steps-per-env",
+        type=positive_int,
+        default=defaults.steps_per_env,
+        help="rollout steps per world and iteration",
     )
     parser.add_argument(
         "--mini-batches",
-        type=int,
+        type=positive_int,
         default=defaults.mini_batches,
         help="PPO mini-batches per epoch (must divide --num-envs: each holds whole worlds)",
     )
-    parser.add_argument("--epochs", type=int, default=defaults.epochs, help="PPO epochs per iteration")
-    parser.add_argument("--iterations", type=int, default=100)
-    parser.add_argument("--save-interval", type=int, default=10)
+    parser.add_argument("--epochs", type=positive_int, default=defaults.epochs, help="PPO epochs per iteration")
+    parser.add_argument("--iterations", type=positive_int, default=100)
+    parser.add_argument("--save-interval", type=positive_int, default=10)
     parser.add_argument(
-        "--eval-episodes", type=int, default=10, help="test-environment episodes at every checkpoint (0: none)"
+        "--eval-episodes",
+        type=non_negative_int,
+        default=10,
+        help="test-environment episodes at every checkpoint (0: none)",
     )
     parser.add_argument(
-        "--entropy-coef", type=float, default=0.0, help="PPO entropy bonus (0: none; the learned std may collapse)"
+        "--entropy-coef",
+        type=non_negative_float,
+        default=0.0,
+        help="PPO entropy bonus (0: none; the learned std may collapse)",
     )
     parser.add_argument(
-        "--min-std", type=float, default=1e-6, help="floor of the learned action std (the paper fixed it at 0.13)"
+        "--min-std",
+        type=non_negative_float,
+        default=1e-6,
+        help="floor of the learned action std (the paper fixed it at 0.13)",
     )
     parser.add_argument(
         "--device", default="cpu", help="torch device of the policy and the PPO update, e.g. cuda (worlds: CPU)"
@@ -108,7 +122,10 @@ def train_main(argv: list[str] | None = None) -> None:
         from ogmp.train.rho import resolve_auto_rho
 
         fit = args.alpha_fit or pathlib.Path("runs") / f"rho_sweep_{args.task}" / "alpha_fit.json"
-        args.rho = resolve_auto_rho(args.task, args.oracle, fit, args.epsilon_dir)
+        try:
+            args.rho = resolve_auto_rho(args.task, args.oracle, fit, args.epsilon_dir)
+        except ValueError as err:
+            parser.error(str(err))
     fields = dict(
         task=args.task,
         oracle=args.oracle,
@@ -132,7 +149,12 @@ def train_main(argv: list[str] | None = None) -> None:
     except ValueError as err:
         parser.error(str(err))
     run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{safe_name(args.oracle)}"
-    last = train(cfg, run_dir, resume=args.resume)
+    from ogmp.train.trainer import RunSetupError
+
+    try:
+        last = train(cfg, run_dir, resume=args.resume)
+    except RunSetupError as err:  # an unreadable run directory or checkpoint, named; nothing was written
+        parser.error(str(err))
     print(f"wrote {last}")
 
 
@@ -141,8 +163,8 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="ogmp-eval", description="Evaluate a trained policy.")
     parser.add_argument("--run-dir", type=pathlib.Path, required=True)
     parser.add_argument("--checkpoint", default="last.pt")
-    parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--num-envs", type=int, default=10)
+    parser.add_argument("--episodes", type=positive_int, default=100)
+    parser.add_argument("--num-envs", type=positive_int, default=10)
     parser.add_argument(
         "--curve", action="store_true", help="evaluate every model_<it>.pt: write eval_curve.csv and eval_curve.png"
     )
@@ -151,11 +173,15 @@ def eval_main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     from ogmp.train import evaluate
+    from ogmp.train.trainer import RunSetupError
 
-    if args.curve:
-        _curve(args, evaluate)
-        return
-    result = evaluate(args.run_dir, episodes=args.episodes, checkpoint=args.checkpoint, num_envs=args.num_envs)
+    try:
+        if args.curve:
+            _curve(args, evaluate)
+            return
+        result = evaluate(args.run_dir, episodes=args.episodes, checkpoint=args.checkpoint, num_envs=args.num_envs)
+    except RunSetupError as err:  # a missing or unreadable run directory or checkpoint, named
+        parser.error(str(err))
     summary = result.summary()
     for key, value in summary.items():
         print(f"{key:>18}: {value:.3f}" if isinstance(value, float) else f"{key:>18}: {value}")
@@ -217,14 +243,14 @@ def rho_sweep_main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="ogmp-rho-sweep", description="Pick ρ from the α(ε) trend.")
     parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
     parser.add_argument("--oracle", nargs="+", default=["prev", "li"])
-    parser.add_argument("--rho", type=float, nargs="+", default=[0.1, 0.4, 0.8])
+    parser.add_argument("--rho", type=positive_float, nargs="+", default=[0.1, 0.4, 0.8])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
-    parser.add_argument("--iterations", type=int, default=50, help="PPO iterations per trial")
-    parser.add_argument("--num-envs", type=int, default=16)
-    parser.add_argument("--steps-per-env", type=int, default=64)
-    parser.add_argument("--episodes", type=int, default=20, help="test episodes per trial")
+    parser.add_argument("--iterations", type=positive_int, default=50, help="PPO iterations per trial")
+    parser.add_argument("--num-envs", type=positive_int, default=16)
+    parser.add_argument("--steps-per-env", type=positive_int, default=64)
+    parser.add_argument("--episodes", type=positive_int, default=20, help="test episodes per trial")
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
-    parser.add_argument("--workers", type=int, default=1, help="trials at once")
+    parser.add_argument("--workers", type=positive_int, default=1, help="trials at once")
     parser.add_argument("--epsilon-dir", type=pathlib.Path, default=None, help="ogmp-epsilon output to read ε̂ from")
     parser.add_argument("--predict", nargs="*", default=[], help="oracles to predict ρ for from the fit")
     parser.add_argument("--out", type=pathlib.Path, default=None, help="default runs/rho_sweep_<task>")

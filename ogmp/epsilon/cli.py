@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ogmp.argtypes import positive_int
 from ogmp.io import save_figure
 
 __all__ = ["main", "plot_estimates"]
@@ -59,23 +60,26 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="ogmp-epsilon", description="Estimate an oracle's ε (paper Sec. II-A).")
     parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
     parser.add_argument("--oracle", nargs="+", default=["prev"], help="li, lqr, prev, mpc or module:Class")
-    parser.add_argument("--per-mode", type=int, default=8, help="sampled task variants per mode")
+    parser.add_argument("--per-mode", type=positive_int, default=8, help="sampled task variants per mode")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--weights", type=float, nargs=3, default=None, help="W over base (x, y, z); task default")
     parser.add_argument("--orientation-weight", type=float, default=0.0, help="weight on the rotation angle²")
     parser.add_argument("--rollout", type=pathlib.Path, default=None, help="a run directory: rollout-based ε̂")
-    parser.add_argument("--episodes", type=int, default=20, help="rollout episodes (with --rollout)")
+    parser.add_argument("--episodes", type=positive_int, default=20, help="rollout episodes (with --rollout)")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/epsilon"))
     args = parser.parse_args(argv)
 
-    args.out.mkdir(parents=True, exist_ok=True)
     if args.rollout is not None:
         from ogmp.epsilon.rollout import policy_controller, rollout_epsilon
-        from ogmp.train.trainer import load_policy
+        from ogmp.train.trainer import RunSetupError, load_policy
 
-        _, _, cfg = load_policy(args.rollout, num_envs=1)
+        try:
+            _, _, cfg = load_policy(args.rollout, num_envs=1)
+        except RunSetupError as err:  # a missing or unreadable run directory or checkpoint, named
+            parser.error(str(err))
         task = cfg.task_config()
         controller = policy_controller(args.rollout)
+        args.out.mkdir(parents=True, exist_ok=True)
         result = rollout_epsilon(task, controller, episodes=args.episodes, seed=args.seed, weights=args.weights)
         print(result.table())
         path = result.save(args.out / f"rollout_{task.task}_{task.oracle}.json")
@@ -85,9 +89,13 @@ def main(argv: list[str] | None = None) -> None:
     from ogmp.epsilon.estimate import epsilon_filename, estimate_epsilon
     from ogmp.oracles import make_oracle
 
+    try:
+        oracles = {name: make_oracle(name) for name in args.oracle}
+    except ValueError as err:  # an unknown oracle or bad options, named
+        parser.error(str(err))
+    args.out.mkdir(parents=True, exist_ok=True)
     estimates = []
-    for name in args.oracle:
-        oracle = make_oracle(name)
+    for name, oracle in oracles.items():
         est = estimate_epsilon(
             oracle,
             args.task,

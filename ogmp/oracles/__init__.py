@@ -12,7 +12,7 @@ from ogmp.oracles.modes import MODES, TASK_MODES, ModeCommand, discretize_mode, 
 from ogmp.oracles.mpc import MPCOracle
 from ogmp.oracles.plan import ModePlan, ModeTiming
 from ogmp.oracles.preview import PreviewOracle
-from ogmp.oracles.registry import available_oracles, make_oracle, register_oracle
+from ogmp.oracles.registry import available_oracles, make_oracle, oracle_class, register_oracle
 from ogmp.oracles.terrain import FlatTerrain, Track, TrackElement, select_mode
 
 register_oracle("li", LinearOracle)
@@ -40,6 +40,7 @@ __all__ = [
     "available_oracles",
     "discretize_mode",
     "make_oracle",
+    "oracle_class",
     "register_oracle",
     "sample_params",
     "select_mode",

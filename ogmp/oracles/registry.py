@@ -31,7 +31,7 @@ from typing import Any
 from ogmp.models.robot import RobotModel
 from ogmp.oracles.base import Oracle
 
-__all__ = ["available_oracles", "make_oracle", "register_oracle"]
+__all__ = ["available_oracles", "make_oracle", "oracle_class", "register_oracle"]
 
 _REGISTRY: dict[str, type[Oracle]] = {}
 
@@ -87,6 +87,13 @@ def _resolve(name: str) -> type[Oracle]:
             raise ValueError(f"oracle: {name!r} is not a subclass of ogmp.oracles.Oracle")
         return klass
     raise ValueError(f"oracle: unknown oracle {name!r}; registered: {available_oracles()} (or 'module:Class')")
+
+
+def oracle_class(name: str) -> type[Oracle]:
+    """The class ``make_oracle(name)`` would build; ``ValueError`` naming ``name`` if there is none."""
+    if not isinstance(name, str):
+        raise ValueError(f"oracle: expected a registered name or 'module:Class', got {name!r}")
+    return _resolve(name)
 
 
 def make_oracle(name: str, robot: RobotModel | None = None, **options: Any) -> Oracle:

@@ -23,10 +23,24 @@ from rsl_rl.runners import OnPolicyRunner
 from ogmp.envs.core import TaskConfig
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.io import write_atomic, write_json, write_text
-from ogmp.oracles import TASK_MODES
+from ogmp.oracles import TASK_MODES, oracle_class
 from ogmp.train.rsl_env import RslVecEnv
 
-__all__ = ["EvalResult", "TrainConfig", "evaluate", "evaluate_policy", "load_policy", "ppo_config", "train"]
+__all__ = [
+    "EvalResult",
+    "RunSetupError",
+    "TrainConfig",
+    "evaluate",
+    "evaluate_policy",
+    "load_policy",
+    "ppo_config",
+    "train",
+]
+
+
+class RunSetupError(ValueError):
+    """A run could not start: its directory, configuration or checkpoint is missing or unreadable, or its
+    environment cannot be built. Raised before anything is written."""
 
 
 @dataclass
@@ -96,6 +110,18 @@ class TrainConfig:
             value = getattr(self, name)
             if not (0.0 < value <= 1.0):
                 raise ValueError(f"{name}: must lie in (0, 1], got {value!r}")
+        for name in ("entropy_coef", "min_std"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: must be a finite non-negative number, got {value!r}")
+        if not (isinstance(self.save_interval, int) and self.save_interval >= 1):
+            raise ValueError(f"save_interval: must be a positive integer, got {self.save_interval!r}")
+        if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 0):
+            raise ValueError(f"eval_episodes: must be a non-negative integer, got {self.eval_episodes!r}")
+        if self.rho is not None and not (isinstance(self.rho, int | float) and np.isfinite(self.rho) and self.rho > 0):
+            raise ValueError(f"rho: must be a positive finite number of metres, got {self.rho!r}")
+        oracle_class(self.oracle)  # an unknown oracle is named now, not when the worlds are built
+        self.task_config()  # the environment's own checks (horizon, observations, overrides)
         try:
             device = torch.device(self.device)
         except RuntimeError as err:
@@ -217,7 +243,7 @@ class _Runner(OnPolicyRunner):
 
     def resume(self, path: str | os.PathLike) -> int:
         """Load ``path`` and continue after its iteration; returns the next iteration index."""
-        self.load(str(path))
+        _load_checkpoint(self, pathlib.Path(path))
         self.current_learning_iteration += 1
         return self.current_learning_iteration
 
@@ -230,26 +256,48 @@ def _make_env(cfg: TrainConfig, *, test: bool = False, num_envs: int | None = No
 
 
 def _read_config(run_dir: pathlib.Path, **overrides: Any) -> TrainConfig:
-    """The :class:`TrainConfig` a run wrote to ``config.json``, with ``overrides``."""
-    saved = {**json.loads((run_dir / "config.json").read_text()), **overrides}
-    if saved["observations"]:
-        saved["observations"] = tuple(saved["observations"])  # JSON gave a list
-    return TrainConfig(**saved)
+    """The :class:`TrainConfig` a run wrote to ``config.json``, with ``overrides``; ``ValueError`` naming
+    the file if it is missing, not JSON, or not a training configuration."""
+    path = run_dir / "config.json"
+    if not path.is_file():
+        raise RunSetupError(f"run_dir: no config.json in {str(run_dir)!r} (not a training run directory)")
+    try:
+        saved = json.loads(path.read_text())
+        if not isinstance(saved, dict):
+            raise ValueError(f"expected a JSON object, got {type(saved).__name__}")
+        saved = {**saved, **overrides}
+        if saved.get("observations"):
+            saved["observations"] = tuple(saved["observations"])  # JSON gave a list
+        return TrainConfig(**saved)
+    except (ValueError, TypeError, UnicodeDecodeError) as exc:
+        raise RunSetupError(f"config: {str(path)!r} is not a readable training configuration: {exc}") from None
+
+
+def _load_checkpoint(runner: OnPolicyRunner, path: pathlib.Path, **kwargs: Any) -> None:
+    """``runner.load(path)``; ``ValueError`` naming the file if it is not a checkpoint of this run's model."""
+    try:
+        runner.load(str(path), **kwargs)
+    except Exception as exc:  # torch/pickle raise many types for a corrupt or foreign file
+        raise RunSetupError(
+            f"checkpoint: {str(path)!r} is not a readable checkpoint of this run: {type(exc).__name__}: {exc}"
+        ) from None
 
 
 def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False) -> pathlib.Path:
     """Train (or, with ``resume``, continue) a policy in ``run_dir``; returns the path of ``last.pt``."""
     run_dir = pathlib.Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    config_path = run_dir / "config.json"
     if resume:
         if not (run_dir / "last.pt").is_file():
-            raise ValueError(f"resume: no checkpoint last.pt in {str(run_dir)!r}")
+            raise RunSetupError(f"resume: no checkpoint last.pt in {str(run_dir)!r}")
         cfg = _read_config(run_dir, iterations=cfg.iterations)
-    else:
-        write_json(config_path, asdict(cfg))
     torch.manual_seed(cfg.seed)  # the environments are seeded through RslVecEnv
-    env = RslVecEnv(_make_env(cfg), seed=cfg.seed, device=cfg.device)
+    try:
+        env = RslVecEnv(_make_env(cfg), seed=cfg.seed, device=cfg.device)  # before anything is written
+    except ValueError as exc:
+        raise RunSetupError(f"environment: {exc}") from exc
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        write_json(run_dir / "config.json", asdict(cfg))
     runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device=cfg.device)
     runner.ogmp_cfg = cfg
     if resume:
@@ -263,11 +311,11 @@ def load_policy(run_dir: str | os.PathLike, checkpoint: str = "last.pt", num_env
     run_dir = pathlib.Path(run_dir)
     path = run_dir / checkpoint
     if not path.is_file():
-        raise ValueError(f"checkpoint: no file {str(path)!r}")
+        raise RunSetupError(f"checkpoint: no file {str(path)!r}")
     cfg = _read_config(run_dir, device="cpu")  # a run trained on a GPU is evaluated here on the CPU
     env = RslVecEnv(_make_env(cfg, test=True, num_envs=num_envs), seed=cfg.seed + 1)
     runner = _Runner(env, ppo_config(cfg), log_dir=None, device="cpu")
-    runner.load(str(path), map_location="cpu")
+    _load_checkpoint(runner, path, map_location="cpu")
     return runner.get_inference_policy(), env, cfg
 
 
@@ -297,6 +345,9 @@ def evaluate(
     run_dir: str | os.PathLike, episodes: int = 100, checkpoint: str = "last.pt", num_envs: int = 10
 ) -> EvalResult:
     """Run ``episodes`` episodes of the run's policy in the paper's test environment."""
+    for name, value in (("episodes", episodes), ("num_envs", num_envs)):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{name}: must be a positive integer, got {value!r}")
     policy, env, cfg = load_policy(run_dir, checkpoint, num_envs)
     return evaluate_policy(policy, env, episodes, cfg.task, seed=cfg.seed + 1)
 

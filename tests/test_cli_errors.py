@@ -1,0 +1,86 @@
+"""Rejected command lines: exit status 2, one error line naming the argument or file, nothing left behind."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from dataclasses import asdict
+
+import pytest
+
+from ogmp.cli import eval_main, rho_sweep_main, train_main
+from ogmp.epsilon.cli import main as epsilon_main
+from ogmp.train import TrainConfig
+
+
+def _rejects(main, argv, capsys, *fragments: str) -> str:
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("ogmp-") and ": error: " in err[-1], err
+    for fragment in fragments:
+        assert fragment in err[-1], err[-1]
+    return err[-1]
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragments"),
+    [
+        (["--oracle", "nope"], ("oracle: unknown oracle 'nope'",)),
+        (["--rho", "inf"], ("--rho", "positive finite")),
+        (["--rho", "-1"], ("--rho",)),
+        (["--horizon", "0"], ("--horizon", "positive integer")),
+        (["--min-std", "-1"], ("--min-std",)),
+        (["--entropy-coef", "nan"], ("--entropy-coef",)),
+        (["--num-envs", "6", "--mini-batches", "4"], ("mini_batches: must divide num_envs",)),
+        (["--oracle", "no/such/file.py:Cls"], ("oracle: cannot import",)),
+    ],
+)
+def test_ogmp_train_rejects_a_bad_argument_and_leaves_no_run_directory(tmp_path, capsys, argv, fragments):
+    run = tmp_path / "run"
+    _rejects(train_main, [*argv, "--run-dir", str(run)], capsys, *fragments)
+    assert not run.exists()
+
+
+def _run_dir(tmp_path: pathlib.Path) -> pathlib.Path:
+    """A run directory as ogmp-train writes it, before its first checkpoint."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps(asdict(TrainConfig(num_envs=2, mini_batches=1))))
+    return run
+
+
+def test_a_corrupt_checkpoint_is_named_by_eval_resume_and_epsilon(tmp_path, capsys):
+    run = _run_dir(tmp_path)
+    (run / "last.pt").write_bytes(b"not a torch checkpoint")
+    checkpoint = str(run / "last.pt")
+    _rejects(eval_main, ["--run-dir", str(run), "--episodes", "1"], capsys, "checkpoint:", checkpoint)
+    _rejects(train_main, ["--run-dir", str(run), "--resume"], capsys, "checkpoint:", checkpoint)
+    _rejects(epsilon_main, ["--rollout", str(run), "--out", str(tmp_path / "eps")], capsys, checkpoint)
+    assert not (tmp_path / "eps").exists()
+
+
+@pytest.mark.parametrize("content", ["{not json", "[1, 2]", '{"task": "dive", "bogus_field": 3}'])
+def test_a_corrupt_config_is_named(tmp_path, capsys, content):
+    run = _run_dir(tmp_path)
+    (run / "config.json").write_text(content)
+    (run / "last.pt").write_bytes(b"")
+    config = str(run / "config.json")
+    _rejects(eval_main, ["--run-dir", str(run)], capsys, "config:", config)
+    _rejects(train_main, ["--run-dir", str(run), "--resume"], capsys, "config:", config)
+
+
+def test_eval_rejects_zero_episodes_and_a_directory_that_is_no_run(tmp_path, capsys):
+    _rejects(eval_main, ["--run-dir", str(tmp_path), "--episodes", "0"], capsys, "--episodes")
+    _rejects(eval_main, ["--run-dir", str(tmp_path)], capsys, "checkpoint: no file")
+    (tmp_path / "last.pt").write_bytes(b"")
+    _rejects(eval_main, ["--run-dir", str(tmp_path)], capsys, "no config.json")
+
+
+def test_the_sweep_and_epsilon_reject_bad_counts(tmp_path, capsys):
+    _rejects(rho_sweep_main, ["--workers", "0", "--out", str(tmp_path / "s")], capsys, "--workers")
+    _rejects(rho_sweep_main, ["--rho", "0", "--out", str(tmp_path / "s")], capsys, "--rho")
+    _rejects(epsilon_main, ["--per-mode", "0", "--out", str(tmp_path / "e")], capsys, "--per-mode")
+    _rejects(epsilon_main, ["--oracle", "nope", "--out", str(tmp_path / "e")], capsys, "oracle: unknown oracle")
+    assert not (tmp_path / "s").exists() and not (tmp_path / "e").exists()
