@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ogmp.models.robot import RobotModel, load_biped
 from ogmp.models.srb import SRBModel
+from ogmp.oracles import kernels
 from ogmp.oracles.modes import ModeCommand, validate_params
 from ogmp.oracles.plan import ModePlan, ModeTiming, build_plan
 from ogmp.oracles.terrain import Terrain
@@ -31,8 +32,12 @@ __all__ = ["QUERY_LIMITS", "BaseState", "Oracle", "OracleWarning", "Reference"]
 #: the largest magnitudes of a query state an oracle plans from (beyond them the SRB plans lose all
 #: precision, or overflow): |position| [m], |linear_velocity| [m/s], |angular_velocity| [rad/s]
 QUERY_LIMITS: dict[str, float] = {"position": 1e4, "linear_velocity": 100.0, "angular_velocity": 200.0}
+#: the same per entry of a flat state (13,) (the quaternion is unbounded: it is normalised)
+_LIMIT_VECTOR = np.repeat([QUERY_LIMITS["position"], np.inf, QUERY_LIMITS["linear_velocity"],
+                           QUERY_LIMITS["angular_velocity"]], [3, 4, 3, 3])  # fmt: skip
 #: the longest horizon a query may ask for [control steps]
 MAX_HORIZON = 10_000
+_NO_WRENCH = np.zeros((0, 0, 0))
 #: the reference arrays that must be finite
 _REFERENCE_ARRAYS = (
     "t", "position", "quaternion", "linear_velocity", "angular_velocity", "com_position", "com_velocity",
@@ -80,8 +85,10 @@ class BaseState:
                     f"{name}: expected shape (13,) = [position 3, quaternion 4 (w,x,y,z), linear_velocity 3, "
                     f"angular_velocity 3], got shape {flat.shape}"
                 )
-            if np.isfinite(flat).all() and 1e-9 < np.abs(flat[3:7]).max() < 1e150:  # fast path
-                return cls(flat[0:3], flat[3:7] / math.sqrt(flat[3:7] @ flat[3:7]), flat[7:10], flat[10:13])
+            w, x, y, z = flat[3:7].tolist()
+            norm2 = w * w + x * x + y * y + z * z  # Python floats: overflow gives inf, no warning
+            if 1e-18 < norm2 < 1e300 and np.isfinite(flat).all():  # fast path
+                return cls(flat[0:3], flat[3:7] / math.sqrt(norm2), flat[7:10], flat[10:13])
             parts = [flat[0:3], flat[3:7], flat[7:10], flat[10:13]]
         for (fname, size), value in zip(cls.FIELDS, parts, strict=True):
             if value.shape != (size,):
@@ -231,6 +238,17 @@ class Oracle(ABC):
 
     def _check_finite(self, ref: Reference, mode: str) -> None:
         """``ValueError`` naming the backend and the array if its reference holds a NaN or an infinity."""
+        r = ref
+        forces, moments = r.foot_forces, r.foot_moments
+        try:  # one compiled pass (the common case: float arrays of the documented shapes)
+            if kernels.all_finite(
+                r.t, r.position, r.quaternion, r.linear_velocity, r.angular_velocity, r.com_position,
+                r.com_velocity, r.rotation_vector, r.foot_positions, r.phase,
+                _NO_WRENCH if forces is None else forces, _NO_WRENCH if moments is None else moments,
+            ):  # fmt: skip
+                return
+        except Exception:  # a user's backend with other types: the general check below names the array
+            pass
         for name in _REFERENCE_ARRAYS:
             value = getattr(ref, name, None)
             if value is not None and not np.all(np.isfinite(value)):
@@ -282,10 +300,14 @@ class Oracle(ABC):
         """The validated :class:`~ogmp.oracles.plan.ModePlan` a query solves: the Ξ_li demand (with
         this backend's look-ahead), the contact schedule and the frozen orientation."""
         base = BaseState.coerce(state)
-        for fname, limit in QUERY_LIMITS.items():
-            value = getattr(base, fname)
-            if np.abs(value).max() > limit:
-                raise ValueError(f"state.{fname}: {value.tolist()} exceeds the oracles' limit of {limit:g} per axis")
+        flat = state if type(state) is np.ndarray and state.dtype == np.float64 else base.as_array()
+        if (np.abs(flat) > _LIMIT_VECTOR).any():
+            for fname, limit in QUERY_LIMITS.items():
+                value = getattr(base, fname)
+                if np.abs(value).max() > limit:
+                    raise ValueError(
+                        f"state.{fname}: {value.tolist()} exceeds the oracles' limit of {limit:g} per axis"
+                    )
         clean = validate_params(mode, params, strict=self.strict)
         if horizon is not None and not (
             isinstance(horizon, int | np.integer) and not isinstance(horizon, bool) and 1 <= horizon <= MAX_HORIZON

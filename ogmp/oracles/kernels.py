@@ -21,6 +21,7 @@ import numba
 import numpy as np
 
 __all__ = [
+    "all_finite",
     "base_trajectory",
     "lqr_rollout",
     "mpc_constraints",
@@ -599,3 +600,36 @@ def mpc_constraints(
             lo[out] = -inf
             hi[out] = -sign[row] * shift[c]
     return C, lo, hi
+
+
+@_jit
+def _finite(a: np.ndarray) -> bool:
+    for v in a.flat:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@_jit
+def all_finite(
+    t: np.ndarray,
+    position: np.ndarray,
+    quaternion: np.ndarray,
+    linear_velocity: np.ndarray,
+    angular_velocity: np.ndarray,
+    com_position: np.ndarray,
+    com_velocity: np.ndarray,
+    rotation_vector: np.ndarray,
+    foot_positions: np.ndarray,
+    phase: np.ndarray,
+    foot_forces: np.ndarray,
+    foot_moments: np.ndarray,
+) -> bool:
+    """Whether every entry of a reference's arrays is finite (``foot_forces`` / ``foot_moments`` may be
+    empty ``(0, 0, 0)`` arrays standing for none): one compiled pass instead of twelve NumPy checks."""
+    return (
+        _finite(t) and _finite(position) and _finite(quaternion) and _finite(linear_velocity)
+        and _finite(angular_velocity) and _finite(com_position) and _finite(com_velocity)
+        and _finite(rotation_vector) and _finite(foot_positions) and _finite(phase) and _finite(foot_forces)
+        and _finite(foot_moments)
+    )  # fmt: skip

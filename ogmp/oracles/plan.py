@@ -214,7 +214,6 @@ def _times(m: int, dt: float) -> Array:
 
 
 _FLAT = FlatTerrain(0.0)
-_MAX_KNOTS = 7  # most knots of any profile of build_plan (an airborne jump: 3 in flight + 4)
 _NO_ANCHOR = np.full(2, np.nan)  # plan_demand: the first stance's feet are under the CoM
 
 
@@ -404,7 +403,8 @@ def build_plan(
     # vectors wrapped to angles in (-π, π] (exact for rotations about one axis: a flip's take-off near
     # 0 and landing near 2π average to near 0, not π).
     profiles = (fwd, lat, z_knots, phi)
-    knots = np.array([[*p, *[p[-1]] * (_MAX_KNOTS - len(p))] for p in profiles]).transpose(2, 0, 1).copy()
+    n_knots = max(len(p) for p in profiles)
+    knots = np.array([[*p, *[p[-1]] * (n_knots - len(p))] for p in profiles]).transpose(2, 0, 1).copy()
     pose, rates, contact, feet, R_bar, phase = kernels.plan_demand(
         t,
         dt,
