@@ -30,6 +30,7 @@ import argparse
 import contextlib
 import ctypes
 import gc
+import inspect
 import itertools
 import json
 import pathlib
@@ -381,7 +382,11 @@ def print_mpc(
             cells.append(f"{t.median / base.median:.2f}×" if ok else "failed")
         print(f"{name:<{NAME_WIDTH}}" + "".join(f"{c:>10}" for c in cells))
 
-    print("\nMPCOracle: SQP iterations=1 vs the default (3): median latency and max line-foot moment violation")
+    default_iterations = inspect.signature(MPCOracle.__init__).parameters["iterations"].default
+    print(
+        f"\nMPCOracle: SQP iterations=1 vs the default (at most {default_iterations}, to moment_tol): "
+        "median latency and max line-foot moment violation"
+    )
     head = ["mode", "H", "t iter=1", "t default", "speed-up", "τ viol it=1", "τ viol def"]
     print("".join(f"{h:>13}" for h in head))
     print("-" * 13 * len(head))
