@@ -1,0 +1,38 @@
+"""Run directories written before the layout change still load, evaluate (to the same numbers) and resume.
+
+``tests/data/run_dive_before_layout`` was written by ``ogmp.train.train`` at commit c30b70b (a 2-iteration
+dive run with a small LSTM); ``eval_baseline.json`` is what ``evaluate(run, episodes=4, num_envs=2)``
+gave there.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import shutil
+
+import pytest
+import torch
+
+from ogmp.cli import train_main
+from ogmp.train import evaluate
+from ogmp.train.pipeline import InferencePipeline
+
+OLD_RUN = pathlib.Path(__file__).resolve().parents[1] / "data" / "run_dive_before_layout"
+
+
+def test_an_old_run_evaluates_to_the_numbers_it_gave():
+    baseline = json.loads((OLD_RUN / "eval_baseline.json").read_text())
+    summary = evaluate(OLD_RUN, episodes=4, num_envs=2).summary()
+    for key, value in baseline.items():
+        assert summary[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+
+
+def test_an_old_run_resumes_and_its_pipeline_runs(tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(OLD_RUN, run)
+    train_main(["--run-dir", str(run), "--resume", "--iterations", "1"])
+    assert torch.load(run / "last.pt", weights_only=False)["iter"] == 2  # continued after iteration 1
+    pipe = InferencePipeline.from_run(run, num_envs=2)
+    rollout = pipe.rollout(20, seed=0)
+    assert rollout.rewards.shape[1] == 2
