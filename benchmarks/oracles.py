@@ -50,6 +50,7 @@ from ogmp.models.robot import RobotModel
 from ogmp.oracles import MPCOracle, Oracle, OracleWarning, PreviewOracle, make_oracle
 from ogmp.oracles.consistency import constraint_violation
 from ogmp.oracles.plan import ModePlan
+from ogmp.tasks import task_of_mode
 
 Array = NDArray[np.float64]
 
@@ -124,10 +125,8 @@ def fmt_time(seconds: float) -> str:
 
 def start_states(robot: RobotModel, mode: str, repeats: int) -> tuple[Array, Array]:
     """The nominal start state of ``mode`` and ``repeats`` noisy copies (same noise for every backend)."""
-    state = np.array([0.0, 0.0, robot.nominal_base_height, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.0])
-    if mode == "flip":
-        state[2] += float(PARAMS["flip"]["h"])  # standing on the platform
-    elif mode == "settle":
+    state = task_of_mode(mode).start_state(robot, mode, PARAMS[mode])  # on the platform for a flip
+    if mode == "settle":
         state[7:10] = (1.0, 0.0, -1.0)  # just landed, moving forward and down
     rng = np.random.default_rng(0)
     noisy = np.repeat(state[None, :], repeats, axis=0)

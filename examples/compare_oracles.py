@@ -39,9 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.models.robot import RobotModel
-from ogmp.oracles import TASK_MODES, Oracle, OracleWarning, Reference, make_oracle
+from ogmp.oracles import FLIP_VECTORS, Oracle, OracleWarning, Reference, make_oracle
 from ogmp.oracles.consistency import constraint_violation, dynamic_consistency
-from ogmp.oracles.plan import FLIP_VECTORS
+from ogmp.tasks import get_task, standing_state, task_names
 
 Array = NDArray[np.float64]
 
@@ -92,18 +92,13 @@ class Result:
 
 
 # ----------------------------------------------------------------------------- cases
-def standing_state(robot: RobotModel, platform: float = 0.0) -> Array:
-    """Upright, at rest, at the nominal base height above a surface ``platform`` m high."""
-    return np.array([0.0, 0.0, robot.nominal_base_height + platform, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.0])
-
-
 def make_cases(robot: RobotModel, tasks: list[str]) -> list[Case]:
-    """The queries of the chosen tasks, in :data:`TASK_MODES` order."""
+    """The queries of the chosen tasks, in the order of each task's modes."""
     ex, ey = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     stand = standing_state(robot)
     cases: list[Case] = []
     for task in tasks:
-        for mode in TASK_MODES[task]:
+        for mode in get_task(task).modes:
             if mode == "pace":
                 cases.append(Case(task, "pace v=1.0", mode, {"v": 1.0}, stand, ey, ex))
             elif mode == "jump":
@@ -365,7 +360,7 @@ def parse_args() -> argparse.Namespace:
         default=None,
         help="control steps per query (default: 30, a flip's natural length for flips)",
     )
-    parser.add_argument("--task", choices=("parkour", "dive", "both"), default="both")
+    parser.add_argument("--task", choices=(*task_names(), "both"), default="both")
     args = parser.parse_args()
     if args.horizon is not None and args.horizon < 1:
         parser.error(f"--horizon: must be a positive number of control steps, got {args.horizon}")
@@ -381,7 +376,7 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     args.out.mkdir(parents=True, exist_ok=True)
-    tasks = ["parkour", "dive"] if args.task == "both" else [args.task]
+    tasks = task_names() if args.task == "both" else [args.task]
     oracles = {name: make_oracle(name) for name in ORACLES}
     robot = oracles["li"].robot
     cases = make_cases(robot, tasks)

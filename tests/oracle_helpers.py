@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ogmp.tasks import standing_state
+
 BACKENDS = ("li", "lqr", "prev", "mpc")
 
 PARKOUR_QUERIES = [
@@ -17,4 +19,4 @@ PARKOUR_QUERIES = [
 
 def standing(robot, z_offset: float = 0.0) -> np.ndarray:
     """The nominal standing base state, optionally raised by ``z_offset`` (on a platform)."""
-    return np.array([0, 0, robot.nominal_base_height + z_offset, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.0])
+    return standing_state(robot, z_offset)

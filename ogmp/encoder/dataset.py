@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ogmp.oracles import TASK_MODES, Oracle, Reference, discretize_mode
+from ogmp.oracles import Oracle, Reference, discretize_mode
 from ogmp.rotations import heading_yaw
+from ogmp.tasks import get_task, task_of_mode
 
 __all__ = ["FEATURE_NAMES", "ModeDataset", "build_dataset", "initial_states", "reference_features"]
 
@@ -53,11 +54,9 @@ def reference_features(ref: Reference) -> NDArray[np.float32]:
 def initial_states(
     robot: object, mode: str, params: dict, n_states: int, rng: np.random.Generator
 ) -> NDArray[np.float64]:
-    """``n_states`` start states ``(n, 13)`` for ``mode``: the nominal stance (on the platform for a flip,
-    just landed for settle) and seeded perturbations of height, velocity and angular velocity."""
-    base = np.array([0.0, 0.0, robot.nominal_base_height, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.0])
-    if mode == "flip":
-        base[2] += float(params["h"])
+    """``n_states`` start states ``(n, 13)`` for ``mode``: the task's canonical start (on the platform for a
+    flip; just landed for settle) and seeded perturbations of height, velocity and angular velocity."""
+    base = task_of_mode(mode).start_state(robot, mode, params)
     states = np.repeat(base[None, :], n_states, axis=0)
     if mode == "settle":
         states[:, 7] = rng.uniform(-1.0, 1.0, n_states)  # touchdown speed along the heading
@@ -110,14 +109,13 @@ def build_dataset(
 ) -> ModeDataset:
     """Query ``oracle`` for every discretised variant of every mode of ``task`` from ``n_states``
     seeded start states; every reference has ``horizon`` steps (default: the oracle's)."""
-    if task not in TASK_MODES:
-        raise ValueError(f"task: unknown task {task!r}; expected one of {sorted(TASK_MODES)}")
+    spec = get_task(task)
     if n_states < 1:
         raise ValueError(f"n_states: must be >= 1, got {n_states}")
     rng = np.random.default_rng(seed)
     steps = oracle.horizon if horizon is None else horizon
     features, labels, params_out = [], [], []
-    modes = TASK_MODES[task]
+    modes = spec.modes
     for label, mode in enumerate(modes):
         for params in discretize_mode(mode, n_variants):
             for state in initial_states(oracle.robot, mode, params, n_states, rng):

@@ -19,21 +19,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.envs import kernels
-from ogmp.envs.scene import Scene, platform_boxes, track_boxes
+from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
-from ogmp.oracles import MODES, TASK_MODES, Reference, Track, make_oracle, select_mode
-from ogmp.oracles.plan import FLIP_VECTORS
+from ogmp.oracles import MODES, Reference, make_oracle
+from ogmp.tasks import get_task, task_names
 
 Array = NDArray[np.float64]
 
 __all__ = ["OBSERVATION_PARTS", "TaskConfig", "TaskCore"]
 
-_DIRECTIONS = tuple(FLIP_VECTORS)
-
 #: observation parts: proprioception is always there; the rest can be chosen (paper Table II)
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
-#: the keys ``reset(options=...)`` understands (see :meth:`TaskCore.reset_world`)
-RESET_OPTIONS = ("track", "height", "direction", "qpos", "qvel", "mode", "params", "latent")
+#: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
+#: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
+RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent")
 
 
 @dataclass(frozen=True)
@@ -75,8 +74,7 @@ class TaskConfig:
     test: bool = False
 
     def __post_init__(self) -> None:
-        if self.task not in TASK_MODES:
-            raise ValueError(f"task: unknown task {self.task!r}; expected one of {sorted(TASK_MODES)}")
+        get_task(self.task)  # ValueError naming an unknown task
         unknown = set(self.observations) - set(OBSERVATION_PARTS)
         if unknown:
             raise ValueError(f"observations: unknown part(s) {sorted(unknown)}; choose from {OBSERVATION_PARTS}")
@@ -88,26 +86,24 @@ class TaskConfig:
                 raise ValueError(f"{name}: must be a positive number, got {getattr(self, name)!r}")
 
     @classmethod
+    def for_task(cls, task: str, **overrides: Any) -> TaskConfig:
+        """The training defaults of ``task`` (:meth:`ogmp.tasks.Task.config_defaults`) with ``overrides``."""
+        return cls(**{**get_task(task).config_defaults(), **overrides})
+
+    @classmethod
     def parkour(cls, **overrides: Any) -> TaskConfig:
         """Parkour training defaults (paper's code: ρ 0.3 on x, 200-step episodes, 3 m tracks)."""
-        base = {
-            "task": "parkour",
-            "episode_steps": 200,
-            "rho": 0.3,
-            "weights": (1.0, 0.0, 0.0),
-            "observations": ("clock", "mode", "heightmap"),
-        }
-        return cls(**{**base, **overrides})
+        return cls.for_task("parkour", **overrides)
 
     @classmethod
     def dive(cls, **overrides: Any) -> TaskConfig:
         """Dive training defaults (ρ 0.1 on z, 100-step episodes)."""
-        return cls(**overrides)
+        return cls.for_task("dive", **overrides)
 
     def as_test(self) -> TaskConfig:
-        """The paper's test environment: 10 m tracks, 400 parkour / 150 dive steps, falls only."""
-        steps = 400 if self.task == "parkour" else 150
-        return replace(self, test=True, episode_steps=steps, track_length=10.0)
+        """The paper's test environment (:meth:`ogmp.tasks.Task.test_overrides`: 10 m tracks, 400 parkour
+        / 150 dive steps), ended by falls only."""
+        return replace(self, test=True, **get_task(self.task).test_overrides())
 
 
 @dataclass
@@ -115,9 +111,7 @@ class _World:
     """Per-world task state that is not an array (the arrays live in :class:`TaskCore`)."""
 
     rng: np.random.Generator
-    track: Track | None = None
-    height: float = 0.0
-    direction: str = "front"
+    variant: Any = None  # the task variant (a Track, a Platform, ...)
     ref: Reference | None = None
     command: tuple[str, dict[str, Any]] | None = None
     latent: Array | None = None
@@ -136,7 +130,8 @@ class TaskCore:
 
     def __init__(self, config: TaskConfig, n_worlds: int = 1, *, nthread: int | None = None) -> None:
         self.config = config
-        scene = Scene(max_boxes=64 if config.task == "parkour" else 2, timestep=config.timestep)
+        self.task = get_task(config.task)
+        scene = Scene(max_boxes=self.task.max_boxes, timestep=config.timestep)
         model = scene.template
         model.actuator_gainprm[:, 0] = config.kp
         model.actuator_biasprm[:, 1] = -config.kp
@@ -145,7 +140,7 @@ class TaskCore:
         self.n_worlds = n_worlds
         self.oracle = make_oracle(config.oracle, dt=config.control_dt, horizon=config.horizon, **config.oracle_options)
         self.robot = self.oracle.robot
-        self.modes = TASK_MODES[config.task]
+        self.modes = self.task.modes
         self.worlds = [_World(np.random.default_rng()) for _ in range(n_worlds)]
         m0 = self.sim.models[0]
         self.nominal_q = m0.key("nominal").qpos.copy()
@@ -167,11 +162,8 @@ class TaskCore:
         self._ref_phase = np.zeros((N, 1))
         self._mode_codes = np.zeros((N, self._mode_size()))
         self._start_x = np.zeros(N)
-        # terrain: the dive platform, or every track's element edges and heights (padded)
-        self._platform_height = np.zeros(N)
-        self._platform_direction = np.zeros((N, 2))
-        self._track_edges = np.full((N, 1), np.inf)
-        self._track_heights = np.zeros((N, 1))
+        #: every world's terrain as arrays (the task's :class:`~ogmp.tasks.TerrainBatch`)
+        self.terrain = self.task.terrain_batch(N, config)
         self._heightmap_ahead = np.linspace(0.0, config.heightmap_length, config.heightmap_samples)
         self._rows = np.arange(N)
         self._last_ref: tuple[Array, Array] = (np.zeros((N, 3)), np.zeros((N, 4)))
@@ -193,24 +185,10 @@ class TaskCore:
         world = self.worlds[i]
         if seed is not None:
             world.rng = np.random.default_rng(seed)
-        cfg = self.config
-        qpos = self.nominal_q.copy()
-        if cfg.task == "parkour":
-            world.track = options.get("track") or Track.random(world.rng, cfg.track_length, **cfg.track_options)
-            self.sim.set_terrain(i, *track_boxes(world.track))
-            self._set_track(i, world.track)
-            qpos[0] = world.track.x0
-        else:
-            low, high = cfg.platform_heights
-            world.height = float(options.get("height", world.rng.uniform(low, high)))
-            world.direction = str(options.get("direction") or _DIRECTIONS[world.rng.integers(len(_DIRECTIONS))])
-            if world.direction not in FLIP_VECTORS:
-                raise ValueError(f"options.direction: {world.direction!r} is not one of {list(FLIP_VECTORS)}")
-            direction = FLIP_VECTORS[world.direction]
-            self.sim.set_terrain(i, *platform_boxes(world.height, edge=cfg.platform_edge, direction=direction))
-            self._platform_height[i] = world.height
-            self._platform_direction[i] = direction
-            qpos[2] += world.height
+        world.variant = self.task.draw_variant(world.rng, self.config, options)
+        self.sim.set_terrain(i, *self.task.scene_boxes(world.variant, self.config))
+        self.terrain.set(i, world.variant)
+        qpos = self.task.start_qpos(self.nominal_q, world.variant)
         qpos = options.get("qpos", qpos)
         self.sim.reset(i, qpos=qpos, qvel=options.get("qvel"))
         self.steps[i] = 0
@@ -233,74 +211,38 @@ class TaskCore:
             return {}
         if not isinstance(options, dict):
             raise ValueError(f"options: expected a dict with keys from {list(RESET_OPTIONS)}, got {options!r}")
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        known = (*self.task.reset_options, *RESET_OPTIONS)
+        unknown = sorted(set(options) - set(known), key=str)
         if unknown:
-            hints = {k: difflib.get_close_matches(str(k), RESET_OPTIONS, n=1) for k in unknown}
+            for key in unknown:  # another task's variant option
+                owner = next((t for t in task_names() if key in get_task(t).reset_options), None)
+                if owner is not None:
+                    raise ValueError(f"options.{key}: only the {owner} task takes it (this is {self.config.task})")
+            hints = {k: difflib.get_close_matches(str(k), known, n=1) for k in unknown}
             said = ", ".join(f"{k!r}" + (f" (did you mean {h[0]!r}?)" if h else "") for k, h in hints.items())
-            raise ValueError(f"options: unknown key(s) {said}; {self.config.task} takes {list(RESET_OPTIONS)}")
-        task_only = {"track": "parkour", "height": "dive", "direction": "dive"}
-        for key, task in task_only.items():
-            if key in options and self.config.task != task:
-                raise ValueError(f"options.{key}: only the {task} task takes it (this is {self.config.task})")
-        if "track" in options and options["track"] is not None and not isinstance(options["track"], Track):
-            raise ValueError(
-                f"options.track: expected an ogmp.oracles.Track (e.g. Track.random(rng)), got {options['track']!r}"
-            )
-        if "height" in options:
-            height = options["height"]
-            if isinstance(height, bool) or not isinstance(height, int | float | np.floating | np.integer) or not (
-                math.isfinite(height) and height > 0
-            ):
-                raise ValueError(f"options.height: expected a positive platform height in m, got {height!r}")
+            raise ValueError(f"options: unknown key(s) {said}; {self.config.task} takes {list(known)}")
+        self.task.check_options(options)
         if "params" in options and options["params"] is not None and not isinstance(options["params"], dict):
             raise ValueError(f"options.params: expected a dict of mode parameters, got {options['params']!r}")
         if "params" in options and "mode" not in options:
             raise ValueError("options.params: given without options.mode (the mode it parameterises)")
         return dict(options)
 
-    def _set_track(self, i: int, track: Track) -> None:
-        edges = track.edges
-        heights = np.array([e.height for e in track.elements])
-        if len(edges) > self._track_edges.shape[1]:
-            grow = len(edges) - self._track_edges.shape[1]
-            self._track_edges = np.pad(self._track_edges, ((0, 0), (0, grow)), constant_values=np.inf)
-            self._track_heights = np.pad(self._track_heights, ((0, 0), (0, grow)))
-        self._track_edges[i] = np.inf
-        self._track_edges[i, : len(edges)] = edges
-        self._track_heights[i] = 0.0  # past the last edge (and before the first): the ground at 0
-        self._track_heights[i, : len(heights)] = heights
-
     def terrain_height(self, x: Array, y: Array, worlds: NDArray[np.int64] | None = None) -> Array:
-        """Terrain height [m] under the points ``x, y (n, P)`` [m, world] of ``worlds`` (default all):
-        the track's :meth:`Track.height_at` for parkour, the platform or the ground for the dive."""
+        """Terrain height [m] under the points ``x, y (n, P)`` [m, world] of ``worlds`` (default all), from
+        the task's terrain arrays (a track's elements, the platform, ...)."""
         idx = self._rows if worlds is None else np.asarray(worlds, dtype=np.int64)
-        if self.config.task == "parkour":
-            edges = self._track_edges[idx]  # (n, K+1), +inf padded
-            element = (edges[:, None, :] <= x[:, :, None]).sum(axis=2) - 1  # searchsorted(right) − 1
-            inside = element >= 0
-            return np.where(inside, np.take_along_axis(self._track_heights[idx], np.maximum(element, 0), 1), 0.0)
-        d = self._platform_direction[idx]
-        along = x * d[:, :1] + y * d[:, 1:]  # distance ahead along the flip direction
-        return np.where(along <= self.config.platform_edge, self._platform_height[idx, None], 0.0)
+        return self.terrain.height(x, y, idx)
 
     def _replan(self, i: int) -> None:
         world = self.worlds[i]
         state = self.sim.base_state(i)
+        terrain = self.task.oracle_terrain(world.variant)
         if world.command is not None:
-            ref = self.oracle.query(state, world.command[0], world.command[1], terrain=world.track)
-        elif self.config.task == "parkour":
-            com_x = state[0] + self.robot.com_offset_base[0]
-            mode, params = select_mode(
-                world.track,
-                com_x,
-                pace_speed=self.config.pace_speed,
-                horizon_time=self.config.horizon * self.config.control_dt,
-            )
-            ref = self.oracle.query(state, mode, params, terrain=world.track)
-        elif world.ref is None:
-            ref = self.oracle.query(state, "flip", {"direction": world.direction, "h": world.height})
+            mode, params = world.command
         else:
-            ref = self.oracle.query(state, "settle", {})
+            mode, params = self.task.next_command(world.variant, state, world.ref is None, self.config, self.robot)
+        ref = self.oracle.query(state, mode, params, terrain=terrain)
         world.ref = ref
         self.ref_starts[i] = self.steps[i]
         n1 = len(ref.t)

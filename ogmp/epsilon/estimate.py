@@ -21,14 +21,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ogmp.epsilon.feasible import FeasibilityModel, check_reference, nearest_feasible
 from ogmp.io import safe_name, write_json
-from ogmp.oracles import TASK_MODES, Oracle, Track, TrackElement, sample_params
+from ogmp.oracles import Oracle
 from ogmp.oracles.consistency import constraint_violation
-from ogmp.oracles.terrain import Terrain
+from ogmp.tasks import QueryCase, get_task
 
 Array = NDArray[np.float64]
 
 __all__ = [
-    "TASK_WEIGHTS",
     "Case",
     "CaseResult",
     "EpsilonEstimate",
@@ -39,20 +38,8 @@ __all__ = [
     "task_cases",
 ]
 
-#: the environments' default W over the base position (x, y, z): x for parkour, z for dive
-TASK_WEIGHTS: dict[str, tuple[float, float, float]] = {"parkour": (1.0, 0.0, 0.0), "dive": (0.0, 0.0, 1.0)}
-
-
-@dataclass(frozen=True)
-class Case:
-    """One query: ``mode`` with ``params`` from ``state (13,)`` on ``terrain``, ``horizon`` steps
-    (``None``: the mode's natural length, used for flips)."""
-
-    mode: str
-    params: dict[str, Any]
-    state: Array
-    terrain: Terrain | None = None
-    horizon: int | None = 30
+#: one query of a task (:class:`ogmp.tasks.QueryCase`)
+Case = QueryCase
 
 
 @dataclass
@@ -152,50 +139,13 @@ def oracle_name(oracle: Oracle) -> str:
     return oracle.name if oracle.name != Oracle.name else type(oracle).__name__
 
 
-def _standing(robot: Any, height: float = 0.0) -> Array:
-    return np.array([0.0, 0.0, robot.nominal_base_height + height, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.0])
-
-
-def _parkour_track(robot: Any, mode: str, params: dict[str, Any], landing_margin: float = 0.15) -> Track | None:
-    """A track that matches ``(mode, params)`` from the standing state (the edge ``w`` ahead of the CoM)."""
-    com_x = float(robot.com_offset_base[0])
-    if mode == "jump":
-        w, h = float(params["w"]), float(params["h"])
-        run_up = max(w - landing_margin, 0.05)
-        kind = "block" if h > 0 else "gap"
-        if abs(h) < 1e-6:
-            return None
-        return Track((TrackElement("flat", run_up), TrackElement(kind, 1.5, h)), x0=com_x)
-    if mode == "leap":
-        w, d = float(params["w"]), float(params["d"])
-        return Track((TrackElement("flat", w), TrackElement("gap", d, -0.5), TrackElement("flat", 1.0)), x0=com_x)
-    return None
-
-
 def task_cases(task: str, robot: Any, n_per_mode: int = 8, *, seed: int = 0, horizon: int = 30) -> list[Case]:
-    """``n_per_mode`` seeded queries for every mode of ``task`` (parameters uniform over the training
-    domain; dive flips cycle through the four directions)."""
-    if task not in TASK_MODES:
-        raise ValueError(f"task: unknown task {task!r}; expected one of {sorted(TASK_MODES)}")
+    """``n_per_mode`` seeded queries for every mode of ``task`` (:meth:`ogmp.tasks.Task.query_cases`:
+    parameters uniform over the training domain; dive flips cycle through the four directions)."""
+    spec = get_task(task)
     if not (isinstance(n_per_mode, int) and n_per_mode >= 1):
         raise ValueError(f"n_per_mode: must be a positive integer, got {n_per_mode!r}")
-    rng = np.random.default_rng(seed)
-    cases = []
-    directions = ("front", "back", "left", "right")
-    for mode in TASK_MODES[task]:
-        for j in range(n_per_mode):
-            params = dict(sample_params(mode, rng))
-            if mode == "flip":
-                params["direction"] = directions[j % 4]
-                cases.append(Case(mode, params, _standing(robot, float(params["h"])), None, None))
-            elif mode == "settle":
-                state = _standing(robot)
-                state[7] = float(params["v"])  # touching down with the heading speed to be stopped
-                state[9] = float(rng.uniform(-1.5, -0.5))  # still falling
-                cases.append(Case(mode, params, state, None, horizon))
-            else:
-                cases.append(Case(mode, params, _standing(robot), _parkour_track(robot, mode, params), horizon))
-    return cases
+    return spec.query_cases(robot, n_per_mode, np.random.default_rng(seed), horizon)
 
 
 def _summary(values: list[float], seed: int) -> dict[str, float]:
@@ -223,16 +173,15 @@ def estimate_epsilon(
 ) -> EpsilonEstimate:
     """Model-based ε̂ of ``oracle`` on ``task`` over ``n_per_mode`` sampled variants per mode.
 
-    ``weights`` default :data:`TASK_WEIGHTS` (the environments' W); ``cases`` replaces the sampled
-    queries. Every reference is checked first: a NaN or a wrong shape raises ``ValueError`` naming the
-    oracle.
+    ``weights`` default the task's W (:attr:`ogmp.tasks.Task.weights`, as the environments); ``cases``
+    replaces the sampled queries. Every reference is checked first: a NaN or a wrong shape raises
+    ``ValueError`` naming the oracle.
     """
     if not isinstance(oracle, Oracle):
         raise ValueError(f"oracle: expected an ogmp.oracles.Oracle, got {type(oracle).__name__}")
     name = oracle_name(oracle)
-    w = tuple(float(v) for v in (TASK_WEIGHTS[task] if weights is None else weights)) if task in TASK_WEIGHTS else None
-    if w is None:
-        raise ValueError(f"task: unknown task {task!r}; expected one of {sorted(TASK_MODES)}")
+    spec = get_task(task)
+    w = tuple(float(v) for v in (spec.weights if weights is None else weights))
     cases = task_cases(task, oracle.robot, n_per_mode, seed=seed, horizon=oracle.horizon) if cases is None else cases
     start = time.perf_counter()
     results: list[CaseResult] = []

@@ -8,12 +8,20 @@
 from ogmp.oracles.base import BaseState, Oracle, OracleWarning, Reference
 from ogmp.oracles.linear import LinearOracle
 from ogmp.oracles.lqr import LQROracle
-from ogmp.oracles.modes import MODES, TASK_MODES, ModeCommand, discretize_mode, sample_params, validate_params
+from ogmp.oracles.modes import (
+    FLIP_DIRECTIONS,
+    FLIP_VECTORS,
+    MODES,
+    ModeCommand,
+    discretize_mode,
+    sample_params,
+    validate_params,
+)
 from ogmp.oracles.mpc import MPCOracle
 from ogmp.oracles.plan import ModePlan, ModeTiming
 from ogmp.oracles.preview import PreviewOracle
 from ogmp.oracles.registry import available_oracles, make_oracle, oracle_class, register_oracle
-from ogmp.oracles.terrain import FlatTerrain, Track, TrackElement, select_mode
+from ogmp.oracles.terrain import FlatTerrain, Terrain, Track, TrackElement, select_mode
 
 register_oracle("li", LinearOracle)
 register_oracle("lqr", LQROracle)
@@ -21,8 +29,9 @@ register_oracle("prev", PreviewOracle)
 register_oracle("mpc", MPCOracle)
 
 __all__ = [
+    "FLIP_DIRECTIONS",
+    "FLIP_VECTORS",
     "MODES",
-    "TASK_MODES",
     "BaseState",
     "FlatTerrain",
     "LQROracle",
@@ -35,6 +44,7 @@ __all__ = [
     "OracleWarning",
     "PreviewOracle",
     "Reference",
+    "Terrain",
     "Track",
     "TrackElement",
     "available_oracles",

@@ -1,17 +1,20 @@
 """Behaviour modes of paper Table I, their parameter domains, and validation.
 
-=========  ========  ==========================================================  ===================
-task       mode      parameters (units)                                          training domain
-=========  ========  ==========================================================  ===================
-parkour    pace      ``v``: heading speed (m/s)                                  v ∈ [0, 1.5]
-parkour    jump      ``w``: horizontal jump length, ``h``: terrain height        w ∈ [0.3, 0.6],
-                     change from take-off to landing (m)                         h ∈ [-0.35, 0.35]
-parkour    leap      ``w``: approach distance to the gap edge, ``d``: gap        w ∈ [0.3, 0.6],
-                     length to leap over (m)                                     d ∈ [0.2, 0.35]
-dive       flip      ``direction`` ∈ {front, back, left, right}, ``h``: fall     h ∈ [1.0, 1.75]
-                     height = platform height above the landing ground (m)
-dive       settle    ``v``: touchdown heading speed to be driven to zero (m/s)   v ∈ [-2, 2]
-=========  ========  ==========================================================  ===================
+========  ==========================================================  ===================
+mode      parameters (units)                                          training domain
+========  ==========================================================  ===================
+pace      ``v``: heading speed (m/s)                                  v ∈ [0, 1.5]
+jump      ``w``: horizontal jump length, ``h``: terrain height        w ∈ [0.3, 0.6],
+          change from take-off to landing (m)                         h ∈ [-0.35, 0.35]
+leap      ``w``: approach distance to the gap edge, ``d``: gap        w ∈ [0.3, 0.6],
+          length to leap over (m)                                     d ∈ [0.2, 0.35]
+flip      ``direction`` ∈ {front, back, left, right}, ``h``: fall     h ∈ [1.0, 1.75]
+          height = platform height above the landing ground (m)
+settle    ``v``: touchdown heading speed to be driven to zero (m/s)   v ∈ [-2, 2]
+========  ==========================================================  ===================
+
+Which task uses which modes is the tasks' business (:mod:`ogmp.tasks`): parkour paces, jumps and
+leaps; the dive flips and settles.
 
 The domains follow the task distributions of the paper's code (``shared/reference/facts.md`` §3):
 blocks 0.2-0.35 m high reached 0.45 m ahead, gaps 0.2-0.35 m long starting 0.3-0.6 m ahead,
@@ -29,8 +32,8 @@ import numpy as np
 
 __all__ = [
     "FLIP_DIRECTIONS",
+    "FLIP_VECTORS",
     "MODES",
-    "TASK_MODES",
     "ModeCommand",
     "ModeSpec",
     "ParamSpec",
@@ -40,7 +43,15 @@ __all__ = [
     "validate_params",
 ]
 
-FLIP_DIRECTIONS: tuple[str, ...] = ("front", "back", "left", "right")
+#: direction of travel of each flip in the heading frame (x forward, y left); the flip axis is
+#: ``z × direction`` (front = +y, back = -y, left = -x, right = +x)
+FLIP_VECTORS: dict[str, tuple[float, float]] = {
+    "front": (1.0, 0.0),
+    "back": (-1.0, 0.0),
+    "left": (0.0, 1.0),
+    "right": (0.0, -1.0),
+}
+FLIP_DIRECTIONS: tuple[str, ...] = tuple(FLIP_VECTORS)
 
 
 @dataclass(frozen=True)
@@ -66,10 +77,9 @@ class ParamSpec:
 
 @dataclass(frozen=True)
 class ModeSpec:
-    """A behaviour mode: its task, its parameters, and whether its natural length is the horizon."""
+    """A behaviour mode: its name, its parameters and what it does."""
 
     name: str
-    task: str
     params: tuple[ParamSpec, ...]
     description: str
 
@@ -83,13 +93,11 @@ class ModeSpec:
 MODES: dict[str, ModeSpec] = {
     "pace": ModeSpec(
         "pace",
-        "parkour",
         (ParamSpec("v", "heading speed", "m/s", 0.0, 1.5, limits=(-5.0, 5.0)),),
         "hop forward along the heading at speed v over flat or level terrain",
     ),
     "jump": ModeSpec(
         "jump",
-        "parkour",
         (
             ParamSpec("w", "horizontal jump length", "m", 0.3, 0.6, limits=(0.0, 3.0)),
             ParamSpec("h", "terrain height change from take-off to landing", "m", -0.35, 0.35, limits=(-2.0, 2.0)),
@@ -98,7 +106,6 @@ MODES: dict[str, ModeSpec] = {
     ),
     "leap": ModeSpec(
         "leap",
-        "parkour",
         (
             ParamSpec("w", "approach distance from the CoM to the gap edge", "m", 0.3, 0.6, limits=(0.0, 3.0)),
             ParamSpec("d", "gap length to leap over", "m", 0.2, 0.35, limits=(0.0, 3.0)),
@@ -107,7 +114,6 @@ MODES: dict[str, ModeSpec] = {
     ),
     "flip": ModeSpec(
         "flip",
-        "dive",
         (
             ParamSpec("direction", "flip direction", "", choices=FLIP_DIRECTIONS),
             ParamSpec("h", "fall height (platform above landing ground)", "m", 1.0, 1.75, limits=(0.0, 10.0)),
@@ -116,13 +122,10 @@ MODES: dict[str, ModeSpec] = {
     ),
     "settle": ModeSpec(
         "settle",
-        "dive",
         (ParamSpec("v", "touchdown heading speed to drive to zero", "m/s", -2.0, 2.0, limits=(-10.0, 10.0)),),
         "land with the feet at the capture point, stop above them, level the body, stand nominally",
     ),
 }
-
-TASK_MODES: dict[str, tuple[str, ...]] = {"parkour": ("pace", "jump", "leap"), "dive": ("flip", "settle")}
 
 
 @dataclass(frozen=True)

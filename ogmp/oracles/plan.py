@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from ogmp.models.srb import GRAVITY
 from ogmp.oracles import kernels
-from ogmp.oracles.modes import ModeCommand
+from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
 from ogmp.oracles.terrain import FlatTerrain, Terrain
 
 if TYPE_CHECKING:
@@ -34,15 +34,7 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 
-__all__ = ["FLIP_VECTORS", "ModePlan", "ModeTiming", "build_plan"]
-
-#: direction of travel of each flip in the heading frame (x forward, y left)
-FLIP_VECTORS: dict[str, tuple[float, float]] = {
-    "front": (1.0, 0.0),
-    "back": (-1.0, 0.0),
-    "left": (0.0, 1.0),
-    "right": (0.0, -1.0),
-}
+__all__ = ["ModePlan", "ModeTiming", "build_plan"]
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ from rsl_rl.runners import OnPolicyRunner
 from ogmp.envs.core import TaskConfig
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.io import write_atomic, write_json, write_text
-from ogmp.oracles import TASK_MODES, oracle_class
+from ogmp.oracles import oracle_class
+from ogmp.tasks import get_task
 from ogmp.train.rsl_env import RslVecEnv
 
 __all__ = [
@@ -90,8 +91,7 @@ class TrainConfig:
     env_overrides: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.task not in TASK_MODES:
-            raise ValueError(f"task: unknown task {self.task!r}; expected one of {sorted(TASK_MODES)}")
+        get_task(self.task)  # ValueError naming an unknown task
         for name in ("num_envs", "steps_per_env", "iterations", "epochs", "mini_batches", "rnn_hidden", "rnn_layers"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -137,7 +137,7 @@ class TrainConfig:
         return cls(**{"num_envs": 128, "steps_per_env": 400, "mini_batches": 2, **overrides})
 
     def task_config(self) -> TaskConfig:
-        base = TaskConfig.parkour() if self.task == "parkour" else TaskConfig.dive()
+        base = TaskConfig.for_task(self.task)
         overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, **self.env_overrides}
         if self.rho is not None:
             overrides["rho"] = self.rho

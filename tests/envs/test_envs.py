@@ -184,10 +184,10 @@ def test_batched_terrain_height_equals_each_worlds_terrain():
     for i, length in enumerate((1.5, 6.0, 3.0)):
         core.reset_world(i, options={"track": Track.random(rng, length)})
     x = rng.uniform(-1.0, 8.0, (3, 200))
-    x[:, :5] = np.array([w.track.edges[:5] for w in core.worlds])  # exactly on element edges
+    x[:, :5] = np.array([w.variant.edges[:5] for w in core.worlds])  # exactly on element edges
     h = core.terrain_height(x, np.zeros_like(x))
     for i, world in enumerate(core.worlds):
-        np.testing.assert_array_equal(h[i], world.track.height_at(x[i]))
+        np.testing.assert_array_equal(h[i], world.variant.height_at(x[i]))
     dive = TaskCore(TaskConfig.dive(), 2, nthread=0)
     dive.reset_world(0, options={"height": 1.2, "direction": "left"})
     dive.reset_world(1, options={"height": 1.6, "direction": "back"})

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from oracle_helpers import BACKENDS, PARKOUR_QUERIES, standing
 
-from ogmp.oracles import Reference
-from ogmp.oracles.plan import FLIP_VECTORS
+from ogmp.oracles import FLIP_VECTORS, Reference
 from ogmp.rotations import quat_conjugate, quat_multiply, rotvec_from_quat
 
 FLIPS = ("front", "back", "left", "right")

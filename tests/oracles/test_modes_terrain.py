@@ -9,12 +9,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ogmp.oracles import MODES, TASK_MODES, Track, TrackElement, discretize_mode, sample_params, select_mode
+from ogmp.oracles import MODES, Track, TrackElement, discretize_mode, sample_params, select_mode
 from ogmp.oracles.modes import validate_params
 
 
 def test_table_one_modes_and_tasks():
-    assert TASK_MODES == {"parkour": ("pace", "jump", "leap"), "dive": ("flip", "settle")}
+    from ogmp.tasks import get_task, task_names
+
+    modes = {t: get_task(t).modes for t in task_names()}
+    assert modes == {"parkour": ("pace", "jump", "leap"), "dive": ("flip", "settle")}
     assert [p.name for p in MODES["jump"].params] == ["w", "h"]
     assert [p.name for p in MODES["leap"].params] == ["w", "d"]
     assert MODES["flip"].param("direction").choices == ("front", "back", "left", "right")

@@ -1,0 +1,122 @@
+"""Dive (paper Sec. III-A): flip off a platform (front, back, left or right) and settle on the ground
+below; the oracle plans the whole flip, then a settle from the landing."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, sample_params
+from ogmp.tasks.base import QueryCase, Task, TerrainBatch, standing_state
+from ogmp.tasks.geometry import platform_boxes
+
+Array = NDArray[np.float64]
+
+__all__ = ["DiveTask", "Platform", "PlatformTerrainBatch"]
+
+
+class Platform:
+    """A dive variant: the platform's ``height`` [m] and the flip ``direction`` (one of the four)."""
+
+    __slots__ = ("direction", "height")
+
+    def __init__(self, height: float, direction: str) -> None:
+        self.height = height
+        self.direction = direction
+
+    def __repr__(self) -> str:
+        return f"Platform(height={self.height!r}, direction={self.direction!r})"
+
+
+class PlatformTerrainBatch(TerrainBatch):
+    """Every world's platform: its height and the flip direction (its edge ``edge`` m ahead of the start)."""
+
+    def __init__(self, n_worlds: int, edge: float) -> None:
+        self.edge = float(edge)
+        self.heights = np.zeros(n_worlds)
+        self.directions = np.zeros((n_worlds, 2))
+
+    def set(self, world: int, variant: Platform) -> None:
+        self.heights[world] = variant.height
+        self.directions[world] = FLIP_VECTORS[variant.direction]
+
+    def height(self, x: Array, y: Array, worlds: NDArray[np.int64]) -> Array:
+        d = self.directions[worlds]
+        along = x * d[:, :1] + y * d[:, 1:]  # distance ahead along the flip direction
+        return np.where(along <= self.edge, self.heights[worlds, None], 0.0)
+
+
+class DiveTask(Task):
+    """``ogmp/Dive-v0``: platforms ``platform_heights`` high (1.0-1.75 m); W picks z."""
+
+    name: ClassVar[str] = "dive"
+    modes: ClassVar[tuple[str, ...]] = ("flip", "settle")
+    gym_id: ClassVar[str] = "ogmp/Dive-v0"
+    weights: ClassVar[tuple[float, float, float]] = (0.0, 0.0, 1.0)
+    rho: ClassVar[float] = 0.1
+    episode_steps: ClassVar[int] = 100
+    test_episode_steps: ClassVar[int] = 150
+    observations: ClassVar[tuple[str, ...]] = ("clock", "mode")
+    max_boxes: ClassVar[int] = 2
+    reset_options: ClassVar[tuple[str, ...]] = ("height", "direction")
+
+    def check_options(self, options: Mapping[str, Any]) -> None:
+        if "height" in options:
+            height = options["height"]
+            if isinstance(height, bool) or not isinstance(height, int | float | np.floating | np.integer) or not (
+                math.isfinite(height) and height > 0
+            ):
+                raise ValueError(f"options.height: expected a positive platform height in m, got {height!r}")
+
+    def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Platform:
+        low, high = config.platform_heights
+        height = float(options.get("height", rng.uniform(low, high)))
+        direction = str(options.get("direction") or FLIP_DIRECTIONS[rng.integers(len(FLIP_DIRECTIONS))])
+        if direction not in FLIP_VECTORS:
+            raise ValueError(f"options.direction: {direction!r} is not one of {list(FLIP_VECTORS)}")
+        return Platform(height, direction)
+
+    def scene_boxes(self, variant: Platform, config: Any) -> tuple[Array, float]:
+        return platform_boxes(variant.height, edge=config.platform_edge, direction=FLIP_VECTORS[variant.direction])
+
+    def terrain_batch(self, n_worlds: int, config: Any) -> PlatformTerrainBatch:
+        return PlatformTerrainBatch(n_worlds, config.platform_edge)
+
+    def start_qpos(self, nominal_qpos: Array, variant: Platform) -> Array:
+        qpos = nominal_qpos.copy()
+        qpos[2] += variant.height
+        return qpos
+
+    def next_command(
+        self, variant: Platform, state: Array, first: bool, config: Any, robot: Any
+    ) -> tuple[str, dict[str, Any]]:
+        if first:
+            return "flip", {"direction": variant.direction, "h": variant.height}
+        return "settle", {}
+
+    def start_state(self, robot: Any, mode: str, params: Mapping[str, Any]) -> Array:
+        """On the platform for a flip; standing on the ground otherwise."""
+        return standing_state(robot, float(params["h"]) if mode == "flip" else 0.0)
+
+    def query_cases(
+        self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30
+    ) -> list[QueryCase]:
+        """Flips in the four directions in turn from their platform (natural length), and settles from a
+        just-landed state (touching down at the heading speed to be stopped, still falling)."""
+        cases = []
+        for mode in self.modes:
+            for j in range(n_per_mode):
+                params = dict(sample_params(mode, rng))
+                if mode == "flip":
+                    params["direction"] = FLIP_DIRECTIONS[j % len(FLIP_DIRECTIONS)]
+                    cases.append(QueryCase(mode, params, self.start_state(robot, mode, params), None, None))
+                else:
+                    state = standing_state(robot)
+                    state[7] = float(params["v"])
+                    state[9] = float(rng.uniform(-1.5, -0.5))
+                    cases.append(QueryCase(mode, params, state, None, horizon))
+        return cases

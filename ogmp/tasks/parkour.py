@@ -1,0 +1,117 @@
+"""Parkour (paper Sec. III-A): advance along a random track of flat ground, blocks and gaps, the mode
+selector choosing pace, jump or leap for each oracle horizon from the track ahead."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ogmp.oracles import Track, TrackElement, sample_params, select_mode
+from ogmp.tasks.base import QueryCase, Task, TerrainBatch, standing_state
+from ogmp.tasks.geometry import track_boxes
+
+Array = NDArray[np.float64]
+
+__all__ = ["ParkourTask", "TrackTerrainBatch", "case_track"]
+
+
+class TrackTerrainBatch(TerrainBatch):
+    """Every world's track as padded element edges ``(n, K+1)`` (+inf past the last) and heights ``(n, K)``."""
+
+    def __init__(self, n_worlds: int) -> None:
+        self.edges = np.full((n_worlds, 1), np.inf)
+        self.heights = np.zeros((n_worlds, 1))
+
+    def set(self, world: int, variant: Track) -> None:
+        edges = variant.edges
+        heights = np.array([e.height for e in variant.elements])
+        if len(edges) > self.edges.shape[1]:
+            grow = len(edges) - self.edges.shape[1]
+            self.edges = np.pad(self.edges, ((0, 0), (0, grow)), constant_values=np.inf)
+            self.heights = np.pad(self.heights, ((0, 0), (0, grow)))
+        self.edges[world] = np.inf
+        self.edges[world, : len(edges)] = edges
+        self.heights[world] = 0.0  # past the last edge (and before the first): the ground at 0
+        self.heights[world, : len(heights)] = heights
+
+    def height(self, x: Array, y: Array, worlds: NDArray[np.int64]) -> Array:
+        edges = self.edges[worlds]  # (n, K+1), +inf padded
+        element = (edges[:, None, :] <= x[:, :, None]).sum(axis=2) - 1  # searchsorted(right) − 1
+        inside = element >= 0
+        return np.where(inside, np.take_along_axis(self.heights[worlds], np.maximum(element, 0), 1), 0.0)
+
+
+def case_track(robot: Any, mode: str, params: Mapping[str, Any], landing_margin: float = 0.15) -> Track | None:
+    """A track that matches ``(mode, params)`` from the standing state (the edge ``w`` ahead of the CoM)."""
+    com_x = float(robot.com_offset_base[0])
+    if mode == "jump":
+        w, h = float(params["w"]), float(params["h"])
+        run_up = max(w - landing_margin, 0.05)
+        kind = "block" if h > 0 else "gap"
+        if abs(h) < 1e-6:
+            return None
+        return Track((TrackElement("flat", run_up), TrackElement(kind, 1.5, h)), x0=com_x)
+    if mode == "leap":
+        w, d = float(params["w"]), float(params["d"])
+        return Track((TrackElement("flat", w), TrackElement("gap", d, -0.5), TrackElement("flat", 1.0)), x0=com_x)
+    return None
+
+
+class ParkourTask(Task):
+    """``ogmp/Parkour-v0``: training tracks of ``track_length`` m (3), test tracks of 10 m; W picks x."""
+
+    name: ClassVar[str] = "parkour"
+    modes: ClassVar[tuple[str, ...]] = ("pace", "jump", "leap")
+    gym_id: ClassVar[str] = "ogmp/Parkour-v0"
+    weights: ClassVar[tuple[float, float, float]] = (1.0, 0.0, 0.0)
+    rho: ClassVar[float] = 0.3
+    episode_steps: ClassVar[int] = 200
+    test_episode_steps: ClassVar[int] = 400
+    observations: ClassVar[tuple[str, ...]] = ("clock", "mode", "heightmap")
+    max_boxes: ClassVar[int] = 64
+    reset_options: ClassVar[tuple[str, ...]] = ("track",)
+
+    def check_options(self, options: Mapping[str, Any]) -> None:
+        if "track" in options and options["track"] is not None and not isinstance(options["track"], Track):
+            raise ValueError(
+                f"options.track: expected an ogmp.oracles.Track (e.g. Track.random(rng)), got {options['track']!r}"
+            )
+
+    def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Track:
+        return options.get("track") or Track.random(rng, config.track_length, **config.track_options)
+
+    def scene_boxes(self, variant: Track, config: Any) -> tuple[Array, float]:
+        return track_boxes(variant)
+
+    def terrain_batch(self, n_worlds: int, config: Any) -> TrackTerrainBatch:
+        return TrackTerrainBatch(n_worlds)
+
+    def oracle_terrain(self, variant: Track) -> Track:
+        return variant
+
+    def start_qpos(self, nominal_qpos: Array, variant: Track) -> Array:
+        qpos = nominal_qpos.copy()
+        qpos[0] = variant.x0
+        return qpos
+
+    def next_command(
+        self, variant: Track, state: Array, first: bool, config: Any, robot: Any
+    ) -> tuple[str, dict[str, Any]]:
+        com_x = state[0] + robot.com_offset_base[0]
+        return select_mode(
+            variant, com_x, pace_speed=config.pace_speed, horizon_time=config.horizon * config.control_dt
+        )
+
+    def query_cases(
+        self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30
+    ) -> list[QueryCase]:
+        """Pace, jump and leap from the standing state; jumps and leaps on a track that matches them."""
+        cases = []
+        for mode in self.modes:
+            for _ in range(n_per_mode):
+                params = dict(sample_params(mode, rng))
+                cases.append(QueryCase(mode, params, standing_state(robot), case_track(robot, mode, params), horizon))
+        return cases
