@@ -14,6 +14,7 @@ import pathlib
 from ogmp.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
 from ogmp.envs.core import OBSERVATION_PARTS
 from ogmp.io import safe_name, save_figure, write_atomic, write_json, write_text
+from ogmp.tasks import task_names
 
 
 def _observations(text: str) -> tuple[str, ...]:
@@ -45,7 +46,7 @@ def _train_defaults():
 def train_main(argv: list[str] | None = None) -> None:
     """``ogmp-train --task {parkour,dive} --oracle {li,lqr,prev,mpc} --rho R --horizon H --obs ...``"""
     parser = argparse.ArgumentParser(prog="ogmp-train", description="Oracle-guided PPO on a task environment.")
-    parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
+    parser.add_argument("--task", choices=task_names(), default="dive")
     parser.add_argument("--oracle", default="prev", help="li, lqr, prev, mpc or module:Class")
     parser.add_argument(
         "--rho",
@@ -241,7 +242,7 @@ def _curve(args: argparse.Namespace, evaluate) -> None:
 def rho_sweep_main(argv: list[str] | None = None) -> None:
     """``ogmp-rho-sweep --task dive --oracle prev li --rho 0.1 0.4 0.8``: grid over ρ, ρ* per oracle, α fit."""
     parser = argparse.ArgumentParser(prog="ogmp-rho-sweep", description="Pick ρ from the α(ε) trend.")
-    parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
+    parser.add_argument("--task", choices=task_names(), default="dive")
     parser.add_argument("--oracle", nargs="+", default=["prev", "li"])
     parser.add_argument("--rho", type=positive_float, nargs="+", default=[0.1, 0.4, 0.8])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])

@@ -24,11 +24,12 @@ from ogmp.encoder.dataset import FEATURE_NAMES, build_dataset
 from ogmp.encoder.train import EncoderConfig, save_encoder, train_encoder
 from ogmp.io import save_figure, write_text
 from ogmp.oracles import make_oracle
+from ogmp.tasks import task_names
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="ogmp-encoder", description=__doc__.split("\n")[0])
-    parser.add_argument("--task", choices=("parkour", "dive"), default="parkour")
+    parser.add_argument("--task", choices=task_names(), default="parkour")
     parser.add_argument("--oracle", default="prev", help="oracle name or module:Class")
     parser.add_argument("--variants", type=int, default=9, help="parameter variants per mode")
     parser.add_argument("--states", type=int, default=9, help="initial states per variant")

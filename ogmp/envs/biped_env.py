@@ -53,7 +53,7 @@ import numpy as np
 
 from ogmp.envs.core import TaskConfig, TaskCore
 
-__all__ = ["BipedTaskEnv", "DiveEnv", "ParkourEnv"]
+__all__ = ["BipedTaskEnv", "DiveEnv", "ParkourEnv", "task_env"]
 
 
 class BipedTaskEnv(gym.Env):
@@ -143,6 +143,13 @@ class BipedTaskEnv(gym.Env):
     def reference(self):
         """The oracle reference the current step is compared with."""
         return self.core.worlds[0].ref
+
+
+def task_env(task: str, render_mode: str | None = None, test: bool = False, **overrides: Any) -> BipedTaskEnv:
+    """One world of the registered ``task`` (its training environment, or the test one with ``test``);
+    ``overrides`` change :class:`TaskConfig` fields. What ``gym.make(task.gym_id)`` calls."""
+    config = TaskConfig.for_task(task)
+    return BipedTaskEnv(config.as_test() if test else config, render_mode, **overrides)
 
 
 class ParkourEnv(BipedTaskEnv):

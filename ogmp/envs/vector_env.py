@@ -16,7 +16,7 @@ from gymnasium.vector import AutoresetMode
 
 from ogmp.envs.core import TaskConfig, TaskCore
 
-__all__ = ["BipedTaskVectorEnv", "DiveVectorEnv", "ParkourVectorEnv"]
+__all__ = ["BipedTaskVectorEnv", "DiveVectorEnv", "ParkourVectorEnv", "task_vector_env"]
 
 
 class BipedTaskVectorEnv(gym.vector.VectorEnv):
@@ -59,6 +59,12 @@ class BipedTaskVectorEnv(gym.vector.VectorEnv):
             obs = obs.copy()
             obs[ended] = self.core.observations(ended)
         return obs, rewards, terminated, truncated, info
+
+
+def task_vector_env(task: str, num_envs: int = 1, test: bool = False, **overrides: Any) -> BipedTaskVectorEnv:
+    """``num_envs`` worlds of the registered ``task``; what ``gym.make_vec(task.gym_id, ...)`` calls."""
+    config = TaskConfig.for_task(task)
+    return BipedTaskVectorEnv(config.as_test() if test else config, num_envs, **overrides)
 
 
 class ParkourVectorEnv(BipedTaskVectorEnv):

@@ -19,6 +19,7 @@ import numpy as np
 
 from ogmp.argtypes import positive_int
 from ogmp.io import save_figure
+from ogmp.tasks import task_names
 
 __all__ = ["main", "plot_estimates"]
 
@@ -58,7 +59,7 @@ def plot_estimates(estimates: list[Any], path: pathlib.Path) -> pathlib.Path:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="ogmp-epsilon", description="Estimate an oracle's ε (paper Sec. II-A).")
-    parser.add_argument("--task", choices=("parkour", "dive"), default="dive")
+    parser.add_argument("--task", choices=task_names(), default="dive")
     parser.add_argument("--oracle", nargs="+", default=["prev"], help="li, lqr, prev, mpc or module:Class")
     parser.add_argument("--per-mode", type=positive_int, default=8, help="sampled task variants per mode")
     parser.add_argument("--seed", type=int, default=0)

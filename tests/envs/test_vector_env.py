@@ -6,13 +6,13 @@ import gymnasium as gym
 import numpy as np
 
 import ogmp.envs  # noqa: F401
-from ogmp.envs import DiveVectorEnv, ParkourVectorEnv
+from ogmp.envs import BipedTaskVectorEnv, DiveVectorEnv
 
 
 def test_make_vec_builds_the_batched_env():
     env = gym.make_vec("ogmp/Parkour-v0", num_envs=3, vectorization_mode="vector_entry_point")
     obs, _ = env.reset(seed=0)
-    assert isinstance(env, ParkourVectorEnv)
+    assert isinstance(env, BipedTaskVectorEnv) and env.config.task == "parkour"
     assert obs.shape == (3, env.single_observation_space.shape[0])
     assert env.observation_space.contains(obs)
     obs, rewards, terminated, truncated, info = env.step(np.zeros((3, 10)))
