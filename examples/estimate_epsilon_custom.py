@@ -25,8 +25,8 @@ import pathlib
 
 import numpy as np
 
-from ogmp.epsilon.cli import plot_estimates
-from ogmp.epsilon.estimate import epsilon_filename, estimate_epsilon
+from ogmp.analysis.epsilon import epsilon_filename, estimate_epsilon
+from ogmp.analysis.plots import plot_estimates
 from ogmp.oracles import Oracle, Reference, make_oracle, register_oracle
 from ogmp.oracles.plan import ModePlan
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["safe_name", "save_figure", "write_atomic", "write_json", "write_text"]
+__all__ = ["safe_name", "save_figure", "write_atomic", "write_gif", "write_json", "write_text"]
 
 
 def _temporary(path: pathlib.Path) -> pathlib.Path:
@@ -56,6 +56,18 @@ def save_figure(fig: Any, path: str | os.PathLike, dpi: int = 110) -> pathlib.Pa
         return write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi))
     finally:
         plt.close(fig)
+
+
+def write_gif(path: str | os.PathLike, frames: Any, frame_seconds: float = 0.03) -> pathlib.Path:
+    """RGB ``frames`` (each ``(H, W, 3)`` uint8) as a looping GIF at ``frame_seconds`` per frame, atomically."""
+    from PIL import Image
+
+    images = [Image.fromarray(frame) for frame in frames]
+    if not images:
+        raise ValueError("frames: no frames to write")
+    options = {"format": "GIF", "save_all": True, "append_images": images[1:], "loop": 0}
+    options["duration"] = round(1000 * frame_seconds)
+    return write_atomic(path, lambda tmp: images[0].save(tmp, **options))
 
 
 def safe_name(text: str) -> str:

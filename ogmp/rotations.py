@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -29,6 +30,7 @@ __all__ = [
     "quat_from_matrix",
     "quat_from_rotvec",
     "quat_from_yaw",
+    "quat_matrix",
     "quat_multiply",
     "quat_normalize",
     "quat_rotate",
@@ -222,3 +224,14 @@ def quat_average(q: ArrayLike, weights: ArrayLike | None = None, *, method: str 
     _, vecs = np.linalg.eigh(M)
     avg = vecs[:, -1]
     return avg if avg[0] >= 0 else -avg
+
+
+@numba.njit(cache=True, nogil=True)
+def quat_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
+    """Rotation matrix (3, 3) of the unit quaternion (w, x, y, z): compiled (Numba), for use inside other
+    compiled kernels (the oracles' and the environments')."""
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R

@@ -9,7 +9,7 @@ from dataclasses import asdict
 import pytest
 
 from ogmp.cli import eval_main, rho_sweep_main, train_main
-from ogmp.epsilon.cli import main as epsilon_main
+from ogmp.cli.epsilon import main as epsilon_main
 from ogmp.train import TrainConfig
 
 

@@ -36,7 +36,7 @@ def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
 
 
 def test_safe_name_makes_oracle_specs_file_safe():
-    from ogmp.epsilon.estimate import epsilon_filename
+    from ogmp.analysis.epsilon import epsilon_filename
     from ogmp.io import safe_name
 
     assert safe_name("examples/my_oracle.py:Ballistic-2") == "examples_my_oracle_py_Ballistic-2"

@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from ogmp.oracles.kernels import quat_matrix
+from ogmp.rotations import quat_matrix
 
 __all__ = ["base_readout", "tracking_errors"]
 

@@ -20,6 +20,8 @@ import math
 import numba
 import numpy as np
 
+from ogmp.rotations import quat_matrix
+
 __all__ = [
     "all_finite",
     "base_trajectory",
@@ -52,16 +54,6 @@ def _rotvec_matrix(x: float, y: float, z: float) -> np.ndarray:
     R[0, 0], R[0, 1], R[0, 2] = c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s
     R[1, 0], R[1, 1], R[1, 2] = ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s
     R[2, 0], R[2, 1], R[2, 2] = kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v
-    return R
-
-
-@_jit
-def quat_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
-    """Rotation matrix (3, 3) of the unit quaternion (w, x, y, z)."""
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
     return R
 
 

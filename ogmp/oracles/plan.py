@@ -26,11 +26,11 @@ from numpy.typing import NDArray
 from ogmp.models.srb import GRAVITY
 from ogmp.oracles import kernels
 from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
+from ogmp.oracles.reference import BaseState, Reference
 from ogmp.oracles.terrain import FlatTerrain, Terrain
 
 if TYPE_CHECKING:
     from ogmp.models.robot import RobotModel
-    from ogmp.oracles.base import BaseState, Reference
 
 Array = NDArray[np.float64]
 
@@ -169,11 +169,8 @@ class ModePlan:
         foot_positions: Array | None = None,
     ) -> Reference:
         """A :class:`Reference` from its world arrays (no conversion; see :meth:`make_reference`)."""
-        global _Reference
-        if _Reference is None:
-            from ogmp.oracles.base import Reference as _Reference
         n1 = self.n + 1
-        return _Reference(
+        return Reference(
             t=self.t[:n1].copy(),
             dt=self.dt,
             position=position,
@@ -192,9 +189,6 @@ class ModePlan:
             foot_moments=foot_moments,
             info=dict(info or {}),
         )
-
-
-_Reference: Any = None  # ogmp.oracles.base.Reference, imported on first use (base imports this module)
 
 
 @functools.lru_cache(maxsize=64)

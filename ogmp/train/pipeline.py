@@ -18,31 +18,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
-from tensordict import TensorDict
 
 from ogmp.envs.biped_env import BipedTaskEnv
 from ogmp.envs.core import TaskConfig, TaskCore
+from ogmp.train.policy import policy_actions, reset_policy
 
 __all__ = ["InferencePipeline", "Rollout", "policy_actions", "reset_policy"]
-
-
-def policy_actions(policy: Any, observations: NDArray[np.float32]) -> NDArray[np.float64]:
-    """Joint PD targets ``(N, 10)`` [rad] from an rsl_rl inference policy for numpy observations ``(N, obs_dim)``."""
-    obs = torch.as_tensor(np.asarray(observations, dtype=np.float32))
-    with torch.inference_mode():
-        actions = policy(TensorDict({"policy": obs}, batch_size=[len(obs)]))
-    return actions.numpy().astype(float)
-
-
-def reset_policy(policy: Any, done: NDArray[np.bool_] | None = None) -> None:
-    """Clear a recurrent policy's memory: every world's, or only those marked in ``done (N,)``."""
-    if hasattr(policy, "reset"):
-        params = next(policy.parameters(), None) if hasattr(policy, "parameters") else None
-        device = params.device if params is not None else None
-        with torch.inference_mode():  # the hidden state was made under inference mode
-            policy.reset(None if done is None else torch.as_tensor(done, device=device))
 
 
 @dataclass

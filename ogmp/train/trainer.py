@@ -25,6 +25,7 @@ from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.io import write_atomic, write_json, write_text
 from ogmp.oracles import oracle_class
 from ogmp.tasks import get_task
+from ogmp.train.policy import reset_policy
 from ogmp.train.rsl_env import RslVecEnv
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "RunSetupError",
     "TrainConfig",
     "evaluate",
+    "evaluate_checkpoints",
     "evaluate_policy",
     "load_policy",
     "ppo_config",
@@ -352,11 +354,22 @@ def evaluate(
     return evaluate_policy(policy, env, episodes, cfg.task, seed=cfg.seed + 1)
 
 
+def evaluate_checkpoints(run_dir: str | os.PathLike, episodes: int = 20, num_envs: int = 10) -> list[dict[str, Any]]:
+    """:func:`evaluate` at every ``model_<iteration>.pt`` of a run, in iteration order: one summary row
+    each, with its ``iteration``."""
+    run_dir = pathlib.Path(run_dir)
+    checkpoints = sorted(run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    if not checkpoints:
+        raise RunSetupError(f"run_dir: no model_<iteration>.pt checkpoints in {str(run_dir)!r}")
+    return [
+        {"iteration": int(path.stem.split("_")[1]), **evaluate(run_dir, episodes, path.name, num_envs).summary()}
+        for path in checkpoints
+    ]
+
+
 def evaluate_policy(policy: Any, env: RslVecEnv, episodes: int, task: str, *, seed: int | None = None) -> EvalResult:
     """Run ``episodes`` episodes of ``policy`` in ``env`` (a test-environment batch) from a reset with
     ``seed`` (the same seed gives the same task variants, so evaluations are comparable)."""
-    from ogmp.train.pipeline import reset_policy
-
     num_envs = env.num_envs
     returns, lengths, displacements, landed = [], [], [], []
     running = np.zeros(num_envs)

@@ -65,7 +65,7 @@ def test_latent_keeps_every_reference_among_its_own_mode(parkour, trained_parkou
     (The silhouette by mode is not asserted: over seeds it ranges 0.3–0.7 for this data, whose own
     silhouette is about 0.2 — a pace family spread along its speed is long next to the gaps between modes.)
     """
-    from ogmp.encoder.cli import nearest_neighbour_accuracy, silhouette
+    from ogmp.encoder.report import nearest_neighbour_accuracy, silhouette
 
     flat = parkour.normalized().reshape(len(parkour), -1)
     assert nearest_neighbour_accuracy(flat, parkour.labels) == 1.0  # the oracle's references: separable
@@ -75,7 +75,7 @@ def test_latent_keeps_every_reference_among_its_own_mode(parkour, trained_parkou
 
 
 def test_nearest_neighbour_accuracy_by_hand():
-    from ogmp.encoder.cli import nearest_neighbour_accuracy
+    from ogmp.encoder.report import nearest_neighbour_accuracy
 
     # on a line 0, 1 | 1.4, 5: point 1's nearest is 1.4 (the other label), the rest are right
     z = np.array([[0.0], [1.0], [1.4], [5.0]])
@@ -115,7 +115,7 @@ def test_bad_inputs_are_named():
 
 
 def test_silhouette_of_separated_and_mixed_clusters():
-    from ogmp.encoder.cli import silhouette
+    from ogmp.encoder.report import silhouette
 
     rng = np.random.default_rng(0)
     tight = np.concatenate([rng.normal(0, 0.01, (10, 2)), rng.normal(5, 0.01, (10, 2))])
@@ -129,7 +129,7 @@ def test_silhouette_of_separated_and_mixed_clusters():
 def test_cli_writes_encoder_figures_and_summary(tmp_path):
     import json
 
-    from ogmp.encoder.cli import main
+    from ogmp.cli.encoder import main
 
     main(["--task", "dive", "--variants", "2", "--states", "1", "--epochs", "3", "--out", str(tmp_path)])
     for name in ("encoder.pt", "latent.png", "reconstruction.png", "summary.json"):

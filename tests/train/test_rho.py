@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ogmp.analysis.rho import AlphaFit, Trial, best_rho, fit_alpha, resolve_auto_rho
 from ogmp.cli import rho_sweep_main, train_main
-from ogmp.train.rho import AlphaFit, Trial, best_rho, fit_alpha, resolve_auto_rho
 
 
 def trials_for(table: dict[str, dict[float, float]]) -> list[Trial]:

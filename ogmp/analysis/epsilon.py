@@ -3,8 +3,8 @@
 :func:`task_cases` draws the queries of a task (parkour: pace, jump and leap from the standing state
 on a matching track; dive: flips in all four directions from a platform, and settles from a just-landed
 state), :func:`estimate_epsilon` queries the oracle for each, finds the nearest feasible trajectory
-(:func:`~ogmp.epsilon.feasible.nearest_feasible`) and aggregates. The estimate is a *lower bound* on
-the oracle's ε under the feasibility model (see :mod:`ogmp.epsilon.feasible`).
+(:func:`~ogmp.analysis.feasible.nearest_feasible`) and aggregates. The estimate is a *lower bound* on
+the oracle's ε under the feasibility model (see :mod:`ogmp.analysis.feasible`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ogmp.epsilon.feasible import FeasibilityModel, check_reference, nearest_feasible
+from ogmp.analysis.feasible import FeasibilityModel, check_reference, nearest_feasible
 from ogmp.io import safe_name, write_json
 from ogmp.oracles import Oracle
 from ogmp.oracles.consistency import constraint_violation

@@ -45,7 +45,7 @@ class NominalPoseController:
 
 def policy_controller(run_dir: str | os.PathLike, checkpoint: str = "last.pt") -> Controller:
     """The inference policy of a training run as a :class:`Controller`."""
-    from ogmp.train.pipeline import policy_actions, reset_policy
+    from ogmp.train.policy import policy_actions, reset_policy
     from ogmp.train.trainer import load_policy
 
     policy, _, _ = load_policy(run_dir, checkpoint, num_envs=1)

@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from ogmp.analysis.rollout_epsilon import NominalPoseController, rollout_epsilon
 from ogmp.envs import TaskConfig
 from ogmp.envs.vector_env import BipedTaskVectorEnv
-from ogmp.epsilon.rollout import NominalPoseController, rollout_epsilon
 from ogmp.oracles import Track, TrackElement
 
 FLAT = Track((TrackElement("flat", 20.0),))

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from ogmp.epsilon.cli import main as epsilon_main
-from ogmp.epsilon.estimate import bootstrap_interval, task_cases
+from ogmp.analysis.epsilon import bootstrap_interval, task_cases
+from ogmp.cli.epsilon import main as epsilon_main
 from ogmp.models.robot import load_biped
 from ogmp.oracles import select_mode
 

@@ -13,48 +13,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import pathlib
-from typing import Any
 
-import numpy as np
-
-from ogmp.argtypes import positive_int
-from ogmp.io import save_figure
+from ogmp.analysis.plots import plot_estimates
+from ogmp.cli.argtypes import positive_int
 from ogmp.tasks import task_names
 
-__all__ = ["main", "plot_estimates"]
-
-
-def plot_estimates(estimates: list[Any], path: pathlib.Path) -> pathlib.Path:
-    """One panel per mode: every case's ε̂ per oracle (dots) with the mean and its 95 % interval."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    modes = [*dict.fromkeys(m for e in estimates for m in e.per_mode), "all"]
-    fig, axes = plt.subplots(1, len(modes), figsize=(2.6 * len(modes), 3.2), sharey=True, squeeze=False)
-    rng = np.random.default_rng(0)
-    for ax, mode in zip(axes[0], modes, strict=True):
-        for j, est in enumerate(estimates):
-            values = [c.epsilon for c in est.cases if c.success and mode in ("all", c.mode)]
-            stats = est.overall if mode == "all" else est.per_mode[mode]
-            ax.scatter(j + rng.uniform(-0.12, 0.12, len(values)), values, s=9, alpha=0.5, color=f"C{j}")
-            ax.errorbar(
-                [j],
-                [stats["mean"]],
-                yerr=[[stats["mean"] - stats["ci_low"]], [stats["ci_high"] - stats["mean"]]],
-                fmt="D",
-                color="k",
-                ms=4,
-                capsize=3,
-            )
-        ax.set_xticks(range(len(estimates)), [e.oracle for e in estimates], rotation=30)
-        ax.set_title(mode)
-        ax.grid(alpha=0.3, axis="y")
-    axes[0][0].set_ylabel("ε̂ (lower bound) [m]")
-    fig.suptitle(f"{estimates[0].task}: W = diag{estimates[0].weights}", fontsize=9)
-    fig.tight_layout()
-    return save_figure(fig, path)
+__all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -71,7 +35,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     if args.rollout is not None:
-        from ogmp.epsilon.rollout import policy_controller, rollout_epsilon
+        from ogmp.analysis.rollout_epsilon import policy_controller, rollout_epsilon
         from ogmp.train.trainer import RunSetupError, load_policy
 
         try:
@@ -87,7 +51,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {path}")
         return
 
-    from ogmp.epsilon.estimate import epsilon_filename, estimate_epsilon
+    from ogmp.analysis.epsilon import epsilon_filename, estimate_epsilon
     from ogmp.oracles import make_oracle
 
     try:

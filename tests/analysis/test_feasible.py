@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from oracle_helpers import standing
 
-from ogmp.epsilon import check_reference, nearest_feasible, weighted_distance
-from ogmp.epsilon.estimate import Case, estimate_epsilon, oracle_name
-from ogmp.epsilon.feasible import STARTS
+from ogmp.analysis import check_reference, nearest_feasible, weighted_distance
+from ogmp.analysis.epsilon import Case, estimate_epsilon, oracle_name
+from ogmp.analysis.feasible import STARTS
 from ogmp.models.robot import load_biped
 from ogmp.models.srb import SRBModel
 from ogmp.oracles import Oracle, Reference, make_oracle

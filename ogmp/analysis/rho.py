@@ -1,7 +1,7 @@
 """Picking the exploration bound ρ from an oracle's ε (paper Sec. II-A: ρ* = α(ε), α non-decreasing).
 
-:func:`run_sweep` trains one policy per (oracle, ρ, seed) of a grid (local processes by default, Ray
-Tune when asked, so that a cluster can take the grid), evaluates each in the test environment, and
+:func:`run_sweep` trains one policy per (oracle, ρ, seed) of a grid (:func:`ogmp.analysis.grid.run_grid`:
+local processes by default, Ray Tune when asked), evaluates each in the test environment, and
 takes ρ* per oracle as the ρ of the best mean test return. :func:`fit_alpha` fits a monotone
 non-decreasing α to the (ε̂, ρ*) pairs by isotonic regression (scikit-learn); the :class:`AlphaFit`
 is stored as JSON and predicts ρ for a new oracle from its ε̂ (``ogmp-train --rho auto``).
@@ -16,16 +16,25 @@ import json
 import math
 import os
 import pathlib
-import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 from sklearn.isotonic import IsotonicRegression
 
+from ogmp.analysis.grid import run_grid
 from ogmp.io import safe_name, write_json
 
-__all__ = ["AlphaFit", "Trial", "best_rho", "fit_alpha", "oracle_epsilon", "resolve_auto_rho", "run_sweep"]
+__all__ = [
+    "AlphaFit",
+    "Trial",
+    "best_rho",
+    "fit_alpha",
+    "oracle_epsilon",
+    "resolve_auto_rho",
+    "run_sweep",
+    "trial_of",
+]
 
 
 @dataclass(frozen=True)
@@ -44,54 +53,24 @@ class Trial:
     seconds: float = 0.0
 
 
-def run_trial(spec: dict[str, Any]) -> dict[str, Any]:
-    """Train and evaluate one grid point (``spec``: task, oracle, rho, seed, iterations, num_envs,
-    steps_per_env, episodes, run_dir); reuses a finished ``trial.json``."""
-    run_dir = pathlib.Path(spec["run_dir"])
-    done = run_dir / "trial.json"
-    if done.is_file():
-        return json.loads(done.read_text())
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    import torch
-
-    from ogmp.train.trainer import TrainConfig, evaluate, train
-
-    torch.set_num_threads(int(spec.get("torch_threads", 1)))
-    cfg = TrainConfig(
-        task=spec["task"],
-        oracle=spec["oracle"],
-        rho=float(spec["rho"]),
-        seed=int(spec["seed"]),
-        iterations=int(spec["iterations"]),
-        num_envs=int(spec["num_envs"]),
-        steps_per_env=int(spec["steps_per_env"]),
-        # the default mini-batch count, or the largest count that divides a smaller number of worlds
-        mini_batches=math.gcd(TrainConfig.mini_batches, int(spec["num_envs"])),
-        save_interval=max(int(spec["iterations"]), 1),
-    )
-    start = time.perf_counter()
-    train(cfg, run_dir, resume=(run_dir / "last.pt").is_file())
-    summary = evaluate(run_dir, episodes=int(spec["episodes"]), num_envs=min(int(spec["episodes"]), 10)).summary()
-    trial = Trial(
-        oracle=cfg.oracle,
-        rho=cfg.rho,  # type: ignore[arg-type]
-        seed=cfg.seed,
-        run_dir=str(run_dir),
+def trial_of(record: dict[str, Any]) -> Trial:
+    """The :class:`Trial` of a grid record (:func:`ogmp.analysis.grid.run_point`), or of a ``trial.json``
+    written by an earlier version of the sweep (the Trial's own fields)."""
+    if "summary" not in record:
+        return Trial(**{k: record[k] for k in Trial.__dataclass_fields__ if k in record})
+    fields, summary = record["fields"], record["summary"]
+    return Trial(
+        oracle=fields["oracle"],
+        rho=float(fields["rho"]),
+        seed=int(fields["seed"]),
+        run_dir=record["run_dir"],
         return_mean=summary["return_mean"],
         return_std=summary["return_std"],
         length_mean=summary["length_mean"],
         flips_landed=summary["flips_landed"],
-        samples=cfg.iterations * cfg.num_envs * cfg.steps_per_env,
-        seconds=time.perf_counter() - start,
+        samples=int(record["samples"]),
+        seconds=float(record["seconds"]),
     )
-    write_json(done, asdict(trial))
-    return asdict(trial)
-
-
-def _ray_trial(config: dict[str, Any]) -> None:  # pragma: no cover - runs inside Ray workers
-    from ray import tune
-
-    tune.report(run_trial(config["spec"]))
 
 
 def best_rho(trials: list[Trial], oracle: str) -> float:
@@ -171,7 +150,7 @@ def oracle_epsilon(
 ) -> float:
     """ε̂ of ``oracle`` on ``task``: read from ``epsilon_dir/epsilon_<task>_<oracle>.json`` (written by
     ``ogmp-epsilon``) when there, else estimated now (and written there)."""
-    from ogmp.epsilon.estimate import epsilon_filename, estimate_epsilon
+    from ogmp.analysis.epsilon import epsilon_filename, estimate_epsilon
     from ogmp.oracles import make_oracle
 
     path = pathlib.Path(epsilon_dir) / epsilon_filename(task, oracle) if epsilon_dir is not None else None
@@ -208,40 +187,19 @@ def run_sweep(
     if not oracles:
         raise ValueError("oracles: at least one oracle is needed")
     out = pathlib.Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    specs = [
-        {
-            "task": task,
-            "oracle": oracle,
-            "rho": float(rho),
-            "seed": int(seed),
-            "iterations": iterations,
-            "num_envs": num_envs,
-            "steps_per_env": steps_per_env,
-            "episodes": episodes,
-            "run_dir": str((out / f"{safe_name(oracle)}_rho{rho:g}_seed{seed}").resolve()),
-        }
-        for oracle in oracles
-        for rho in rhos
-        for seed in seeds
-    ]
-    if backend == "ray":
-        results = _run_ray(specs, out, workers)
-    elif workers <= 1:
-        results = []
-        for spec in specs:
-            results.append(run_trial(spec))
-            print(_trial_line(results[-1]), flush=True)
-    else:
-        import concurrent.futures
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            results = list(pool.map(run_trial, specs))
-        for r in results:
-            print(_trial_line(r), flush=True)
-    trials = [Trial(**r) for r in results]
+    base = {"task": task, "iterations": iterations, "num_envs": num_envs, "steps_per_env": steps_per_env}
+    axes = {"oracle": list(oracles), "rho": [float(r) for r in rhos], "seed": [int(v) for v in seeds]}
+    results = run_grid(
+        base,
+        axes,
+        out,
+        episodes=episodes,
+        backend=backend,
+        workers=workers,
+        name=lambda p: f"{safe_name(p['oracle'])}_rho{p['rho']:g}_seed{p['seed']}",
+        on_record=lambda r: print(_trial_line(trial_of(r)), flush=True),
+    )
+    trials = [trial_of(r) for r in results]
     write_json(out / "sweep.json", {"task": task, "trials": [asdict(t) for t in trials]})
     epsilons = {o: oracle_epsilon(task, o, epsilon_dir or out, n_per_mode=epsilon_per_mode) for o in oracles}
     fit = fit_alpha(task, epsilons, trials)
@@ -249,33 +207,12 @@ def run_sweep(
     return trials, fit
 
 
-def _trial_line(r: dict[str, Any]) -> str:
+def _trial_line(t: Trial) -> str:
     return (
-        f"{r['oracle']:>6} ρ={r['rho']:<5g} seed {r['seed']}: test return {r['return_mean']:7.2f} ± "
-        f"{r['return_std']:.2f}, length {r['length_mean']:6.1f}, flips landed {r['flips_landed']:.2f} "
-        f"({r['samples']} samples, {r['seconds']:.0f} s)"
+        f"{t.oracle:>6} ρ={t.rho:<5g} seed {t.seed}: test return {t.return_mean:7.2f} ± "
+        f"{t.return_std:.2f}, length {t.length_mean:6.1f}, flips landed {t.flips_landed:.2f} "
+        f"({t.samples} samples, {t.seconds:.0f} s)"
     )
-
-
-def _run_ray(specs: list[dict[str, Any]], out: pathlib.Path, workers: int) -> list[dict[str, Any]]:
-    try:
-        from ray import tune
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ValueError("backend: 'ray' needs Ray Tune: pip install 'ogmp[ray]'") from exc
-    tuner = tune.Tuner(
-        tune.with_resources(_ray_trial, {"cpu": 1}),
-        param_space={"spec": tune.grid_search(specs)},
-        tune_config=tune.TuneConfig(max_concurrent_trials=max(workers, 1)),
-        run_config=tune.RunConfig(storage_path=str(out.resolve() / "ray"), name="rho_sweep"),
-    )
-    grid = tuner.fit()
-    results = []
-    for res in grid:
-        if res.error:
-            raise RuntimeError(f"ray trial failed: {res.error}")
-        results.append({k: res.metrics[k] for k in Trial.__dataclass_fields__})
-    order = {s["run_dir"]: i for i, s in enumerate(specs)}
-    return sorted(results, key=lambda r: order[r["run_dir"]])
 
 
 def resolve_auto_rho(

@@ -1,0 +1,77 @@
+"""``ogmp-eval``: a trained policy in the paper's test environment, its evaluation curve over the
+checkpoints, and a rendered episode."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import pathlib
+
+from ogmp.cli.argtypes import positive_int
+from ogmp.io import write_json
+
+__all__ = ["main"]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``ogmp-eval --run-dir DIR [--episodes 100]``: the policy in the paper's test environment."""
+    parser = argparse.ArgumentParser(prog="ogmp-eval", description="Evaluate a trained policy.")
+    parser.add_argument("--run-dir", type=pathlib.Path, required=True)
+    parser.add_argument("--checkpoint", default="last.pt")
+    parser.add_argument("--episodes", type=positive_int, default=100)
+    parser.add_argument("--num-envs", type=positive_int, default=10)
+    parser.add_argument(
+        "--curve", action="store_true", help="evaluate every model_<it>.pt: write eval_curve.csv and eval_curve.png"
+    )
+    parser.add_argument("--video", type=pathlib.Path, default=None, help="also render one episode to this GIF")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the rendered episode")
+    args = parser.parse_args(argv)
+
+    from ogmp.train import evaluate
+    from ogmp.train.trainer import RunSetupError
+
+    try:
+        if args.curve:
+            _curve(args)
+            return
+        result = evaluate(args.run_dir, episodes=args.episodes, checkpoint=args.checkpoint, num_envs=args.num_envs)
+    except RunSetupError as err:  # a missing or unreadable run directory or checkpoint, named
+        parser.error(str(err))
+    summary = result.summary()
+    for key, value in summary.items():
+        print(f"{key:>18}: {value:.3f}" if isinstance(value, float) else f"{key:>18}: {value}")
+    write_json(args.run_dir / f"eval_{pathlib.Path(args.checkpoint).stem}.json", summary)
+    if args.video is not None:
+        _video(args.run_dir, args.checkpoint, args.video, args.seed)
+
+
+def _video(run_dir: pathlib.Path, checkpoint: str, path: pathlib.Path, seed: int) -> None:
+    """One test episode through the inference pipeline, rendered with the reference ghost, as a GIF."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from ogmp.io import write_gif
+    from ogmp.train.pipeline import InferencePipeline
+
+    pipe = InferencePipeline.from_run(run_dir, checkpoint, render=True)
+    rollout = pipe.rollout(seed=seed)
+    pipe.close()
+    write_gif(path, rollout.frames, frame_seconds=0.03)
+    print(f"wrote {path}: {len(rollout.frames)} frames, return {rollout.returns[0]:.2f}, length {rollout.lengths[0]}")
+
+
+def _curve(args: argparse.Namespace) -> None:
+    """The evaluation-return curve over a run's checkpoints (test environment)."""
+    from ogmp.analysis.plots import plot_eval_curve, write_csv
+    from ogmp.train import evaluate_checkpoints
+
+    rows = evaluate_checkpoints(args.run_dir, episodes=args.episodes, num_envs=args.num_envs)
+    for row in rows:
+        print(
+            f"iteration {row['iteration']:6d}: return {row['return_mean']:7.2f} ± {row['return_std']:.2f}"
+            f", length {row['length_mean']:6.1f}, flips landed {row['flips_landed']:.2f}"
+        )
+    csv = write_csv(args.run_dir / "eval_curve.csv", rows)
+    plot_eval_curve(rows, args.episodes, args.run_dir / "eval_curve.png")
+    print(f"wrote {csv} and eval_curve.png")

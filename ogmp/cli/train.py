@@ -1,0 +1,160 @@
+"""``ogmp-train``: oracle-guided PPO on a task environment (argparse, then :func:`ogmp.train.train`)."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import math
+import pathlib
+
+from ogmp.cli.argtypes import non_negative_float, non_negative_int, positive_int
+from ogmp.envs.core import OBSERVATION_PARTS
+from ogmp.io import safe_name
+from ogmp.tasks import task_names
+
+__all__ = ["main"]
+
+
+def _observations(text: str) -> tuple[str, ...]:
+    parts = tuple(p for p in text.split(",") if p)
+    unknown = set(parts) - set(OBSERVATION_PARTS)
+    if unknown:
+        raise argparse.ArgumentTypeError(f"--obs: unknown part(s) {sorted(unknown)}; choose from {OBSERVATION_PARTS}")
+    return parts
+
+
+def _rho(text: str) -> float | str:
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of metres or 'auto', got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number of metres, got {text!r}")
+    return value
+
+
+def _train_defaults():
+    from ogmp.train.trainer import TrainConfig
+
+    return TrainConfig()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``ogmp-train --task {parkour,dive} --oracle {li,lqr,prev,mpc} --rho R --horizon H --obs ...``"""
+    parser = argparse.ArgumentParser(prog="ogmp-train", description="Oracle-guided PPO on a task environment.")
+    parser.add_argument("--task", choices=task_names(), default="dive")
+    parser.add_argument("--oracle", default="prev", help="li, lqr, prev, mpc or module:Class")
+    parser.add_argument(
+        "--rho",
+        type=_rho,
+        default=None,
+        help="exploration bound [m] (task default), or 'auto': predicted from the oracle's ε̂ by --alpha-fit",
+    )
+    parser.add_argument(
+        "--alpha-fit",
+        type=pathlib.Path,
+        default=None,
+        help="α fit for --rho auto (default runs/rho_sweep_<task>/alpha_fit.json, written by ogmp-rho-sweep)",
+    )
+    parser.add_argument(
+        "--epsilon-dir",
+        type=pathlib.Path,
+        default=None,
+        help="--rho auto: where ogmp-epsilon wrote the oracle's ε̂ (default: the fit's folder; estimated if absent)",
+    )
+    parser.add_argument("--horizon", type=positive_int, default=30, help="oracle horizon Δt [control steps]")
+    parser.add_argument(
+        "--obs",
+        type=_observations,
+        default=None,
+        help=f"comma-separated observation parts beyond proprioception, of {OBSERVATION_PARTS}",
+    )
+    defaults = _train_defaults()
+    parser.add_argument("--num-envs", type=positive_int, default=defaults.num_envs, help="worlds stepped together")
+    parser.add_argument(
+        "--steps-per-env",
+        type=positive_int,
+        default=defaults.steps_per_env,
+        help="rollout steps per world and iteration",
+    )
+    parser.add_argument(
+        "--mini-batches",
+        type=positive_int,
+        default=defaults.mini_batches,
+        help="PPO mini-batches per epoch (must divide --num-envs: each holds whole worlds)",
+    )
+    parser.add_argument("--epochs", type=positive_int, default=defaults.epochs, help="PPO epochs per iteration")
+    parser.add_argument("--iterations", type=positive_int, default=100)
+    parser.add_argument("--save-interval", type=positive_int, default=10)
+    parser.add_argument(
+        "--eval-episodes",
+        type=non_negative_int,
+        default=10,
+        help="test-environment episodes at every checkpoint (0: none)",
+    )
+    parser.add_argument(
+        "--entropy-coef",
+        type=non_negative_float,
+        default=0.0,
+        help="PPO entropy bonus (0: none; the learned std may collapse)",
+    )
+    parser.add_argument(
+        "--min-std",
+        type=non_negative_float,
+        default=1e-6,
+        help="floor of the learned action std (the paper fixed it at 0.13)",
+    )
+    parser.add_argument(
+        "--device", default="cpu", help="torch device of the policy and the PPO update, e.g. cuda (worlds: CPU)"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
+    parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --run-dir from last.pt")
+    args = parser.parse_args(argv)
+
+    from ogmp.train import TrainConfig, train
+
+    if args.rho == "auto":
+        from ogmp.analysis.rho import resolve_auto_rho
+
+        fit = args.alpha_fit or pathlib.Path("runs") / f"rho_sweep_{args.task}" / "alpha_fit.json"
+        try:
+            args.rho = resolve_auto_rho(args.task, args.oracle, fit, args.epsilon_dir)
+        except ValueError as err:
+            parser.error(str(err))
+    fields = dict(
+        task=args.task,
+        oracle=args.oracle,
+        rho=args.rho,
+        horizon=args.horizon,
+        observations=args.obs,
+        iterations=args.iterations,
+        save_interval=args.save_interval,
+        eval_episodes=args.eval_episodes,
+        entropy_coef=args.entropy_coef,
+        min_std=args.min_std,
+        device=args.device,
+        seed=args.seed,
+    )
+    if not args.paper:
+        fields.update(
+            num_envs=args.num_envs, steps_per_env=args.steps_per_env, mini_batches=args.mini_batches, epochs=args.epochs
+        )
+    try:
+        cfg = TrainConfig.paper(**fields) if args.paper else TrainConfig(**fields)
+    except ValueError as err:
+        parser.error(str(err))
+    run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{safe_name(args.oracle)}"
+    from ogmp.train.trainer import RunSetupError
+
+    try:
+        last = train(cfg, run_dir, resume=args.resume)
+    except RunSetupError as err:  # an unreadable run directory or checkpoint, named; nothing was written
+        parser.error(str(err))
+    print(f"wrote {last}")
