@@ -29,6 +29,7 @@ from ogmp.analysis.epsilon import epsilon_filename, estimate_epsilon
 from ogmp.analysis.plots import plot_estimates
 from ogmp.oracles import Oracle, Reference, make_oracle, register_oracle
 from ogmp.oracles.plan import ModePlan
+from ogmp.tasks import task_names
 
 
 class BallisticLinearOracle(Oracle):
@@ -66,7 +67,7 @@ class BallisticLinearOracle(Oracle):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", choices=("dive", "parkour"), default="dive")
+    parser.add_argument("--task", choices=task_names(), default="dive")
     parser.add_argument("--per-mode", type=int, default=4)
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/epsilon_custom"))
     args = parser.parse_args()

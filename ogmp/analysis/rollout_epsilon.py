@@ -27,7 +27,7 @@ QUANTILES: tuple[float, ...] = (0.5, 0.9, 0.95, 0.99)
 
 
 class Controller(Protocol):
-    """Observations ``(N, obs_dim)`` in, joint PD targets ``(N, 10)`` [rad] out; an optional
+    """Observations ``(N, obs_dim)`` in, joint PD targets ``(N, nu)`` [rad] out; an optional
     ``reset(done (N,) bool)`` clears the memory of the worlds whose episode ended."""
 
     def __call__(self, observations: NDArray[np.float32]) -> NDArray[np.float64]: ...
@@ -37,7 +37,7 @@ class NominalPoseController:
     """Holds the robot's nominal joint angles (a baseline that needs no training)."""
 
     def __init__(self, nominal_joints: ArrayLike) -> None:
-        self.nominal = np.asarray(nominal_joints, dtype=float).reshape(10)
+        self.nominal = np.asarray(nominal_joints, dtype=float).ravel()
 
     def __call__(self, observations: NDArray[np.float32]) -> NDArray[np.float64]:
         return np.repeat(self.nominal[None, :], len(observations), axis=0)

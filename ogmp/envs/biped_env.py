@@ -21,23 +21,41 @@ height map (optional)      13    terrain height ahead minus under the base, 0 �
 
 Parkour default: all parts (51; 48 with a 2-D encoder latent as the paper). Dive default: no height map (37).
 
-Action (``Box(-π, π, (10,))``): joint PD set points [rad] (position actuators inside MuJoCo, torque
-limits ±30 N·m, ±50 at the knees; targets are clipped to the joint ranges by the actuators).
+Action (``Box(-π, π, (nu,))``, one per actuator: 10 for the packaged biped): joint PD set points [rad]
+(position actuators inside MuJoCo, torque limits ±30 N·m, ±50 at the knees; targets are clipped to the
+joint ranges by the actuators).
 
 Reward (paper Eq. 11)
 =====================
 
-``0.475 e^{-5 e_o} + 0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 [a non-foot geom touches the terrain]``,
+``w_o e^{-k_o e_o} + w_p e^{-k_p e_p} + w_τ e^{-k_τ ‖τ‖} − c [a non-foot geom touches the terrain]``,
 ``e_o`` the rotation angle [rad] and ``e_p`` the distance [m] of the base from the oracle reference
-at the same env step, ``τ`` the actuator torques [N·m]. Maximum 1. ``info`` carries every term, the
-errors, the reference sample compared with (``ref_position``, ``ref_quaternion``), the mode and its
-parameters, and ``displacement`` (base x travelled, the parkour task objective).
+at the same env step, ``τ`` the actuator torques [N·m]. The weights are :class:`TaskConfig` fields
+(defaults the paper's code's, maximum 1):
+
+=====================  =======================  =========
+term                   TaskConfig fields        default
+=====================  =======================  =========
+orientation            ``orientation_weight``,  0.475,
+                       ``orientation_scale``    5 /rad
+position               ``position_weight``,     0.475,
+                       ``position_scale``       5 /m
+torque                 ``torque_weight``,       0.05,
+                       ``torque_scale``         0.01 /N·m
+non-foot contact       ``contact_penalty``      0.3
+=====================  =======================  =========
+
+``info`` carries every term, the errors, the reference sample compared with (``ref_position``,
+``ref_quaternion``), the mode and its parameters, and ``displacement`` (base x travelled, the parkour
+task objective).
 
 Episode end
 ===========
 
-*terminated*: reward < 0.5, or ``‖x − x_ref‖_W > ρ`` (training; parkour W = x, ρ = 0.3; dive W = z,
-ρ = 0.1); in the test environment (``test=True``) only a fall (base below 0.3 m above the terrain).
+*terminated*: reward < ``min_reward`` (0.5), or ``‖x − x_ref‖_W > ρ`` (training; parkour W = x, ρ = 0.3;
+dive W = z, ρ = 0.1); in the test environment (``test=True``) only a fall (base below ``fall_height``,
+0.3 m, above the terrain). A dive has ``landed`` when its trunk tilts less than ``landed_tilt`` (30°) on
+the ground below the platform.
 *truncated*: the time limit (training 200 parkour / 100 dive steps; test 400 / 150), never terminal.
 
 ``reset(seed=...)`` is deterministic; ``options`` may fix the task variant (``track``, or ``height`` and
@@ -86,7 +104,7 @@ class BipedTaskEnv(gym.Env):
         self._ghost = ghost
         self._renderer = None
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.core.obs_size,), dtype=np.float32)
-        self.action_space = gym.spaces.Box(-np.pi, np.pi, (10,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-np.pi, np.pi, (self.core.sim.nu,), dtype=np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

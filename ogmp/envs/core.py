@@ -26,13 +26,35 @@ from ogmp.tasks import get_task, task_names
 
 Array = NDArray[np.float64]
 
-__all__ = ["OBSERVATION_PARTS", "TaskConfig", "TaskCore"]
+__all__ = ["OBSERVATION_PARTS", "TaskConfig", "TaskCore", "observation_layout"]
 
 #: observation parts: proprioception is always there; the rest can be chosen (paper Table II)
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent")
+
+
+def observation_layout(config: TaskConfig, n_joints: int, mode_size: int) -> list[tuple[str, slice]]:
+    """The observation vector's parts in order, as ``(name, slice)``: proprioception (base height above the
+    terrain 1, orientation quaternion 4, joint positions ``n_joints``, base linear and angular velocity in
+    the body frame 3 + 3, joint velocities ``n_joints``), then the configured ``clock`` (2), ``mode``
+    (``mode_size``) and ``heightmap`` (``heightmap_samples``) parts."""
+    sizes = [
+        ("base_height", 1),
+        ("orientation", 4),
+        ("joint_positions", n_joints),
+        ("base_linear_velocity", 3),
+        ("base_angular_velocity", 3),
+        ("joint_velocities", n_joints),
+    ]
+    optional = {"clock": 2, "mode": mode_size, "heightmap": config.heightmap_samples}
+    sizes += [(name, optional[name]) for name in OBSERVATION_PARTS if name in config.observations]
+    layout, start = [], 0
+    for name, size in sizes:
+        layout.append((name, slice(start, start + size)))
+        start += size
+    return layout
 
 
 @dataclass(frozen=True)
@@ -72,6 +94,19 @@ class TaskConfig:
     platform_edge: float = 0.15
     fall_height: float = 0.3
     test: bool = False
+    # reward (paper Eq. 11, the paper's code weights): w_o e^{-k_o e_o} + w_p e^{-k_p e_p} + w_τ e^{-k_τ ‖τ‖}
+    # − contact_penalty · [a non-foot body touches the terrain]
+    orientation_weight: float = 0.475
+    orientation_scale: float = 5.0  # 1/rad
+    position_weight: float = 0.475
+    position_scale: float = 5.0  # 1/m
+    torque_weight: float = 0.05
+    torque_scale: float = 0.01  # 1/(N·m)
+    contact_penalty: float = 0.3
+    # episode end (Eq. 12) in training: a reward below this, or ‖x − x_ref‖_W > ρ
+    min_reward: float = 0.5
+    # a dive has landed when the trunk is tilted less than this [deg] on the ground below the platform
+    landed_tilt: float = 30.0
 
     def __post_init__(self) -> None:
         get_task(self.task)  # ValueError naming an unknown task
@@ -81,9 +116,17 @@ class TaskConfig:
         for name in ("horizon", "episode_steps", "heightmap_samples"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"{name}: must be a positive integer, got {getattr(self, name)!r}")
-        for name in ("rho", "kp", "kv", "control_dt", "timestep", "track_length", "fall_height"):
+        for name in ("rho", "kp", "kv", "control_dt", "timestep", "track_length", "fall_height", "landed_tilt"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name}: must be a positive number, got {getattr(self, name)!r}")
+        for name in (
+            "orientation_weight", "orientation_scale", "position_weight", "position_scale", "torque_weight",
+            "torque_scale", "contact_penalty",
+        ):  # fmt: skip
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name}: must be a finite non-negative number, got {getattr(self, name)!r}")
+        if not math.isfinite(self.min_reward):
+            raise ValueError(f"min_reward: must be finite, got {self.min_reward!r}")
 
     @classmethod
     def for_task(cls, task: str, **overrides: Any) -> TaskConfig:
@@ -149,8 +192,9 @@ class TaskCore:
             from ogmp.encoder import load_encoder
 
             self.encoder = load_encoder(config.encoder)
-        self.obs_size = 31 + 2 * ("clock" in config.observations) + self._mode_size() * ("mode" in config.observations)
-        self.obs_size += config.heightmap_samples * ("heightmap" in config.observations)
+        #: the observation's parts in order: (name, slice of the observation vector)
+        self.layout = observation_layout(config, self.sim.nu, self._mode_size())
+        self.obs_size = self.layout[-1][1].stop
         N = n_worlds
         #: (N,) env steps since each world's reset
         self.steps = np.zeros(N, dtype=np.int64)
@@ -262,7 +306,7 @@ class TaskCore:
 
     # ------------------------------------------------------------------- step
     def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
-        """Apply joint targets ``actions (N, 10)`` [rad] for one control period in every world.
+        """Apply joint targets ``actions (N, nu)`` [rad] (one per actuator) for one control period in every world.
 
         Returns observations, rewards, terminated, truncated and an info dict of ``(N,)`` arrays (the
         reward terms and errors, ``displacement``, ``landed``, ``mode`` and ``params`` per world, and the
@@ -286,10 +330,10 @@ class TaskCore:
         info["displacement"] = qpos[:, 0] - self._start_x
         info["mode"] = [w.ref.mode.mode for w in self.worlds]
         info["params"] = [dict(w.ref.mode.params) for w in self.worlds]
-        # a flip has landed when the robot stands upright (tilt < 30°) on the ground below the platform
+        # a flip has landed when the robot stands upright (tilt < landed_tilt) on the ground below the platform
         heights = terms["base_height"]
         off_platform = np.abs(qpos[:, 2] - heights) <= 1e-9  # the terrain under it is the ground
-        upright = 1 - 2 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2) > np.cos(np.radians(30))
+        upright = 1 - 2 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2) > np.cos(np.radians(self.config.landed_tilt))
         info["landed"] = off_platform & upright & (heights > self.config.fall_height)
         info["ref_position"], info["ref_quaternion"] = self._last_ref
         # a new reference once the current one is used up (parkour every Δt; dive: flip, then settle)
@@ -306,8 +350,8 @@ class TaskCore:
 
     # ----------------------------------------------------------------- reward
     def reward(self, actions: Array) -> tuple[Array, dict[str, Array]]:
-        """Paper Eq. 11 (code weights): 0.475 e^{-5 e_o} + 0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 ·
-        [a non-foot body touches the ground]; maximum 1.
+        """Paper Eq. 11 with the config's named weights (defaults the paper's code's: 0.475 e^{-5 e_o} +
+        0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 · [a non-foot body touches the ground]; maximum 1).
 
         ``τ`` are the actuator forces at the state after the step; body contact counts if it happens at
         any physics substep of the control period (so a brief touch is not missed between samples)."""
@@ -321,11 +365,12 @@ class TaskCore:
         forces = self.sim.actuator_forces()
         torque = np.sqrt(np.einsum("ij,ij->i", forces, forces))
         contact = self.sim.body_contact().astype(float)
+        cfg = self.config
         terms = {
-            "orientation": 0.475 * np.exp(-5.0 * e_o),
-            "position": 0.475 * np.exp(-5.0 * e_p),
-            "torque": 0.05 * np.exp(-0.01 * torque),
-            "contact": -0.3 * contact,
+            "orientation": cfg.orientation_weight * np.exp(-cfg.orientation_scale * e_o),
+            "position": cfg.position_weight * np.exp(-cfg.position_scale * e_p),
+            "torque": cfg.torque_weight * np.exp(-cfg.torque_scale * torque),
+            "contact": -cfg.contact_penalty * contact,
             "orientation_error": e_o,
             "position_error": e_p,
             "weighted_error": np.sqrt(dx**2 @ np.asarray(self.config.weights)),
@@ -335,10 +380,10 @@ class TaskCore:
         return reward, terms
 
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:
-        """Eq. 12 in training: reward < 0.5 or ‖x − x_ref‖_W > ρ; in the test environment a fall only."""
+        """Eq. 12 in training: reward < ``min_reward`` or ‖x − x_ref‖_W > ρ; in the test environment a fall only."""
         if self.config.test:
             return terms["base_height"] < self.config.fall_height
-        return (rewards < 0.5) | (terms["weighted_error"] > self.config.rho)
+        return (rewards < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
 
     def base_height(self) -> Array:
         """Base height above the terrain under it ``(N,)`` [m]."""
@@ -362,23 +407,20 @@ class TaskCore:
         x = qpos[:, :1] + np.concatenate([[0.0], ahead])[None, :]  # under the base, then ahead
         h = self.terrain_height(x, np.broadcast_to(qpos[:, 1:2], x.shape), idx)
         out = np.empty((len(idx), self.obs_size), dtype=np.float32)
-        out[:, 0] = qpos[:, 2] - h[:, 0]
-        out[:, 1:5] = qpos[:, 3:7]
-        out[:, 5:15] = qpos[:, 7:17]
-        out[:, 15:18] = v_body  # Rᵀ v: world to body
-        out[:, 18:21] = qvel[:, 3:6]  # MuJoCo's free-joint angular velocity is already in the body frame
-        out[:, 21:31] = qvel[:, 6:16]
-        col = 31
+        part = dict(self.layout)
+        out[:, part["base_height"]] = (qpos[:, 2] - h[:, 0])[:, None]
+        out[:, part["orientation"]] = qpos[:, 3:7]
+        out[:, part["joint_positions"]] = qpos[:, 7:]
+        out[:, part["base_linear_velocity"]] = v_body  # Rᵀ v: world to body
+        out[:, part["base_angular_velocity"]] = qvel[:, 3:6]  # MuJoCo's free-joint ω is already in the body frame
+        out[:, part["joint_velocities"]] = qvel[:, 6:]
         if "clock" in cfg.observations:
             phase = self._ref_phase[idx, self._ref_samples(idx)]
-            out[:, col] = np.sin(2 * np.pi * phase)
-            out[:, col + 1] = np.cos(2 * np.pi * phase)
-            col += 2
+            out[:, part["clock"]] = np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], axis=1)
         if "mode" in cfg.observations:
-            out[:, col : col + self._mode_codes.shape[1]] = self._mode_codes[idx]
-            col += self._mode_codes.shape[1]
+            out[:, part["mode"]] = self._mode_codes[idx]
         if use_map:
-            out[:, col:] = h[:, 1:] - h[:, :1]
+            out[:, part["heightmap"]] = h[:, 1:] - h[:, :1]
         return out
 
     def mode_encoding(self, ref: Reference) -> Array:

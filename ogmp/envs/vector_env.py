@@ -29,7 +29,7 @@ class BipedTaskVectorEnv(gym.vector.VectorEnv):
         self.core = TaskCore(self.config, num_envs, nthread=nthread)
         self.num_envs = num_envs
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (self.core.obs_size,), dtype=np.float32)
-        self.single_action_space = gym.spaces.Box(-np.pi, np.pi, (10,), dtype=np.float32)
+        self.single_action_space = gym.spaces.Box(-np.pi, np.pi, (self.core.sim.nu,), dtype=np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self._seeds = np.random.SeedSequence()

@@ -66,7 +66,7 @@ class Rollout:
 class InferencePipeline:
     """A trained policy closed around its task's oracle (see the module docstring).
 
-    ``policy`` maps a ``TensorDict({"policy": obs (N, obs_dim)})`` to actions ``(N, 10)`` and may
+    ``policy`` maps a ``TensorDict({"policy": obs (N, obs_dim)})`` to actions ``(N, nu)`` and may
     have ``reset(dones)``; ``config`` is the task; ``render`` renders world 0 (``num_envs`` must be 1).
     """
 
@@ -111,7 +111,7 @@ class InferencePipeline:
         return self._obs
 
     def act(self, observations: NDArray[np.float32]) -> NDArray[np.float64]:
-        """Joint PD targets ``(N, 10)`` [rad] for observations ``(N, obs_dim)``."""
+        """Joint PD targets ``(N, nu)`` [rad] for observations ``(N, obs_dim)``."""
         return policy_actions(self.policy, observations)
 
     def step(self) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict]:

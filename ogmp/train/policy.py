@@ -16,7 +16,7 @@ __all__ = ["policy_actions", "reset_policy"]
 
 
 def policy_actions(policy: Any, observations: NDArray[np.float32]) -> NDArray[np.float64]:
-    """Joint PD targets ``(N, 10)`` [rad] from an rsl_rl inference policy for numpy observations ``(N, obs_dim)``."""
+    """Joint PD targets ``(N, nu)`` [rad] from an rsl_rl inference policy for numpy observations ``(N, obs_dim)``."""
     obs = torch.as_tensor(np.asarray(observations, dtype=np.float32))
     with torch.inference_mode():
         actions = policy(TensorDict({"policy": obs}, batch_size=[len(obs)]))
