@@ -1,8 +1,9 @@
 """Rollout-based ε̂: how far a controller's closed-loop motion in MuJoCo stays from the oracle's reference.
 
 Given a trained policy (:func:`policy_controller`) or any controller, :func:`rollout_epsilon` runs
-episodes in the task's test environment (only a fall or the time limit ends an episode, so no ρ bound
-cuts the deviation short) and reports the maximum and quantiles of ``‖x^π − x^Ξ‖_W`` (the base position
+episodes in the task's test environment through the rollout engine
+(:func:`ogmp.train.rollout.collect_episodes`; only a fall or the time limit ends an episode, so no ρ
+bound cuts the deviation short) and reports the maximum and quantiles of ``‖x^π − x^Ξ‖_W`` (the base position
 against the reference sample of the same env step, the environments' ``weighted_error``) over the
 *successful* rollouts: those that reached the time limit without falling.
 """
@@ -17,9 +18,9 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ogmp.envs.core import TaskConfig
-from ogmp.envs.vector_env import BipedTaskVectorEnv
+from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.io import write_json
+from ogmp.train.rollout import collect_episodes
 
 __all__ = ["Controller", "NominalPoseController", "RolloutEpsilon", "policy_controller", "rollout_epsilon"]
 
@@ -45,19 +46,11 @@ class NominalPoseController:
 
 def policy_controller(run_dir: str | os.PathLike, checkpoint: str = "last.pt") -> Controller:
     """The inference policy of a training run as a :class:`Controller`."""
-    from ogmp.train.policy import policy_actions, reset_policy
+    from ogmp.train.rollout import policy_controller as controller_of
     from ogmp.train.trainer import load_policy
 
     policy, _, _ = load_policy(run_dir, checkpoint, num_envs=1)
-
-    class _Policy:
-        def __call__(self, observations: NDArray[np.float32]) -> NDArray[np.float64]:
-            return policy_actions(policy, observations)
-
-        def reset(self, done: NDArray[np.bool_]) -> None:
-            reset_policy(policy, done)
-
-    return _Policy()
+    return controller_of(policy)
 
 
 @dataclass
@@ -115,29 +108,8 @@ def rollout_epsilon(
         if w.shape != (3,) or not np.all(np.isfinite(w)) or (w < 0).any():
             raise ValueError(f"weights: expected 3 non-negative finite weights over (x, y, z), got {weights!r}")
         config = replace(config, weights=tuple(float(v) for v in w))
-    env = BipedTaskVectorEnv(config, num_envs)
-    obs, _ = env.reset(seed=seed, options=options)
-    errors: list[list[float]] = [[] for _ in range(num_envs)]
-    modes: list[list[str]] = [[] for _ in range(num_envs)]
-    done_errors: list[tuple[list[float], list[str], bool]] = []
-    rng_children = np.random.SeedSequence(seed + 1)
-    while len(done_errors) < episodes:
-        actions = np.asarray(controller(obs), dtype=float)
-        obs, _, terminated, truncated, info = env.step(actions)
-        for i in range(num_envs):
-            errors[i].append(float(info["weighted_error"][i]))
-            modes[i].append(str(info["mode"][i]))
-        done = terminated | truncated
-        for i in np.flatnonzero(done):
-            done_errors.append((errors[i], modes[i], bool(truncated[i])))
-            errors[i], modes[i] = [], []
-            if options is not None:  # the vector env redraws the variant: put the fixed one back
-                child = rng_children.spawn(1)[0]
-                env.core.reset_world(int(i), seed=int(child.generate_state(1)[0]), options=options)
-                obs[i] = env.core.observations(np.array([i]))[0]
-        if done.any() and hasattr(controller, "reset"):
-            controller.reset(done)
-    done_errors = done_errors[:episodes]
+    episodes_run = collect_episodes(TaskCore(config, num_envs), controller, episodes, seed=seed, options=options)
+    done_errors = [(e.weighted_errors, e.modes, e.truncated) for e in episodes_run]
     ok = [e for e, _, s in done_errors if s]
     pooled = np.concatenate([np.asarray(e) for e in ok]) if ok else np.zeros(0)
     per_mode: dict[str, float] = {}

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import pathlib
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -23,44 +22,9 @@ from numpy.typing import NDArray
 from ogmp.envs.biped_env import BipedTaskEnv
 from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.train.policy import policy_actions, reset_policy
+from ogmp.train.rollout import Rollout, policy_controller, run_steps
 
 __all__ = ["InferencePipeline", "Rollout", "policy_actions", "reset_policy"]
-
-
-@dataclass
-class Rollout:
-    """A closed-loop run of ``N`` worlds over ``T`` control steps.
-
-    ``base_position (T+1, N, 3)`` [m], ``base_quaternion (T+1, N, 4)``, ``qpos (T+1, N, nq)``,
-    ``qvel (T+1, N, nv)``; per step ``ref_position (T, N, 3)`` (the reference sample compared with),
-    ``rewards``, ``weighted_error`` ``(T, N)``, ``modes (T, N)``; ``done (T, N)`` true from the step a
-    world's episode ended (its later samples are held at the final state); ``frames`` the rendered
-    images of world 0 when asked for.
-    """
-
-    base_position: NDArray[np.float64]
-    base_quaternion: NDArray[np.float64]
-    qpos: NDArray[np.float64]
-    qvel: NDArray[np.float64]
-    ref_position: NDArray[np.float64]
-    rewards: NDArray[np.float64]
-    weighted_error: NDArray[np.float64]
-    modes: list[list[str]]
-    done: NDArray[np.bool_]
-    terminated: NDArray[np.bool_]
-    frames: list[NDArray[np.uint8]] = field(default_factory=list)
-
-    @property
-    def returns(self) -> NDArray[np.float64]:
-        """Episode return per world ``(N,)`` (rewards up to and including the final step)."""
-        return self.rewards.sum(axis=0)  # rewards after a world's end are recorded as 0
-
-    @property
-    def lengths(self) -> NDArray[np.int64]:
-        """Episode length per world ``(N,)`` [control steps]."""
-        ended = self.done.any(axis=0)
-        first = np.argmax(self.done, axis=0) + 1
-        return np.where(ended, first, self.done.shape[0])
 
 
 class InferencePipeline:
@@ -126,48 +90,12 @@ class InferencePipeline:
         self, steps: int | None = None, *, seed: int | None = 0, options: dict[str, Any] | None = None
     ) -> Rollout:
         """Reset, then run up to ``steps`` control steps (default the episode length) or until every world's
-        episode has ended."""
+        episode has ended (:func:`ogmp.train.rollout.run_steps`)."""
         steps = self.config.episode_steps if steps is None else int(steps)
-        if steps < 1:
-            raise ValueError(f"steps: must be a positive number of control steps, got {steps}")
-        self.reset(seed, options)
-        sim = self.core.sim
-        n = self.num_envs
-        qpos, qvel = [sim.qpos.copy()], [sim.qvel.copy()]
-        refs, rewards, errors, modes, dones, terms = [], [], [], [], [], []
-        frames = [self._render_env.render()] if self._render_env is not None else []
-        done = np.zeros(n, dtype=bool)
-        for _ in range(steps):
-            _, reward, terminated, truncated, info = self.step()
-            qp, qv = sim.qpos.copy(), sim.qvel.copy()
-            qp[done], qv[done] = qpos[-1][done], qvel[-1][done]  # hold finished worlds at their final state
-            qpos.append(qp)
-            qvel.append(qv)
-            refs.append(np.asarray(info["ref_position"]).copy())
-            rewards.append(np.where(done, 0.0, reward))
-            errors.append(np.where(done, np.nan, info["weighted_error"]))
-            modes.append(list(info["mode"]))
-            terms.append(terminated & ~done)
-            done = done | terminated | truncated
-            dones.append(done.copy())
-            if self._render_env is not None and not done[0]:
-                frames.append(self._render_env.render())
-            if done.all():
-                break
-        qpos_a, qvel_a = np.array(qpos), np.array(qvel)
-        return Rollout(
-            base_position=qpos_a[..., 0:3],
-            base_quaternion=qpos_a[..., 3:7],
-            qpos=qpos_a,
-            qvel=qvel_a,
-            ref_position=np.array(refs),
-            rewards=np.array(rewards),
-            weighted_error=np.array(errors),
-            modes=modes,
-            done=np.array(dones),
-            terminated=np.array(terms),
-            frames=frames,
-        )
+        render = self._render_env.render if self._render_env is not None else None
+        out = run_steps(self.core, policy_controller(self.policy), steps, seed=seed, options=options, render=render)
+        self._obs = self.core.observations()
+        return out
 
     def close(self) -> None:
         if self._render_env is not None:

@@ -20,12 +20,12 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from ogmp.envs.core import TaskConfig
+from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.io import write_atomic, write_json, write_text
 from ogmp.oracles import oracle_class
 from ogmp.tasks import get_task
-from ogmp.train.policy import reset_policy
+from ogmp.train.rollout import collect_episodes, policy_controller
 from ogmp.train.rsl_env import RslVecEnv
 
 __all__ = [
@@ -197,7 +197,7 @@ class _Runner(OnPolicyRunner):
     evaluation in the test environment at every checkpoint."""
 
     ogmp_cfg: TrainConfig | None = None
-    _eval_env: RslVecEnv | None = None
+    _eval_env: TaskCore | None = None
     _last_eval: int = -1
 
     def save(self, path: str, infos: dict | None = None) -> None:
@@ -212,8 +212,7 @@ class _Runner(OnPolicyRunner):
         cfg = self.ogmp_cfg
         assert cfg is not None
         if self._eval_env is None:
-            n = min(cfg.eval_episodes, 10)
-            self._eval_env = RslVecEnv(_make_env(cfg, test=True, num_envs=n), seed=cfg.seed + 7919, device=cfg.device)
+            self._eval_env = TaskCore(cfg.task_config().as_test(), min(cfg.eval_episodes, 10))
         policy = self.alg.get_policy()
         # the actor's memory belongs to the training rollout: set it aside and put it back afterwards
         saved = policy.get_hidden_state() if hasattr(policy, "get_hidden_state") else None
@@ -367,31 +366,17 @@ def evaluate_checkpoints(run_dir: str | os.PathLike, episodes: int = 20, num_env
     ]
 
 
-def evaluate_policy(policy: Any, env: RslVecEnv, episodes: int, task: str, *, seed: int | None = None) -> EvalResult:
-    """Run ``episodes`` episodes of ``policy`` in ``env`` (a test-environment batch) from a reset with
-    ``seed`` (the same seed gives the same task variants, so evaluations are comparable)."""
-    num_envs = env.num_envs
-    returns, lengths, displacements, landed = [], [], [], []
-    running = np.zeros(num_envs)
-    steps = np.zeros(num_envs, dtype=int)
-    obs = env.reset(seed)
-    reset_policy(policy)
-    while len(returns) < episodes:
-        with torch.inference_mode():
-            actions = policy(obs)
-        obs, rewards, dones, extras = env.step(actions)
-        running += rewards.cpu().numpy()
-        steps += 1
-        done = dones.cpu().numpy().astype(bool)
-        for i in np.flatnonzero(done):
-            returns.append(float(running[i]))
-            lengths.append(int(steps[i]))
-            displacements.append(float(env.last_info["displacement"][i]))
-            landed.append(bool(extras["time_outs"][i]) and bool(env.last_info["landed"][i]))
-            running[i], steps[i] = 0.0, 0
-        if done.any():
-            reset_policy(policy, done)
-    n = episodes
+def evaluate_policy(
+    policy: Any, env: TaskCore | BipedTaskVectorEnv | RslVecEnv, episodes: int, task: str, *, seed: int | None = None
+) -> EvalResult:
+    """Run ``episodes`` episodes of ``policy`` in ``env`` (test-environment worlds) from a reset with
+    ``seed`` (the same seed gives the same task variants, so evaluations are comparable): a summary over
+    :func:`ogmp.train.rollout.collect_episodes`."""
+    core = env if isinstance(env, TaskCore) else env.core if isinstance(env, BipedTaskVectorEnv) else env.env.core
+    done = collect_episodes(core, policy_controller(policy), episodes, seed=seed)
     return EvalResult(
-        returns[:n], lengths[:n], displacements[:n], float(np.mean(landed[:n])) if task == "dive" else float("nan")
+        returns=[e.total_reward for e in done],
+        lengths=[e.length for e in done],
+        displacements=[e.displacement for e in done],
+        landed=float(np.mean([e.truncated and e.landed for e in done])) if task == "dive" else float("nan"),
     )

@@ -1,0 +1,59 @@
+"""The rollout engine against the vector environment it stands for, and its fixed-length runs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ogmp.envs import TaskConfig, TaskCore
+from ogmp.envs.vector_env import BipedTaskVectorEnv
+from ogmp.train.rollout import collect_episodes, run_steps
+
+
+class NoisyNominal:
+    """Nominal joint targets plus seeded noise, one draw per call (so two runs see the same actions)."""
+
+    def __init__(self, nominal: np.ndarray, seed: int) -> None:
+        self.nominal, self.rng, self.resets = nominal, np.random.default_rng(seed), 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.nominal[None, :] + self.rng.normal(0.0, 0.3, (len(obs), len(self.nominal)))
+
+    def reset(self, done=None) -> None:
+        self.resets += 1
+
+
+def test_collect_episodes_equals_the_same_run_through_the_vector_env():
+    config = TaskConfig.dive().as_test()
+    core = TaskCore(config, 3)
+    nominal = core.nominal_q[7:].copy()
+    episodes = collect_episodes(core, NoisyNominal(nominal, 4), 7, seed=11)
+    # by hand, through the Gymnasium vector env
+    env = BipedTaskVectorEnv(config, 3)
+    controller = NoisyNominal(nominal, 4)
+    obs, _ = env.reset(seed=11)
+    running, finished = np.zeros(3), []
+    steps = np.zeros(3, dtype=int)
+    while len(finished) < 7:
+        obs, rewards, terminated, truncated, info = env.step(controller(obs))
+        running += rewards
+        steps += 1
+        for i in np.flatnonzero(terminated | truncated):
+            finished.append((int(i), running[i], int(steps[i]), bool(truncated[i]), float(info["displacement"][i])))
+            running[i], steps[i] = 0.0, 0
+    for episode, (world, total, length, truncated, displacement) in zip(episodes, finished[:7], strict=True):
+        assert (episode.world, episode.length, episode.truncated) == (world, length, truncated)
+        assert episode.total_reward == total and episode.displacement == displacement
+
+
+def test_run_steps_holds_finished_worlds_and_counts_their_steps():
+    config = TaskConfig.dive().as_test()
+    core = TaskCore(config, 2)
+    controller = NoisyNominal(core.nominal_q[7:].copy(), 0)
+    out = run_steps(core, controller, 150, seed=3)
+    assert out.qpos.shape[1:] == (2, core.sim.nq) and len(out.qpos) == len(out.rewards) + 1
+    for w in range(2):
+        length = out.lengths[w]
+        assert out.done[length - 1, w] and not out.done[: length - 1, w].any()
+        assert (out.qpos[length:, w] == out.qpos[length, w]).all()  # held at the final state
+        assert (out.rewards[length:, w] == 0).all()
+    assert controller.resets == 1
