@@ -78,10 +78,11 @@ class TaskConfig:
     control_dt: float = 0.03
     timestep: float = 0.002
     horizon: int = 30
-    episode_steps: int = 100
-    rho: float = 0.1
-    weights: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    observations: tuple[str, ...] = ("clock", "mode")
+    # None: the task's own (ogmp.tasks.Task.config_defaults: dive 100 steps, ρ 0.1 on z, clock + mode)
+    episode_steps: int | None = None
+    rho: float | None = None
+    weights: tuple[float, float, float] | None = None
+    observations: tuple[str, ...] | None = None
     heightmap_samples: int = 13
     heightmap_length: float = 0.48
     kp: float = 200.0
@@ -109,7 +110,15 @@ class TaskConfig:
     landed_tilt: float = 30.0
 
     def __post_init__(self) -> None:
-        get_task(self.task)  # ValueError naming an unknown task
+        defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
+        for name in ("episode_steps", "rho", "weights", "observations"):
+            if getattr(self, name) is None:  # the task's default (frozen: set through object.__setattr__)
+                object.__setattr__(self, name, defaults[name])
+        weights = tuple(float(w) for w in self.weights)
+        if len(weights) != 3 or not all(math.isfinite(w) and w >= 0 for w in weights):
+            raise ValueError(f"weights: expected 3 finite non-negative weights over (x, y, z), got {self.weights!r}")
+        object.__setattr__(self, "weights", weights)
+        object.__setattr__(self, "observations", tuple(self.observations))
         unknown = set(self.observations) - set(OBSERVATION_PARTS)
         if unknown:
             raise ValueError(f"observations: unknown part(s) {sorted(unknown)}; choose from {OBSERVATION_PARTS}")
@@ -131,7 +140,7 @@ class TaskConfig:
     @classmethod
     def for_task(cls, task: str, **overrides: Any) -> TaskConfig:
         """The training defaults of ``task`` (:meth:`ogmp.tasks.Task.config_defaults`) with ``overrides``."""
-        return cls(**{**get_task(task).config_defaults(), **overrides})
+        return cls(**{**get_task(task).config_defaults(), **overrides})  # the same as cls(task=task, ...)
 
     @classmethod
     def parkour(cls, **overrides: Any) -> TaskConfig:
