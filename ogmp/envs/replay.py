@@ -1,0 +1,90 @@
+"""Kinematic replay of a reference in its task's scene: which non-foot bodies would touch the terrain.
+
+The base is put at each reference sample's pose (position and orientation), the joints at the robot's
+nominal pose (or a given one), and MuJoCo's contact sensors of the scene (one per non-foot body, against
+the terrain) are read. A reference whose samples put the body inside the platform, a block or the ground
+asks the robot for the impossible; counting those samples, in flight above all, measures it.
+
+>>> report = replay_reference(ref, "dive", Platform(1.4, "back"))      # doctest: +SKIP
+>>> report.flight_contacts, report.flight_samples                      # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ogmp.envs.core import TaskConfig
+from ogmp.envs.scene import Scene
+from ogmp.oracles import Reference
+from ogmp.tasks import get_task
+
+__all__ = ["ReplayReport", "replay_reference"]
+
+
+@dataclass
+class ReplayReport:
+    """Per reference sample ``(n+1,)``: ``contact`` (a non-foot body touches the terrain), ``flight`` (the
+    reference plans no foot in contact), ``bodies`` (the touching bodies' names)."""
+
+    contact: NDArray[np.bool_]
+    flight: NDArray[np.bool_]
+    bodies: list[tuple[str, ...]]
+
+    @property
+    def contacts(self) -> int:
+        """Samples with a non-foot body in contact with the terrain."""
+        return int(self.contact.sum())
+
+    @property
+    def flight_samples(self) -> int:
+        return int(self.flight.sum())
+
+    @property
+    def flight_contacts(self) -> int:
+        """Flight samples with a non-foot body in contact with the terrain."""
+        return int((self.contact & self.flight).sum())
+
+
+def replay_reference(
+    reference: Reference,
+    task: str,
+    variant: Any,
+    *,
+    config: TaskConfig | None = None,
+    joints: ArrayLike | None = None,
+) -> ReplayReport:
+    """Replay ``reference`` kinematically in the scene of ``task``'s ``variant`` (a track, a platform).
+
+    ``joints (nu,)`` [rad] poses the legs (default the nominal pose); ``config`` gives the scene's
+    settings (default the task's training configuration)."""
+    spec = get_task(task)
+    config = config if config is not None else TaskConfig.for_task(task)
+    scene = Scene(max_boxes=spec.max_boxes, timestep=config.timestep)
+    model = scene.model()
+    scene.set_terrain(model, *spec.scene_boxes(variant, config))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("nominal").id)
+    qpos = data.qpos.copy()
+    if joints is not None:
+        pose = np.asarray(joints, dtype=float)
+        if pose.shape != (model.nq - 7,) or not np.isfinite(pose).all():
+            raise ValueError(f"joints: expected {model.nq - 7} finite joint angles [rad], got {pose.tolist()}")
+        qpos[7:] = pose
+    touch = scene.touch_sensor_slice
+    contact, bodies = [], []
+    for k in range(len(reference.t)):
+        data.qpos[:] = qpos
+        data.qpos[0:3] = reference.position[k]
+        data.qpos[3:7] = reference.quaternion[k]
+        data.qvel[:] = 0.0
+        mujoco.mj_forward(model, data)
+        found = data.sensordata[touch] > 0
+        contact.append(bool(found.any()))
+        bodies.append(tuple(name for name, hit in zip(scene.touch_bodies, found, strict=True) if hit))
+    flight = ~np.asarray(reference.contact, dtype=bool).any(axis=1)
+    return ReplayReport(np.array(contact), flight, bodies)
