@@ -38,9 +38,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ogmp.models.limits import body_envelope
 from ogmp.models.robot import RobotModel
-from ogmp.oracles import FLIP_VECTORS, Oracle, OracleWarning, Reference, make_oracle
-from ogmp.oracles.consistency import constraint_violation, dynamic_consistency
+from ogmp.oracles import FLIP_VECTORS, Oracle, OracleWarning, PlatformTerrain, Reference, make_oracle
+from ogmp.oracles.consistency import constraint_violation, dynamic_consistency, terrain_clearance
 from ogmp.tasks import get_task, standing_state, task_names
 
 Array = NDArray[np.float64]
@@ -73,6 +74,7 @@ class Case:
     state: Array
     axis: Array  # rotation axis the angle and angular velocity are projected on (world)
     travel: Array  # horizontal direction of travel (world), for the velocity row
+    terrain: Any = None  # what the oracle plans on (None: flat ground at 0)
 
 
 @dataclass
@@ -87,6 +89,8 @@ class Result:
     rotation_error: float = math.nan
     planned: bool = False
     violations: dict[str, float] = field(default_factory=dict)
+    clearance: float = math.nan  # smallest height of the non-foot body envelope above the terrain [m]
+    flight_clearance: float = math.nan  # the same over the flight samples
     warnings: int = 0
     error: str = ""
 
@@ -111,9 +115,9 @@ def make_cases(robot: RobotModel, tasks: list[str]) -> list[Case]:
                     travel = np.array([dx, dy, 0.0])
                     axis = np.cross([0.0, 0.0, 1.0], travel)  # right-hand rule, as the plan defines it
                     params = {"direction": direction, "h": PLATFORM_HEIGHT}
-                    cases.append(
-                        Case(task, f"flip {direction} h={PLATFORM_HEIGHT}", mode, params, platform, axis, travel)
-                    )
+                    terrain = PlatformTerrain(PLATFORM_HEIGHT, (dx, dy))
+                    label = f"flip {direction} h={PLATFORM_HEIGHT}"
+                    cases.append(Case(task, label, mode, params, platform, axis, travel, terrain))
             elif mode == "settle":
                 landed = stand.copy()
                 landed[7:10] = SETTLE_VELOCITY
@@ -130,11 +134,11 @@ def run_case(oracle: Oracle, name: str, case: Case, horizon: int | None, repeats
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", OracleWarning)
         try:
-            result.ref = oracle.query(case.state, case.mode, case.params, horizon=horizon)
+            result.ref = oracle.query(case.state, case.mode, case.params, case.terrain, horizon=horizon)
             times = []
             for _ in range(repeats):
                 start = time.perf_counter()
-                oracle.query(case.state, case.mode, case.params, horizon=horizon)
+                oracle.query(case.state, case.mode, case.params, case.terrain, horizon=horizon)
                 times.append(time.perf_counter() - start)
             result.latency_s = float(np.median(times))
         except Exception as exc:  # report a failing oracle in the table instead of stopping the comparison
@@ -148,8 +152,16 @@ def run_case(oracle: Oracle, name: str, case: Case, horizon: int | None, repeats
         result.position_error = consistency.max_position_error
         result.rotation_error = consistency.max_rotation_error
         result.planned = consistency.planned
-        result.violations = constraint_violation(result.ref, oracle.robot).as_dict()
+        result.violations = constraint_violation(result.ref, oracle.robot, terrain=case.terrain).as_dict()
+        clearance = terrain_clearance(result.ref, oracle.robot, case.terrain, ENVELOPES.setdefault(
+            oracle.robot.source, body_envelope(oracle.robot)
+        ))  # fmt: skip
+        result.clearance, result.flight_clearance = clearance.minimum, clearance.flight_minimum
     return result
+
+
+#: the body envelope of each robot file (derived once)
+ENVELOPES: dict[str, Any] = {}
 
 
 # ----------------------------------------------------------------------------- output files
@@ -177,7 +189,7 @@ def save_figure(fig: Any, path: pathlib.Path, dpi: int = 110) -> None:
 
 def _row_values(r: Result) -> list[str]:
     if r.ref is None:
-        return [r.case.label, "-", "failed"] + ["-"] * (4 + len(VIOLATIONS))
+        return [r.case.label, "-", "failed"] + ["-"] * (6 + len(VIOLATIONS))
     cells = [
         r.case.label,
         str(r.ref.horizon),
@@ -187,11 +199,15 @@ def _row_values(r: Result) -> list[str]:
         "planned" if r.planned else "implied",
     ]
     cells += [f"{r.violations[key]:.3g}" for key, _ in VIOLATIONS]
+    cells += [f"{r.clearance:.3f}", f"{r.flight_clearance:.3f}" if np.isfinite(r.flight_clearance) else "-"]
     cells.append(str(r.warnings))
     return cells
 
 
-HEADER = ["mode", "H", "latency ms", "CoM err m", "rot err rad", "wrenches", *[h for _, h in VIOLATIONS], "warn"]
+HEADER = [
+    "mode", "H", "latency ms", "CoM err m", "rot err rad", "wrenches", *[h for _, h in VIOLATIONS],
+    "clearance m", "flight clr m", "warn",
+]  # fmt: skip
 
 
 def format_table(name: str, results: list[Result]) -> str:
@@ -224,6 +240,8 @@ def table_csv(results: list[Result]) -> str:
             "rotation_error_rad",
             "wrenches",
             *[key for key, _ in VIOLATIONS],
+            "clearance_m",
+            "flight_clearance_m",
             "oracle_warnings",
             "error",
         ]
@@ -242,6 +260,8 @@ def table_csv(results: list[Result]) -> str:
                 f"{r.rotation_error:.6g}",
                 ("planned" if r.planned else "implied") if ok else "",
                 *[f"{r.violations[key]:.6g}" if ok else "" for key, _ in VIOLATIONS],
+                f"{r.clearance:.6g}" if ok else "",
+                f"{r.flight_clearance:.6g}" if ok else "",
                 r.warnings,
                 r.error,
             ]

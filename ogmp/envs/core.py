@@ -290,7 +290,7 @@ class TaskCore:
     def _replan(self, i: int) -> None:
         world = self.worlds[i]
         state = self.sim.base_state(i)
-        terrain = self.task.oracle_terrain(world.variant)
+        terrain = self.task.oracle_terrain(world.variant, self.config)
         if world.command is not None:
             mode, params = world.command
         else:

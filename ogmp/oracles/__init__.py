@@ -21,7 +21,7 @@ from ogmp.oracles.mpc import MPCOracle
 from ogmp.oracles.plan import ModePlan, ModeTiming
 from ogmp.oracles.preview import PreviewOracle
 from ogmp.oracles.registry import available_oracles, make_oracle, oracle_class, register_oracle
-from ogmp.oracles.terrain import FlatTerrain, Terrain, Track, TrackElement, select_mode
+from ogmp.oracles.terrain import FlatTerrain, PlatformTerrain, Terrain, Track, TrackElement, select_mode, terrain_height
 
 register_oracle("li", LinearOracle)
 register_oracle("lqr", LQROracle)
@@ -42,6 +42,7 @@ __all__ = [
     "ModeTiming",
     "Oracle",
     "OracleWarning",
+    "PlatformTerrain",
     "PreviewOracle",
     "Reference",
     "Terrain",
@@ -54,5 +55,6 @@ __all__ = [
     "register_oracle",
     "sample_params",
     "select_mode",
+    "terrain_height",
     "validate_params",
 ]

@@ -16,15 +16,24 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ogmp.models.limits import BodyEnvelope, body_envelope
 from ogmp.models.robot import RobotModel
 from ogmp.models.srb import SRBModel
 from ogmp.oracles.base import Reference
-from ogmp.oracles.terrain import FlatTerrain, Terrain
+from ogmp.oracles.terrain import FlatTerrain, Terrain, terrain_height
 from ogmp.rotations import cross, heading_yaw, quat_conjugate, quat_multiply, quat_to_matrix, rotvec_from_quat
 
 Array = NDArray[np.float64]
 
-__all__ = ["ConsistencyReport", "ViolationReport", "constraint_violation", "dynamic_consistency", "implied_wrenches"]
+__all__ = [
+    "ClearanceReport",
+    "ConsistencyReport",
+    "ViolationReport",
+    "constraint_violation",
+    "dynamic_consistency",
+    "implied_wrenches",
+    "terrain_clearance",
+]
 
 
 def implied_wrenches(ref: Reference, robot: RobotModel) -> tuple[Array, Array, bool]:
@@ -168,5 +177,37 @@ def constraint_violation(
     off = ~c
     flight = float(max(np.abs(forces[off]).max(initial=0.0), np.abs(moments[off]).max(initial=0.0)))
     terrain = terrain if terrain is not None else FlatTerrain(0.0)
-    below = terrain.height_at(ref.position[:, 0]) - ref.position[:, 2]
+    below = terrain_height(terrain, ref.position[:, 0], ref.position[:, 1]) - ref.position[:, 2]
     return ViolationReport(friction, negative, limit, line, flight, float(max(0.0, below.max())), planned)
+
+
+@dataclass(frozen=True)
+class ClearanceReport:
+    """How far the robot's non-foot bodies stay above the terrain along a reference [m].
+
+    ``per_sample (n+1,)``: the smallest height of an envelope point (:func:`ogmp.models.limits.body_envelope`)
+    above the terrain under it, at each sample's base pose (negative: inside the terrain);
+    ``minimum`` over all samples and ``flight_minimum`` over the samples with no foot in contact
+    (``inf`` when there are none)."""
+
+    per_sample: Array
+    minimum: float
+    flight_minimum: float
+
+
+def terrain_clearance(
+    ref: Reference, robot: RobotModel, terrain: Terrain | None = None, envelope: BodyEnvelope | None = None
+) -> ClearanceReport:
+    """The clearance of ``robot``'s body envelope above ``terrain`` (default flat ground at 0) along ``ref``,
+    the joints at the nominal pose."""
+    envelope = body_envelope(robot) if envelope is None else envelope
+    terrain = terrain if terrain is not None else FlatTerrain(0.0)
+    points = envelope.world_points(ref.position, quat_to_matrix(ref.quaternion))  # (n+1, k, 3)
+    ground = terrain_height(terrain, points[..., 0], points[..., 1])
+    per_sample = (points[..., 2] - ground).min(axis=1)
+    flight = ~np.asarray(ref.contact, dtype=bool).any(axis=1)
+    return ClearanceReport(
+        per_sample=per_sample,
+        minimum=float(per_sample.min()),
+        flight_minimum=float(per_sample[flight].min()) if flight.any() else float("inf"),
+    )

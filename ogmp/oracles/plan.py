@@ -27,7 +27,7 @@ from ogmp.models.srb import GRAVITY
 from ogmp.oracles import kernels
 from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
 from ogmp.oracles.reference import BaseState, Reference
-from ogmp.oracles.terrain import FlatTerrain, Terrain
+from ogmp.oracles.terrain import FlatTerrain, Terrain, terrain_height
 
 if TYPE_CHECKING:
     from ogmp.models.robot import RobotModel
@@ -203,22 +203,23 @@ _FLAT = FlatTerrain(0.0)
 _NO_ANCHOR = np.full(2, np.nan)  # plan_demand: the first stance's feet are under the CoM
 
 
-def _height(terrain: Terrain, x: float) -> float:
-    """Ground height [m] at world ``x`` [m]; ``ValueError`` naming the terrain if it gives no finite one."""
+def _height(terrain: Terrain, x: float, y: float) -> float:
+    """Ground height [m] at world (``x``, ``y``) [m]; ``ValueError`` naming the terrain if it gives no
+    finite one."""
     if type(terrain) is FlatTerrain:
         height = float(terrain.height)
     else:
         try:
-            heights = np.asarray(terrain.height_at(np.array([x])), dtype=float)
+            heights = terrain_height(terrain, np.array([x]), np.array([y]))
         except Exception as exc:  # a user's terrain: name it, whatever it raised
-            raise ValueError(f"terrain: {type(terrain).__name__}.height_at([{x!r}]) raised {exc!r}") from exc
+            raise ValueError(f"terrain: {type(terrain).__name__}.height_at([{x!r}], ...) raised {exc!r}") from exc
         if heights.shape != (1,):
             raise ValueError(
                 f"terrain: {type(terrain).__name__}.height_at(x) must return the shape of x, (1,); got {heights.shape}"
             )
         height = float(heights[0])
     if not math.isfinite(height):
-        raise ValueError(f"terrain: {type(terrain).__name__}.height_at([{x!r}]) gave {height!r}, not a finite height")
+        raise ValueError(f"terrain: {type(terrain).__name__}.height_at([{x!r}], ...) gave {height!r}, not a height")
     return height
 
 
@@ -245,8 +246,8 @@ def build_plan(
     cy, sy = math.cos(yaw), math.sin(yaw)
     z_nom = float(robot.nominal_com_height)
     z0 = float(com0[2])
-    x_here = float(com0[0])  # where the mode starts along world x (the touchdown point, if airborne)
-    ground0 = _height(terrain, x_here)
+    x_here, y_here = float(com0[0]), float(com0[1])  # where the mode starts (the touchdown point, if airborne)
+    ground0 = _height(terrain, x_here, y_here)
     # an airborne start (the CoM above its standing height over the ground below): every mode but the
     # flip begins with the ballistic flight to touchdown, when the CoM falls to its standing height
     t_air, drift, z_air = 0.0, np.zeros(2), [(0.0, z0)]
@@ -256,11 +257,12 @@ def build_plan(
         for _ in range(2):  # the ground under the touchdown point (once more where the flight ends)
             t_air = (vz + math.sqrt(vz * vz + 2.0 * g * max(z0 - ground_td - z_nom, 0.0))) / g
             drift = np.asarray(vcom0[:2], dtype=float) * t_air
-            ground_td = _height(terrain, float(com0[0] + drift[0]))
+            ground_td = _height(terrain, float(com0[0] + drift[0]), float(com0[1] + drift[1]))
         if vz > 0:
             z_air.append((vz / g, z0 + vz * vz / (2.0 * g)))  # the apex
         z_air.append((t_air, ground_td + z_nom))
-        x_here, ground0, z0 = float(com0[0] + drift[0]), ground_td, ground_td + z_nom
+        x_here, y_here = float(com0[0] + drift[0]), float(com0[1] + drift[1])
+        ground0, z0 = ground_td, ground_td + z_nom
         vcom0_mode = np.array([vcom0[0], vcom0[1], vz - g * t_air])
     else:
         vcom0_mode = vcom0
@@ -322,7 +324,7 @@ def build_plan(
         apex = g * t_fl**2 / 8.0
         z_lvl = ground0 + z_nom
         # land on whatever is there (a leap from block to block may land higher or lower)
-        ground_land = _height(terrain, x_here + (x_to + span) * cy)
+        ground_land = _height(terrain, x_here + (x_to + span) * cy, y_here + (x_to + span) * sy)
         if ground_land < ground0 - 0.1:  # never plan a landing into the pit being leapt over
             ground_land = ground0
         z_land = ground_land + z_nom
@@ -339,7 +341,8 @@ def build_plan(
         t_fl = timing.flip_flight_time(fall)
         T_s = timing.flip_stance
         v_up = timing.flip_takeoff_speed
-        ground_land = _height(terrain, float(com0[0]) + timing.flip_distance * direction[0])
+        D = timing.flip_distance
+        ground_land = _height(terrain, float(com0[0]) + D * direction[0], float(com0[1]) + D * direction[1])
         start_surface = ground_land + fall  # the platform top
         if z0 - (start_surface + z_nom) > timing.airborne_clearance:
             raise ValueError(
@@ -348,7 +351,6 @@ def build_plan(
                 "height there: an airborne state cannot start a flip (query 'settle' to land)"
             )
         z_to = start_surface + z_nom
-        D = timing.flip_distance
         fwd += [(T_s, 0.0), (T_s + t_fl, dx * D)]
         lat += [(T_s, 0.0), (T_s + t_fl, dy * D)]
         z_knots += [(T_s, z_to), (T_s + v_up / g, z_to + v_up**2 / (2 * g)), (T_s + t_fl, ground_land + z_nom)]

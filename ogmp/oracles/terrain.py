@@ -1,13 +1,17 @@
-"""Terrain profiles along the heading (world x) and the parkour mode selector.
+"""Terrains the oracles plan on, and the parkour mode selector.
 
-A terrain is anything with ``height_at(x: ndarray) -> ndarray`` giving the ground height [m] at
-world x positions [m]. :class:`Track` is the parkour track of paper Sec. III-A: a sequence of flat,
-block (h > 0) and gap (h < 0, a pit) elements along x. :func:`select_mode` turns the track ahead of
-the robot into the ``(mode, params)`` of the next oracle horizon.
+A terrain is anything with ``height_at(x, y=None) -> ndarray`` giving the ground height [m] at world
+points (x, y) [m] (``y`` may be left out by a terrain that varies along x only; :func:`terrain_height`
+calls either kind). :class:`Track` is the parkour track of paper Sec. III-A: a sequence of flat,
+block (h > 0) and gap (h < 0, a pit) elements along x. :class:`PlatformTerrain` is the dive's
+platform: its top up to an edge ahead in the flip direction, the ground beyond. :func:`select_mode`
+turns the track ahead of the robot into the ``(mode, params)`` of the next oracle horizon.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -16,16 +20,41 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ELEMENT_KINDS", "FlatTerrain", "Terrain", "Track", "TrackElement", "select_mode"]
+__all__ = [
+    "ELEMENT_KINDS",
+    "FlatTerrain",
+    "PlatformTerrain",
+    "Terrain",
+    "Track",
+    "TrackElement",
+    "select_mode",
+    "terrain_height",
+]
 
 ELEMENT_KINDS = ("flat", "block", "gap")
 
 
 @runtime_checkable
 class Terrain(Protocol):
-    def height_at(self, x: ArrayLike) -> NDArray[np.float64]:
-        """Ground height [m] at world x [m], same shape as ``x``."""
+    def height_at(self, x: ArrayLike, y: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Ground height [m] at world points (x, y) [m], the shape of ``x`` (``y`` may be omitted by
+        terrains that vary along x only)."""
         ...
+
+
+@functools.lru_cache(maxsize=64)
+def _takes_y(kind: type) -> bool:
+    try:
+        return len(inspect.signature(kind.height_at).parameters) >= 3  # self, x, y
+    except (TypeError, ValueError):  # pragma: no cover - a builtin or C callable
+        return False
+
+
+def terrain_height(terrain: Terrain, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+    """``terrain``'s height [m] at the world points (x, y) [m], for terrains of either kind."""
+    if _takes_y(type(terrain)):
+        return np.asarray(terrain.height_at(x, y), dtype=float)
+    return np.asarray(terrain.height_at(x), dtype=float)
 
 
 @dataclass(frozen=True)
@@ -34,8 +63,37 @@ class FlatTerrain:
 
     height: float = 0.0
 
-    def height_at(self, x: ArrayLike) -> NDArray[np.float64]:
+    def height_at(self, x: ArrayLike, y: ArrayLike | None = None) -> NDArray[np.float64]:
         return np.full(np.shape(x), float(self.height))
+
+
+@dataclass(frozen=True)
+class PlatformTerrain:
+    """The dive's platform: its top at ``height`` [m] from behind the start up to an ``edge`` [m] ahead of
+    ``origin`` (x, y) along the horizontal unit ``direction`` (the flip's), the ground at 0 beyond."""
+
+    height: float
+    direction: tuple[float, float]
+    edge: float = 0.15
+    origin: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.height) and self.height > 0):
+            raise ValueError(f"height: must be a positive platform height in m, got {self.height!r}")
+        dx, dy = (float(v) for v in self.direction)
+        if not abs(math.hypot(dx, dy) - 1.0) < 1e-8:
+            raise ValueError(f"direction: expected a horizontal unit vector, got {self.direction!r}")
+        if not math.isfinite(self.edge):
+            raise ValueError(f"edge: must be finite, got {self.edge!r}")
+
+    def along(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """Distance [m] of world points ahead of the origin along the direction."""
+        dx, dy = self.direction
+        return (np.asarray(x, dtype=float) - self.origin[0]) * dx + (np.asarray(y, dtype=float) - self.origin[1]) * dy
+
+    def height_at(self, x: ArrayLike, y: ArrayLike | None = None) -> NDArray[np.float64]:
+        y = np.full(np.shape(x), self.origin[1]) if y is None else y
+        return np.where(self.along(x, y) <= self.edge, float(self.height), 0.0)
 
 
 @dataclass(frozen=True)
@@ -86,7 +144,7 @@ class Track:
         """Element boundaries ``(n_elements + 1,)`` [m, world x]."""
         return self._edges.copy()
 
-    def height_at(self, x: ArrayLike) -> NDArray[np.float64]:
+    def height_at(self, x: ArrayLike, y: ArrayLike | None = None) -> NDArray[np.float64]:
         x = np.asarray(x, dtype=float)
         idx = np.searchsorted(self._edges, x, side="right") - 1
         inside = (idx >= 0) & (idx < len(self.elements))

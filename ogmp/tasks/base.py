@@ -122,7 +122,7 @@ class Task(ABC):
     def terrain_batch(self, n_worlds: int, config: Any) -> TerrainBatch:
         """Arrays for the terrain of ``n_worlds`` worlds of this task."""
 
-    def oracle_terrain(self, variant: Any) -> Terrain | None:
+    def oracle_terrain(self, variant: Any, config: Any) -> Terrain | None:
         """The terrain the oracle is told of for ``variant`` (``None``: flat ground at 0)."""
         return None
 

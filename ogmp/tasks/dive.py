@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, sample_params
+from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, PlatformTerrain, sample_params
 from ogmp.tasks.base import QueryCase, Task, TerrainBatch, standing_state
 from ogmp.tasks.geometry import platform_boxes
 
@@ -85,6 +85,10 @@ class DiveTask(Task):
 
     def terrain_batch(self, n_worlds: int, config: Any) -> PlatformTerrainBatch:
         return PlatformTerrainBatch(n_worlds, config.platform_edge)
+
+    def oracle_terrain(self, variant: Platform, config: Any) -> PlatformTerrain:
+        """The platform (its top up to the edge ahead in the flip direction) and the ground beyond."""
+        return PlatformTerrain(variant.height, FLIP_VECTORS[variant.direction], config.platform_edge)
 
     def start_qpos(self, nominal_qpos: Array, variant: Platform) -> Array:
         qpos = nominal_qpos.copy()

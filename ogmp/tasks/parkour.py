@@ -89,7 +89,7 @@ class ParkourTask(Task):
     def terrain_batch(self, n_worlds: int, config: Any) -> TrackTerrainBatch:
         return TrackTerrainBatch(n_worlds)
 
-    def oracle_terrain(self, variant: Track) -> Track:
+    def oracle_terrain(self, variant: Track, config: Any) -> Track:
         return variant
 
     def start_qpos(self, nominal_qpos: Array, variant: Track) -> Array:

@@ -54,3 +54,25 @@ def test_ground_penetration_is_reported(oracles, robot):
     assert constraint_violation(ref, robot).ground_penetration > 0.05
     standing_ref = oracles["li"].query(standing(robot), "settle", {"v": 0.0})
     assert constraint_violation(standing_ref, robot).ground_penetration == 0.0
+
+
+def test_terrain_clearance_of_a_standing_and_a_sunk_reference(oracles, robot):
+    """Standing: the lowest non-foot point (the calves' ends) a few cm above the ground, the envelope's own
+    offset; sunk by 0.35 m: inside the ground by the same amount less; on a platform ahead the body is
+    measured against the platform's top."""
+    import dataclasses
+
+    from ogmp.models.limits import body_envelope
+    from ogmp.oracles import PlatformTerrain
+    from ogmp.oracles.consistency import terrain_clearance
+
+    envelope = body_envelope(robot)
+    ref = oracles["li"].query(standing(robot), "settle", {"v": 0.0}, horizon=10)
+    report = terrain_clearance(ref, robot, envelope=envelope)
+    expected = ref.position[:, 2] + envelope.lower[2]
+    np.testing.assert_allclose(report.per_sample, expected, atol=1e-3)  # level base: the lowest corner
+    assert report.flight_minimum == np.inf
+    sunk = dataclasses.replace(ref, position=ref.position - np.array([0.0, 0.0, 0.35]))
+    assert terrain_clearance(sunk, robot, envelope=envelope).minimum == pytest.approx(report.minimum - 0.35)
+    platform = PlatformTerrain(0.2, (1.0, 0.0), edge=1.0)  # the robot stands 0.2 m below its top
+    assert terrain_clearance(ref, robot, platform, envelope).minimum == pytest.approx(report.minimum - 0.2)
