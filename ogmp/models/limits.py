@@ -31,9 +31,10 @@ __all__ = ["BodyEnvelope", "body_envelope", "foot_force_bounds", "joint_torque_l
 class BodyEnvelope:
     """The non-foot bodies around the base at the nominal pose, base frame [m].
 
-    ``points (k, 3)``: the corners of every non-foot collision geometry's bounding box (8 per geometry,
-    ``names`` the geometries); ``lower``, ``upper`` (3,): their bounding box; ``radius``: the largest
-    distance of a point from the base origin."""
+    ``points (k, 3)``: points on every non-foot collision geometry's bounding box (its corners, edge
+    midpoints and face centres: 26 per geometry, so that a terrain edge cannot pass between two
+    corners unseen; ``names`` the geometries); ``lower``, ``upper`` (3,): their bounding box;
+    ``radius``: the largest distance of a point from the base origin."""
 
     points: Array
     names: tuple[str, ...]
@@ -78,7 +79,9 @@ def body_envelope(robot: RobotModel, q: ArrayLike | None = None) -> BodyEnvelope
     base = data.oMi[1]
     R_base, p_base = np.array(base.rotation), np.array(base.translation)
     foot_joints = {model.frames[model.getFrameId(name)].parentJoint for name in robot.foot_names}
-    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=float)
+    grid = [0.0, 0.5, 1.0]
+    corners = np.array([[i, j, k] for i in grid for j in grid for k in grid if 0.5 not in (i, j, k) or
+                        (i, j, k).count(0.5) < 3], dtype=float)  # fmt: skip
     points, names = [], []
     for index, obj in enumerate(geometry.geometryObjects):
         if obj.parentJoint == 0 or obj.parentJoint in foot_joints:
@@ -89,7 +92,7 @@ def body_envelope(robot: RobotModel, q: ArrayLike | None = None) -> BodyEnvelope
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             continue  # an unbounded shape (a plane) is no body
         placement = geometry_data.oMg[index]
-        local = lo + corners * (hi - lo)  # (8, 3) in the geometry frame
+        local = lo + corners * (hi - lo)  # (26, 3) in the geometry frame
         world = local @ np.array(placement.rotation).T + np.array(placement.translation)
         points.append((world - p_base) @ R_base)  # base frame
         names.append(obj.name)

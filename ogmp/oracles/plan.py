@@ -27,7 +27,7 @@ from ogmp.models.srb import GRAVITY
 from ogmp.oracles import kernels
 from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
 from ogmp.oracles.reference import BaseState, Reference
-from ogmp.oracles.terrain import FlatTerrain, Terrain, terrain_height
+from ogmp.oracles.terrain import FlatTerrain, PlatformTerrain, Terrain, terrain_height
 
 if TYPE_CHECKING:
     from ogmp.models.robot import RobotModel
@@ -61,25 +61,37 @@ class ModeTiming:
     flip_takeoff_speed: float = 1.0  # m/s, vertical CoM speed at take-off
     flip_distance: float = 0.5  # m, horizontal travel during the flight
     flip_landing: float = 0.3  # s, landing stance included in the flip's natural length
+    # "clearance": take-off speed and flight distance chosen so that the body envelope clears the
+    # platform (at least flip_takeoff_speed and flip_distance); "fixed": exactly those two (the paper's)
+    flip_schedule: str = "clearance"
+    flip_clearance: float = 0.03  # m, the body envelope's margin above the platform top in flight
+    flip_edge_distance: float = 0.15  # m, the platform's edge ahead of the start when the terrain does not say
+    flip_max_takeoff_speed: float = 3.5  # m/s, the largest vertical take-off speed the search may choose
+    flip_max_distance: float = 2.0  # m, the longest flight the search may choose
     settle_time: float = 0.5  # s, time to stop and reach the nominal height
     airborne_clearance: float = 0.05  # m, CoM above its standing height that makes a query state airborne
 
     def __post_init__(self) -> None:
+        if self.flip_schedule not in ("clearance", "fixed"):
+            raise ValueError(f"timing.flip_schedule: expected 'clearance' or 'fixed', got {self.flip_schedule!r}")
         for name, value in self.__dict__.items():
+            if name == "flip_schedule":
+                continue
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"timing.{name}: must be a finite non-negative number, got {value!r}")
         for name in ("level_time", "pace_stance", "jump_stance", "leap_approach_speed", "leap_speed", "settle_time"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"timing.{name}: must be positive, got {getattr(self, name)!r}")
 
-    def flip_flight_time(self, fall_height: float) -> float:
-        """Ballistic flight time [s] of a take-off at ``flip_takeoff_speed`` falling ``fall_height`` m."""
-        v = self.flip_takeoff_speed
+    def flip_flight_time(self, fall_height: float, takeoff_speed: float | None = None) -> float:
+        """Ballistic flight time [s] of a take-off at ``takeoff_speed`` (default ``flip_takeoff_speed``)
+        [m/s] falling ``fall_height`` m."""
+        v = self.flip_takeoff_speed if takeoff_speed is None else takeoff_speed
         return (v + math.sqrt(v * v + 2.0 * GRAVITY * fall_height)) / GRAVITY
 
-    def flip_duration(self, fall_height: float) -> float:
+    def flip_duration(self, fall_height: float, takeoff_speed: float | None = None) -> float:
         """Natural length [s] of a flip: take-off stance, flight, landing."""
-        return self.flip_stance + self.flip_flight_time(fall_height) + self.flip_landing
+        return self.flip_stance + self.flip_flight_time(fall_height, takeoff_speed) + self.flip_landing
 
 
 @dataclass
@@ -223,6 +235,73 @@ def _height(terrain: Terrain, x: float, y: float) -> float:
     return height
 
 
+_ENVELOPES: dict[tuple[str, bytes], Array] = {}
+_FLIGHTS: dict[tuple, tuple[float, float]] = {}
+
+
+def _envelope_points(robot: RobotModel) -> Array:
+    """The robot's non-foot body envelope points (base frame), derived once per robot file and pose."""
+    key = (robot.source, np.asarray(robot.nominal_q).tobytes())
+    if key not in _ENVELOPES:
+        from ogmp.models.limits import body_envelope
+
+        _ENVELOPES[key] = body_envelope(robot).points
+    return _ENVELOPES[key]
+
+
+def flip_flight(
+    robot: RobotModel, timing: ModeTiming, fall: float, direction: tuple[float, float], edge: float
+) -> tuple[float, float]:
+    """The vertical take-off speed [m/s] and horizontal flight distance [m] of a flip: with
+    ``timing.flip_schedule == "fixed"`` the timing's own; else the take-off of least kinetic energy
+    (``v² + (D/t_fl)²``, over a grid from the timing's values up to its limits) whose ballistic flight
+    keeps every point of the body envelope at least ``flip_clearance`` above the platform's top while
+    the point is over the platform (``edge`` m ahead of the start along the heading-frame
+    ``direction``), the body turning at a constant rate to 2π at touchdown as the plan turns it.
+    Without such a take-off within the limits, the one of largest clearance."""
+    v0, D0 = timing.flip_takeoff_speed, timing.flip_distance
+    if timing.flip_schedule == "fixed":
+        return v0, D0
+    fall, edge = math.ceil(fall * 100.0) / 100.0, math.ceil(edge * 100.0) / 100.0  # cm steps, cached
+    key = (robot.source, fall, direction, edge, timing)
+    if key in _FLIGHTS:
+        return _FLIGHTS[key]
+    g = GRAVITY
+    points = _envelope_points(robot)  # (k, 3) base frame
+    c_body = np.asarray(robot.com_offset_base, dtype=float)
+    z_nom = float(robot.nominal_com_height)
+    d = np.array([direction[0], direction[1], 0.0])
+    axis = np.array([-direction[1], direction[0], 0.0])  # ẑ × direction
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    speeds = np.arange(v0, max(timing.flip_max_takeoff_speed, v0) + 1e-9, 0.25)
+    distances = np.arange(D0, max(timing.flip_max_distance, D0) + 1e-9, 0.05)
+    tau = np.linspace(0.0, 1.0, 41)  # flight fraction
+    feasible: list[tuple[float, float, float]] = []  # (energy, v, D)
+    fallback: tuple[float, float, float] = (-np.inf, v0, D0)  # (margin, v, D)
+    for v in speeds:
+        t_fl = (v + math.sqrt(v * v + 2.0 * g * fall)) / g
+        t = tau * t_fl
+        theta0 = 2.0 * math.pi * timing.flip_lead / (timing.flip_lead + t_fl) if timing.flip_lead > 0 else 0.0
+        theta = theta0 + (2.0 * math.pi - theta0) * tau
+        # Rodrigues about the axis, per sample: (nt, 3, 3)
+        R = np.eye(3) + np.sin(theta)[:, None, None] * K + (1 - np.cos(theta))[:, None, None] * (K @ K)
+        rel = np.einsum("tij,kj->tki", R, points - c_body)  # envelope points from the CoM, world axes
+        height = z_nom + v * t - 0.5 * g * t * t  # the CoM above the platform top
+        along = distances[:, None, None] * tau[None, :, None] + (rel @ d)[None, :, :]  # (nD, nt, k)
+        above = height[:, None] + rel[:, :, 2]  # (nt, k) each point above the top
+        over = along <= edge + timing.flip_clearance  # over the platform, or within the margin of its edge
+        margin = np.where(over, above[None] - timing.flip_clearance, np.inf).min(axis=(1, 2))  # (nD,)
+        ok = np.flatnonzero(margin >= 0)
+        if len(ok):
+            D = round(float(distances[ok[0]]), 6)
+            feasible.append((float(v * v + (D / t_fl) ** 2), float(v), D))
+        elif margin.max() > fallback[0]:
+            fallback = (float(margin.max()), float(v), round(float(distances[int(np.argmax(margin))]), 6))
+    best = min(feasible)[1:] if feasible else fallback[1:]
+    _FLIGHTS[key] = best
+    return _FLIGHTS[key]
+
+
 def build_plan(
     robot: RobotModel,
     base: BaseState,
@@ -269,8 +348,14 @@ def build_plan(
 
     if mode == "flip":
         fall = float(params["h"])
+        fdx, fdy = FLIP_VECTORS[str(params["direction"])]
+        if isinstance(terrain, PlatformTerrain):  # the edge's distance ahead of the start
+            edge = float(terrain.edge - terrain.along(float(com0[0]), float(com0[1])))
+        else:
+            edge = timing.flip_edge_distance
+        flip_v, flip_D = flip_flight(robot, timing, fall, (fdx, fdy), edge)
         if horizon is None:
-            horizon = math.ceil(timing.flip_duration(fall) / dt - 1e-9)
+            horizon = math.ceil(timing.flip_duration(fall, flip_v) / dt - 1e-9)
     n = int(horizon if horizon is not None else default_horizon)
     m = n + 1 + int(extra_steps)
     t = _times(m, dt)
@@ -338,10 +423,9 @@ def build_plan(
         dx, dy = FLIP_VECTORS[str(params["direction"])]
         direction = (dx * cy - dy * sy, dx * sy + dy * cy)  # dx ex + dy ey (horizontal)
         axis = (-direction[1], direction[0], 0.0)  # ẑ × direction
-        t_fl = timing.flip_flight_time(fall)
+        t_fl = timing.flip_flight_time(fall, flip_v)
         T_s = timing.flip_stance
-        v_up = timing.flip_takeoff_speed
-        D = timing.flip_distance
+        v_up, D = flip_v, flip_D
         ground_land = _height(terrain, float(com0[0]) + D * direction[0], float(com0[1]) + D * direction[1])
         start_surface = ground_land + fall  # the platform top
         if z0 - (start_surface + z_nom) > timing.airborne_clearance:
@@ -353,12 +437,18 @@ def build_plan(
         z_to = start_surface + z_nom
         fwd += [(T_s, 0.0), (T_s + t_fl, dx * D)]
         lat += [(T_s, 0.0), (T_s + t_fl, dy * D)]
-        z_knots += [(T_s, z_to), (T_s + v_up / g, z_to + v_up**2 / (2 * g)), (T_s + t_fl, ground_land + z_nom)]
+        if timing.flip_schedule == "fixed":  # the paper's: straight segments through the apex
+            z_knots += [(T_s, z_to), (T_s + v_up / g, z_to + v_up**2 / (2 * g)), (T_s + t_fl, ground_land + z_nom)]
+        else:  # the ballistic arc itself (to the landing height), so that Ξ_li flies it too
+            arc = np.linspace(0.0, t_fl, 9)
+            z_arc = z_to + v_up * arc - 0.5 * g * arc * arc
+            z_arc[-1] = ground_land + z_nom
+            z_knots += [(T_s + float(a), float(z)) for a, z in zip(arc, z_arc, strict=True)]
         phi += [(max(T_s - timing.flip_lead, 0.0), 0.0), (T_s + t_fl, 2.0 * math.pi)]
         phase_start = [0.0, T_s, T_s + t_fl]
         phase_contact = [True, False, True]
         phase_height = [start_surface, start_surface, ground_land]
-        duration = timing.flip_duration(fall)
+        duration = timing.flip_duration(fall, flip_v)
     elif mode == "settle":
         v = float(params["v"])
         v_fwd, v_lat = float(vcom0_mode[0] * cy + vcom0_mode[1] * sy), float(-vcom0_mode[0] * sy + vcom0_mode[1] * cy)

@@ -150,10 +150,15 @@ def test_the_nearest_feasible_trajectory_satisfies_the_model():
 
 
 def test_mpc_reference_is_closer_to_feasible_than_linear_interpolation():
+    """With the paper's flip schedule (straight segments through the apex); the clearance schedule's Ξ_li
+    flies the ballistic arc itself and is far closer to feasible in flight."""
+    from ogmp.oracles.plan import ModeTiming
+
     state = standing(ROBOT, 1.0)
     eps = {}
     for name in ("li", "mpc"):
-        ref = make_oracle(name).query(state, "flip", {"direction": "front", "h": 1.0}, horizon=None)
+        oracle = make_oracle(name, timing=ModeTiming(flip_schedule="fixed"))
+        ref = oracle.query(state, "flip", {"direction": "front", "h": 1.0}, horizon=None)
         eps[name] = nearest_feasible(ref, ROBOT, weights=(0.0, 0.0, 1.0)).epsilon
     assert eps["mpc"] < 0.1 * eps["li"]
 

@@ -1,0 +1,41 @@
+"""Flip schedules: the clearance schedule's flights keep the body off the platform; the paper's is kept."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ogmp.envs.replay import replay_reference
+from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, PlatformTerrain, make_oracle
+from ogmp.oracles.plan import ModeTiming, flip_flight
+from ogmp.tasks import Platform, get_task
+
+
+@pytest.mark.parametrize("height", [1.0, 1.3, 1.75])
+def test_linear_interpolation_flips_clear_the_platform_in_every_direction(height):
+    """Ξ_li flies the planned arc exactly: replayed in the dive scene (MuJoCo's contact sensors), no
+    non-foot body touches the platform or the ground in flight (177 of 348 flight samples did with the
+    paper's fixed schedule over the 4 directions × 4 heights)."""
+    oracle = make_oracle("li")
+    task = get_task("dive")
+    for direction in FLIP_DIRECTIONS:
+        params = {"direction": direction, "h": height}
+        terrain = PlatformTerrain(height, FLIP_VECTORS[direction])
+        ref = oracle.query(task.start_state(oracle.robot, "flip", params), "flip", params, terrain, horizon=None)
+        report = replay_reference(ref, "dive", Platform(height, direction))
+        assert report.flight_samples > 10
+        assert report.flight_contacts == 0, (direction, [b for b in report.bodies if b])
+        landed = np.flatnonzero(ref.contact.any(axis=1))[-1]
+        assert ref.position[landed, 2] == pytest.approx(oracle.robot.nominal_base_height, abs=0.02)
+
+
+def test_the_fixed_schedule_is_the_papers_and_the_clearance_one_flies_further():
+    robot = make_oracle("li").robot
+    fixed = ModeTiming(flip_schedule="fixed")
+    assert flip_flight(robot, fixed, 1.4, (1.0, 0.0), 0.15) == (fixed.flip_takeoff_speed, fixed.flip_distance)
+    v, D = flip_flight(robot, ModeTiming(), 1.4, (1.0, 0.0), 0.15)
+    assert v >= fixed.flip_takeoff_speed and D > fixed.flip_distance
+    # an edge further ahead needs a longer flight
+    assert flip_flight(robot, ModeTiming(), 1.4, (1.0, 0.0), 0.6)[1] > D
+    with pytest.raises(ValueError, match="flip_schedule"):
+        ModeTiming(flip_schedule="bold")
