@@ -5,9 +5,11 @@ start states perturbed by small seeded noise (so warm starts are realistic but n
 one warm-up query per configuration, and prints the median and 95th-percentile latency. Baselines
 measured in the same run:
 
-* PreviewOracle: the full query, and the solver alone (``_solve``, the compiled per-step kernel) against
-  the per-step loop of the same control law (``solve_stepwise``) on the same plans; plus a "loop query"
-  (plan building + ``solve_stepwise``). Goal: ≤ 100 µs per query at a 30-step horizon.
+* lqr and prev (their default time-varying laws over the contact schedule) against ``lqr:lti`` and
+  ``prev:lti`` (the paper's LTI laws) in the latency table.
+* PreviewOracle with the LTI law: the full query, and the solver alone (``_solve``, the compiled per-step
+  kernel) against the per-step loop of the same control law (``solve_stepwise``) on the same plans; plus
+  a "loop query" (plan building + ``solve_stepwise``). Goal: ≤ 100 µs per query at a 30-step horizon.
 * MPCOracle: the default solver against every other solver (ratio of medians), and one SQP iteration
   against the default number (time and line-foot moment violation). Goal: ≤ 2 ms median at a 30-step
   horizon with the default solver.
@@ -214,6 +216,8 @@ def make_backends(failures: dict[str, str]) -> dict[str, Oracle]:
     backends: dict[str, Oracle] = {}
     for name in ("li", "lqr", "prev"):
         backends[name] = make_oracle(name)
+    for name in ("lqr", "prev"):  # the paper's LTI laws, the baseline of the laws over the contact schedule
+        backends[f"{name}:lti"] = make_oracle(name, law="lti")
     for solver in MPC_SOLVERS:
         try:
             with quiet_native_stdout():
@@ -473,7 +477,7 @@ def main() -> None:
     for name, why in failures.items():
         print(f"skipped {name}: {why}")
 
-    preview = backends["prev"]
+    preview = backends["prev:lti"]  # the compiled LTI preview kernel against its per-step loop
     assert isinstance(preview, PreviewOracle)
     preview_rows = [preview_baselines(preview, mode, h, states[mode][1]) for h in HORIZONS for mode in MODES]
     preview_goal = print_preview(preview_rows)

@@ -3,7 +3,8 @@
 ``python tests/env_golden.py`` writes ``tests/data/env_golden.npz``; ``tests/envs/test_golden.py``
 replays the same seeds and actions and requires bitwise-identical observations, rewards and episode
 ends (on one machine: another CPU may round differently, and then the file is regenerated there).
-Re-recorded: when the flips began to clear the platform (ModeTiming.flip_schedule "clearance").
+Re-recorded: when the flips began to clear the platform (ModeTiming.flip_schedule "clearance"), and when
+lqr and prev moved to the time-varying law over the contact schedule (law="schedule").
 The file pins behaviour across refactors: a change that *means* to change what the environments
 compute (a new reference, a new reward) regenerates it with this script and says so in its commit.
 """

@@ -31,6 +31,8 @@ __all__ = [
     "preview_rollout",
     "quat_matrix",
     "query_frame",
+    "schedule_gains",
+    "schedule_rollout",
     "split_wrench",
     "srb_trajectory",
 ]
@@ -625,3 +627,86 @@ def all_finite(
         and _finite(rotation_vector) and _finite(foot_positions) and _finite(phase) and _finite(foot_forces)
         and _finite(foot_moments)
     )  # fmt: skip
+
+
+@_jit
+def schedule_gains(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, stance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The time-varying Riccati recursion of ``min Σ_{k=1..N} (x_k − r_k)ᵀQ(x_k − r_k) + Σ_{stance k}
+    (u_k − ū)ᵀR(u_k − ū)`` for ``x_{k+1} = A x_k + B_k u_k + d`` with ``B_k = B`` in stance and 0 in
+    flight (``stance (N,)`` bool): the flights are uncontrollable, and the gains before a take-off know it.
+
+    Returns ``P (N+1, 12, 12)`` (``P_N = Q``), the feedback ``K (N, 6, 12)`` (zero in flight) and
+    ``S⁻¹ = (R + BᵀP_{k+1}B)⁻¹ (N, 6, 6)``."""
+    N = stance.shape[0]
+    nx, nu = B.shape
+    P = np.zeros((N + 1, nx, nx))
+    K = np.zeros((N, nu, nx))
+    S_inv = np.zeros((N, nu, nu))
+    P[N] = Q
+    for k in range(N - 1, -1, -1):
+        Pn = P[k + 1]
+        if stance[k]:
+            S = R + B.T @ Pn @ B
+            Si = np.linalg.inv(S)
+            Kk = Si @ (B.T @ Pn @ A)
+            Ac = A - B @ Kk
+            P[k] = Q + Kk.T @ R @ Kk + Ac.T @ Pn @ Ac
+            K[k] = Kk
+            S_inv[k] = Si
+        else:
+            P[k] = Q + A.T @ Pn @ A
+        P[k] = 0.5 * (P[k] + P[k].T)
+    return P, K, S_inv
+
+
+@_jit
+def schedule_rollout(
+    X_ref: np.ndarray,
+    x0: np.ndarray,
+    stance: np.ndarray,
+    n: int,
+    A: np.ndarray,
+    B: np.ndarray,
+    d: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    u_bar: np.ndarray,
+    P: np.ndarray,
+    K: np.ndarray,
+    S_inv: np.ndarray,
+    look_ahead: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run the time-varying law of :func:`schedule_gains` for ``n`` steps from ``x0`` (12,).
+
+    With ``look_ahead`` the law is the finite-horizon optimum over the whole demand ``X_ref (N+1, 12)``
+    (the affine term from a backward pass over it: the preview over the schedule); without, it regulates
+    the error to the current demand sample, ``u_k = ū − K_k (x_k − r_k)`` (the LQR over the schedule).
+    ``u = 0`` in flight. Returns states ``(n+1, 12)`` and total wrenches ``(n, 6)``."""
+    N = stance.shape[0]
+    nx, nu = B.shape
+    k_ff = np.zeros((N, nu))
+    if look_ahead:
+        q = Q @ X_ref[N]
+        for k in range(N - 1, -1, -1):
+            Pn = P[k + 1]
+            if stance[k]:
+                k_ff[k] = S_inv[k] @ (R @ u_bar + B.T @ (q - Pn @ d))
+                e = k_ff[k] - u_bar
+                c = B @ k_ff[k] + d
+                Ac = A - B @ K[k]
+                q = Q @ X_ref[k] + K[k].T @ (R @ e) - Ac.T @ (Pn @ c - q)
+            else:
+                q = Q @ X_ref[k] - A.T @ (Pn @ d - q)
+    x = np.empty((n + 1, nx))
+    U = np.zeros((n, nu))
+    x[0] = x0
+    for k in range(n):
+        if stance[k]:
+            if look_ahead:
+                U[k] = k_ff[k] - K[k] @ x[k]
+            else:
+                U[k] = u_bar - K[k] @ (x[k] - X_ref[k])
+        x[k + 1] = A @ x[k] + B @ U[k] + d
+    return x, U

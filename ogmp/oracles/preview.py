@@ -32,6 +32,8 @@ from ogmp.oracles import kernels
 from ogmp.oracles.base import Oracle, Reference
 from ogmp.oracles.plan import ModePlan
 from ogmp.oracles.srb_common import (
+    LAWS,
+    ScheduleLaw,
     _as_weight,
     dare,
     phase_frame_demand,
@@ -68,6 +70,11 @@ class PreviewOracle(Oracle):
         Truncate the preview where ``‖G_j‖ / ‖G_1‖`` falls below it.
     max_preview : int
         Upper bound on the preview length ``N_L`` [control steps].
+    law : ``"schedule"`` (default): the finite-horizon optimal tracking of the whole previewed demand over
+        the plan's contact schedule (a time-varying Riccati recursion with no input in flight, weights
+        ``Qe`` on ``[θ', p]``, ``Qx[6:]`` on ``[ω', v]`` and ``R`` on the wrench about gravity
+        compensation), so that the stance before a take-off delivers the momentum the flight needs;
+        ``"lti"``: the paper's analytic LTI preview law (Katayama), which steers as if every step could.
 
     Examples
     --------
@@ -87,9 +94,13 @@ class PreviewOracle(Oracle):
         R: Sequence[float] = DEFAULT_R,
         preview_tol: float = 1e-3,
         max_preview: int = 200,
+        law: str = "schedule",
         **kwargs: Any,
     ) -> None:
         super().__init__(robot, **kwargs)
+        if law not in LAWS:
+            raise ValueError(f"law: expected one of {list(LAWS)}, got {law!r}")
+        self.law = law
         self.Qe = _as_weight("Qe", Qe, NY)
         self.Qx = _as_weight("Qx", Qx, NX)
         self.R = _as_weight("R", R, 6, positive=True)
@@ -125,6 +136,8 @@ class PreviewOracle(Oracle):
             M = self.A_cl.T @ M
         self.preview_gains = np.array(G)  # (N_L, 6 inputs, 6 outputs)
         self.lookahead_steps = len(G)
+        weights = np.concatenate([self.Qe, self.Qx[6:]])
+        self.schedule_law = ScheduleLaw(self.A, self.B, self.d, weights, self.R, self.u_bar, look_ahead=True)
 
     @property
     def R_mat(self) -> Array:
@@ -137,6 +150,9 @@ class PreviewOracle(Oracle):
 
     # ------------------------------------------------------------------ solve
     def _solve(self, plan: ModePlan) -> Reference:
+        if self.law == "schedule":
+            x, U = self.schedule_law.rollout(plan)
+            return srb_reference(plan, self.name, x, U, {"law": "schedule", "preview_length": self.lookahead_steps})
         x, U = kernels.preview_rollout(
             plan.pose, plan.R_bar, plan.com0, plan.com_velocity0, plan.angular_velocity0,
             plan.contact, plan.n, self.A, self.B, self.d, self.A_inv, self.K,

@@ -12,6 +12,7 @@ every orientation and every flip angle. Rotation weights are per body axis (roll
 from __future__ import annotations
 
 import warnings
+from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -28,7 +29,19 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 
-__all__ = ["dare", "midpoints", "phase_frame_demand", "srb_reference", "to_world_trajectory"]
+__all__ = [
+    "LAWS",
+    "ScheduleLaw",
+    "dare",
+    "midpoints",
+    "phase_frame_demand",
+    "srb_reference",
+    "to_world_trajectory",
+]
+
+#: the control laws of the linear backends: "schedule" (time-varying over the plan's contact schedule,
+#: no input in flight) and "lti" (the paper's: one DARE, the law as if every step could steer)
+LAWS: tuple[str, ...] = ("schedule", "lti")
 
 
 def _as_weight(name: str, value: ArrayLike, size: int, *, positive: bool = False) -> Array:
@@ -126,3 +139,43 @@ def srb_reference(plan: ModePlan, oracle: str, X: Array, U: Array, info: Mapping
 def midpoints(x: Array) -> Array:
     """Interval midpoints ``(n, ...)`` of samples ``(n+1, ...)``."""
     return 0.5 * (x[1:] + x[:-1])
+
+
+class ScheduleLaw:
+    """The time-varying Riccati law over a plan's contact schedule (:func:`ogmp.oracles.kernels.schedule_gains`),
+    for the phase-frame model ``A, B, d`` with state weights ``Q (12,)`` and input weights ``R (6,)`` about
+    the gravity compensation ``ū``. The gains depend only on the schedule; they are cached per schedule.
+
+    ``look_ahead=True``: the finite-horizon optimum over the whole demand (the preview); ``False``: the
+    error to the current demand sample (the LQR)."""
+
+    def __init__(self, A: Array, B: Array, d: Array, Q: Array, R: Array, u_bar: Array, *, look_ahead: bool,
+                 cache_size: int = 64) -> None:  # fmt: skip
+        self.A, self.B, self.d = A, B, d
+        self.Q, self.R = np.diag(Q), np.diag(R)
+        self.u_bar = np.asarray(u_bar, dtype=float)
+        self.look_ahead = bool(look_ahead)
+        self._cache: OrderedDict[bytes, tuple[Array, Array, Array]] = OrderedDict()
+        self._cache_size = cache_size
+
+    def gains(self, stance: NDArray[np.bool_]) -> tuple[Array, Array, Array]:
+        key = stance.tobytes()
+        cached = self._cache.get(key)
+        if cached is None:
+            cached = kernels.schedule_gains(self.A, self.B, self.Q, self.R, stance)
+            self._cache[key] = cached
+            if len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(key)
+        return cached
+
+    def rollout(self, plan: ModePlan) -> tuple[Array, Array]:
+        """Phase-frame states ``(n+1, 12)`` and total wrenches ``(n, 6)`` of the law on ``plan``."""
+        X_ref = phase_frame_demand(plan)
+        stance = np.ascontiguousarray(plan.contact[: len(X_ref) - 1].any(axis=1))
+        P, K, S_inv = self.gains(stance)
+        return kernels.schedule_rollout(
+            np.ascontiguousarray(X_ref), start_state(plan), stance, plan.n, self.A, self.B, self.d, self.Q,
+            self.R, self.u_bar, P, K, S_inv, self.look_ahead,
+        )  # fmt: skip

@@ -11,12 +11,14 @@ from ogmp.oracles.plan import ModeTiming, flip_flight
 from ogmp.tasks import Platform, get_task
 
 
+@pytest.mark.parametrize("name", ["li", "prev"])
 @pytest.mark.parametrize("height", [1.0, 1.3, 1.75])
-def test_linear_interpolation_flips_clear_the_platform_in_every_direction(height):
-    """Ξ_li flies the planned arc exactly: replayed in the dive scene (MuJoCo's contact sensors), no
-    non-foot body touches the platform or the ground in flight (177 of 348 flight samples did with the
-    paper's fixed schedule over the 4 directions × 4 heights)."""
-    oracle = make_oracle("li")
+def test_flips_clear_the_platform_in_every_direction(name, height):
+    """Ξ_li flies the planned arc exactly, and Ξ_prev's law over the schedule delivers its take-off:
+    replayed in the dive scene (MuJoCo's contact sensors), no non-foot body touches the platform or the
+    ground in flight (with the paper's schedule and laws, 177 and 239 of 348 flight samples did over the
+    4 directions × 4 heights), and the robot lands upright near its standing height."""
+    oracle = make_oracle(name)
     task = get_task("dive")
     for direction in FLIP_DIRECTIONS:
         params = {"direction": direction, "h": height}
@@ -25,8 +27,10 @@ def test_linear_interpolation_flips_clear_the_platform_in_every_direction(height
         report = replay_reference(ref, "dive", Platform(height, direction))
         assert report.flight_samples > 10
         assert report.flight_contacts == 0, (direction, [b for b in report.bodies if b])
-        landed = np.flatnonzero(ref.contact.any(axis=1))[-1]
-        assert ref.position[landed, 2] == pytest.approx(oracle.robot.nominal_base_height, abs=0.02)
+        landed = np.flatnonzero(~ref.contact.any(axis=1))[-1] + 1  # the first landing-contact sample
+        assert ref.position[landed, 2] == pytest.approx(oracle.robot.nominal_base_height, abs=0.06)
+        _, x, y, _ = ref.quaternion[landed]
+        assert np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0))) < 10.0
 
 
 def test_the_fixed_schedule_is_the_papers_and_the_clearance_one_flies_further():

@@ -119,7 +119,8 @@ def test_fast_preview_equals_the_stepwise_loop(robot_and_preview, mode, u, horiz
 
 @pytest.fixture(scope="module")
 def robot_and_preview(robot):
-    return robot, PreviewOracle(robot)
+    """The paper's analytic LTI preview law (its compiled kernel against the per-step loop)."""
+    return robot, PreviewOracle(robot, law="lti")
 
 
 def test_bad_weights_are_named(robot):
@@ -144,3 +145,66 @@ def test_batched_queries_equal_single_queries(robot):
         np.testing.assert_allclose(ref.foot_forces, single.foot_forces, atol=1e-7)
     with pytest.raises(ValueError, match=r"states: expected shape \(B, 13\)"):
         preview.query_batch(np.zeros(13), "pace", {"v": 1.0})
+
+
+def _brute_force_tracking(A, B, d, Q, R, u_bar, X_ref, stance, x0):
+    """The same finite-horizon problem solved as one least-squares problem over the stance inputs."""
+    N, nx, nu = len(stance), A.shape[0], B.shape[1]
+    free = [x0]
+    for _ in range(N):
+        free.append(A @ free[-1] + d)
+    free = np.array(free)  # (N+1, nx) with no input
+    steps = np.flatnonzero(stance)
+    G = np.zeros((N + 1, nx, len(steps) * nu))  # x_k = free_k + G_k u
+    for j, k in enumerate(steps):
+        effect = B.copy()
+        for i in range(k + 1, N + 1):
+            G[i, :, j * nu : (j + 1) * nu] = effect
+            effect = A @ effect
+    Qh, Rh = np.sqrt(Q), np.sqrt(R)
+    rows = [Qh @ G[i] for i in range(1, N + 1)]
+    rhs = [Qh @ (X_ref[i] - free[i]) for i in range(1, N + 1)]
+    for j in range(len(steps)):
+        sel = np.zeros((nu, len(steps) * nu))
+        sel[:, j * nu : (j + 1) * nu] = np.eye(nu)
+        rows.append(Rh @ sel)
+        rhs.append(Rh @ u_bar)
+    u = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+    U = np.zeros((N, nu))
+    U[steps] = u.reshape(-1, nu)
+    return U
+
+
+def test_the_schedule_law_is_the_finite_horizon_optimum(robot):
+    """Against an independent solution of the same problem (stacked least squares over the stance inputs):
+    a schedule with a flight in the middle, a random demand."""
+    from ogmp.oracles import kernels
+
+    oracle = PreviewOracle(robot)
+    law = oracle.schedule_law
+    rng = np.random.default_rng(5)
+    stance = np.array([True] * 6 + [False] * 5 + [True] * 4)
+    X_ref = rng.normal(0.0, 0.1, (len(stance) + 1, 12))
+    x0 = rng.normal(0.0, 0.1, 12)
+    P, K, S_inv = kernels.schedule_gains(law.A, law.B, law.Q, law.R, stance)
+    X, U = kernels.schedule_rollout(
+        X_ref, x0, stance, len(stance), law.A, law.B, law.d, law.Q, law.R, law.u_bar, P, K, S_inv, True
+    )
+    U_ref = _brute_force_tracking(law.A, law.B, law.d, law.Q, law.R, law.u_bar, X_ref, stance, x0)
+    np.testing.assert_allclose(U, U_ref, rtol=1e-6, atol=1e-6 * np.abs(U_ref).max())
+    assert np.all(U[~stance] == 0.0)
+    stepped = [law.A @ a + law.B @ u + law.d for a, u in zip(X[:-1], U, strict=True)]
+    np.testing.assert_allclose(X[1:], np.array(stepped))
+
+
+def test_the_schedule_law_lands_a_preview_flip_upright_and_the_paper_law_stays_available(robot):
+    state = standing(robot, 1.4)
+    params = {"direction": "back", "h": 1.4}
+    schedule = PreviewOracle(robot).query(state, "flip", params, horizon=None)
+    paper = PreviewOracle(robot, law="lti").query(state, "flip", params, horizon=None)
+    landed = np.flatnonzero(~schedule.contact.any(axis=1))[-1] + 1  # the first landing-contact sample
+    _, x, y, _ = schedule.quaternion[landed]
+    assert np.degrees(np.arccos(1 - 2 * (x * x + y * y))) < 10.0
+    assert schedule.info["law"] == "schedule" and "law" not in paper.info
+    with pytest.raises(ValueError, match="law"):
+        PreviewOracle(robot, law="magic")

@@ -39,11 +39,14 @@ def test_wrenches_inside_friction_pyramid_and_bounds(oracles, robot, mode, param
 
 
 def test_mpc_is_more_physical_than_unconstrained_backends(oracles, robot):
-    """On a jump, only the MPC keeps the normal forces non-negative and within limits."""
+    """On a jump, of the paper's formulations only the MPC keeps the normal forces non-negative and within
+    limits (the time-varying laws over the schedule violate far less: prev none on this jump)."""
     jump = ("jump", {"w": 0.5, "h": 0.3})
     for name in ("lqr", "prev"):
-        v = constraint_violation(oracles[name].query(standing(robot), *jump), robot)
+        v = constraint_violation(make_oracle(name, robot, law="lti").query(standing(robot), *jump), robot)
         assert v.negative_normal > 1.0 or v.normal_limit > 1.0 or v.friction > 1.0
+        schedule = constraint_violation(oracles[name].query(standing(robot), *jump), robot)
+        assert schedule.normal_limit < v.normal_limit and schedule.friction < v.friction
     v = constraint_violation(oracles["mpc"].query(standing(robot), *jump), robot)
     assert v.negative_normal < 1e-3 and v.normal_limit < 1e-3 and v.friction < 1e-3
 
