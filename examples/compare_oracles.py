@@ -38,7 +38,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ogmp.models.limits import body_envelope
 from ogmp.models.robot import RobotModel
 from ogmp.oracles import FLIP_VECTORS, Oracle, OracleWarning, PlatformTerrain, Reference, make_oracle
 from ogmp.oracles.consistency import constraint_violation, dynamic_consistency, terrain_clearance
@@ -153,15 +152,9 @@ def run_case(oracle: Oracle, name: str, case: Case, horizon: int | None, repeats
         result.rotation_error = consistency.max_rotation_error
         result.planned = consistency.planned
         result.violations = constraint_violation(result.ref, oracle.robot, terrain=case.terrain).as_dict()
-        clearance = terrain_clearance(result.ref, oracle.robot, case.terrain, ENVELOPES.setdefault(
-            oracle.robot.source, body_envelope(oracle.robot)
-        ))  # fmt: skip
+        clearance = terrain_clearance(result.ref, oracle.robot, case.terrain)
         result.clearance, result.flight_clearance = clearance.minimum, clearance.flight_minimum
     return result
-
-
-#: the body envelope of each robot file (derived once)
-ENVELOPES: dict[str, Any] = {}
 
 
 # ----------------------------------------------------------------------------- output files

@@ -417,6 +417,7 @@ def _build_problem(
 def _problem(
     contact: NDArray[np.bool_],
     dt: float,
+    srb: SRBModel,
     robot: RobotModel,
     model: FeasibilityModel,
     w_pos: Array,
@@ -424,7 +425,6 @@ def _problem(
     ipopt: dict[str, object],
 ) -> _Problem:
     """The cached :class:`_Problem` of this structure (built on first use)."""
-    srb = SRBModel.from_robot(robot)
     key = (
         contact.shape, contact.tobytes(), float(dt), float(srb.mass), srb.inertia_body.tobytes(),
         np.asarray(robot.com_offset_base, dtype=float).tobytes(),
@@ -582,7 +582,7 @@ def nearest_feasible(
         iterations = 0
         for attempt, options in enumerate(IPOPT_ATTEMPTS):
             ipopt = {"max_iter": int(max_iter), "tol": float(tol), **options}
-            problem = _problem(contact, dt, robot, model, w_pos, orientation_weight, ipopt)
+            problem = _problem(contact, dt, srb, robot, model, w_pos, orientation_weight, ipopt)
             numbers(problem, max_norm)
             initial(problem)
             try:

@@ -13,25 +13,18 @@ from __future__ import annotations
 import os
 import pathlib
 from dataclasses import asdict, dataclass, replace
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.io import write_json
-from ogmp.train.rollout import collect_episodes
+from ogmp.train.rollout import Controller, collect_episodes
 
 __all__ = ["Controller", "NominalPoseController", "RolloutEpsilon", "policy_controller", "rollout_epsilon"]
 
 QUANTILES: tuple[float, ...] = (0.5, 0.9, 0.95, 0.99)
-
-
-class Controller(Protocol):
-    """Observations ``(N, obs_dim)`` in, joint PD targets ``(N, nu)`` [rad] out; an optional
-    ``reset(done (N,) bool)`` clears the memory of the worlds whose episode ended."""
-
-    def __call__(self, observations: NDArray[np.float32]) -> NDArray[np.float64]: ...
 
 
 class NominalPoseController:

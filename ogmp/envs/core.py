@@ -140,7 +140,7 @@ class TaskConfig:
     @classmethod
     def for_task(cls, task: str, **overrides: Any) -> TaskConfig:
         """The training defaults of ``task`` (:meth:`ogmp.tasks.Task.config_defaults`) with ``overrides``."""
-        return cls(**{**get_task(task).config_defaults(), **overrides})  # the same as cls(task=task, ...)
+        return cls(task=task, **overrides)  # __post_init__ fills the task's own defaults
 
     @classmethod
     def parkour(cls, **overrides: Any) -> TaskConfig:

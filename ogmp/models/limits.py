@@ -63,13 +63,25 @@ def _geometry(robot: RobotModel) -> tuple[Any, Any]:
     return model, geometry
 
 
+_ENVELOPES: dict[tuple, BodyEnvelope] = {}
+
+
 def body_envelope(robot: RobotModel, q: ArrayLike | None = None) -> BodyEnvelope:
     """The non-foot bodies' envelope of ``robot`` at ``q`` (Pinocchio order; default its nominal pose).
 
     Geometries attached to the world (a floor) and to the joints that carry the foot frames are left out.
+    Derived once per robot file (and its modification time), foot frames and pose, then shared (the
+    envelope is immutable).
     """
-    model, geometry = _geometry(robot)
     q = np.asarray(robot.nominal_q if q is None else q, dtype=float)
+    key = (robot.source, pathlib.Path(robot.source).stat().st_mtime_ns, robot.foot_names, q.tobytes())
+    if key not in _ENVELOPES:
+        _ENVELOPES[key] = _derive_envelope(robot, q)
+    return _ENVELOPES[key]
+
+
+def _derive_envelope(robot: RobotModel, q: Array) -> BodyEnvelope:
+    model, geometry = _geometry(robot)
     if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
         raise ValueError(f"q: expected {model.nq} finite values (Pinocchio order), got shape {q.shape}")
     data = model.createData()
@@ -100,11 +112,13 @@ def body_envelope(robot: RobotModel, q: ArrayLike | None = None) -> BodyEnvelope
         raise ValueError(f"robot: {robot.name!r} has no non-foot collision geometry in {robot.source!r}")
     pts = np.concatenate(points)
     pts.flags.writeable = False
+    lower, upper = pts.min(axis=0), pts.max(axis=0)
+    lower.flags.writeable = upper.flags.writeable = False
     return BodyEnvelope(
         points=pts,
         names=tuple(names),
-        lower=pts.min(axis=0),
-        upper=pts.max(axis=0),
+        lower=lower,
+        upper=upper,
         radius=float(np.linalg.norm(pts, axis=1).max()),
     )
 

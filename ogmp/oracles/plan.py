@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ogmp.models.limits import body_envelope
 from ogmp.models.srb import GRAVITY
 from ogmp.oracles import kernels
 from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
@@ -235,18 +236,7 @@ def _height(terrain: Terrain, x: float, y: float) -> float:
     return height
 
 
-_ENVELOPES: dict[tuple[str, bytes], Array] = {}
 _FLIGHTS: dict[tuple, tuple[float, float]] = {}
-
-
-def _envelope_points(robot: RobotModel) -> Array:
-    """The robot's non-foot body envelope points (base frame), derived once per robot file and pose."""
-    key = (robot.source, np.asarray(robot.nominal_q).tobytes())
-    if key not in _ENVELOPES:
-        from ogmp.models.limits import body_envelope
-
-        _ENVELOPES[key] = body_envelope(robot).points
-    return _ENVELOPES[key]
 
 
 def flip_flight(
@@ -267,7 +257,7 @@ def flip_flight(
     if key in _FLIGHTS:
         return _FLIGHTS[key]
     g = GRAVITY
-    points = _envelope_points(robot)  # (k, 3) base frame
+    points = body_envelope(robot).points  # (k, 3) base frame
     c_body = np.asarray(robot.com_offset_base, dtype=float)
     z_nom = float(robot.nominal_com_height)
     d = np.array([direction[0], direction[1], 0.0])

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +32,11 @@ from ogmp.train.policy import policy_actions, reset_policy
 
 __all__ = ["Controller", "Episode", "Rollout", "collect_episodes", "policy_controller", "run_steps"]
 
-Controller = Callable[[NDArray[np.float32]], NDArray[np.float64]]
+class Controller(Protocol):
+    """Observations ``(N, obs_dim)`` in, joint PD targets ``(N, nu)`` [rad] out; an optional
+    ``reset(done (N,) bool)`` clears the memory of the worlds whose episode ended."""
+
+    def __call__(self, observations: NDArray[np.float32]) -> NDArray[np.float64]: ...
 
 
 class _PolicyController:
