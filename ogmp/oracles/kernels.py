@@ -99,6 +99,37 @@ def query_frame(
 
 
 @_jit
+def _demand_pose(
+    t: np.ndarray,
+    com0: np.ndarray,
+    yaw: float,
+    knots: np.ndarray,
+    level: np.ndarray,
+    level_time: float,
+    axis: np.ndarray,
+    rotating: bool,
+) -> np.ndarray:
+    """The demand's pose ``(m, 6)`` = [CoM, rotation vector] at times ``t (m,)`` (see :func:`plan_demand`)."""
+    m = t.shape[0]
+    pose = np.zeros((m, 6))
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    fwd = np.interp(t, knots[0, 0], knots[1, 0])
+    lat = np.interp(t, knots[0, 1], knots[1, 1])
+    height = np.interp(t, knots[0, 2], knots[1, 2])
+    for k in range(m):
+        pose[k, 0] = com0[0] + fwd[k] * cy - lat[k] * sy
+        pose[k, 1] = com0[1] + fwd[k] * sy + lat[k] * cy
+        pose[k, 2] = height[k]
+    if rotating:
+        angle = np.interp(t, knots[0, 3], knots[1, 3])
+        for k in range(m):
+            s = min(t[k] * (1.0 / level_time), 1.0)
+            for i in range(3):
+                pose[k, 3 + i] = s * level[i] + angle[k] * axis[i]
+    return pose
+
+
+@_jit
 def plan_demand(
     t: np.ndarray,
     dt: float,
@@ -137,33 +168,23 @@ def plan_demand(
     the stance samples of the horizon, applied to ``R0``) and ``phase (m,)`` in [0, 1].
     """
     m = t.shape[0]
-    pose = np.zeros((m, 6))
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    fwd = np.interp(t, knots[0, 0], knots[1, 0])
-    lat = np.interp(t, knots[0, 1], knots[1, 1])
-    height = np.interp(t, knots[0, 2], knots[1, 2])
     rotating = False
     for i in range(3):
         if level[i] != 0.0 or axis[i] != 0.0:
             rotating = True
-    for k in range(m):
-        pose[k, 0] = com0[0] + fwd[k] * cy - lat[k] * sy
-        pose[k, 1] = com0[1] + fwd[k] * sy + lat[k] * cy
-        pose[k, 2] = height[k]
-    if rotating:
-        angle = np.interp(t, knots[0, 3], knots[1, 3])
-        for k in range(m):
-            s = min(t[k] * (1.0 / level_time), 1.0)
-            for i in range(3):
-                pose[k, 3 + i] = s * level[i] + angle[k] * axis[i]
-    # velocities: central differences, one-sided at the ends; sample 0 is the measured state
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    pose = _demand_pose(t, com0, yaw, knots, level, level_time, axis, rotating)
+    # velocities: the slope of the profiles at each sample (a central difference over a tenth of a
+    # step, so that a profile sampled finely, like a push or an arc, gives its own derivative rather
+    # than an average over two steps); sample 0 is the measured state
+    h = 0.05 * dt
+    ahead = _demand_pose(t + h, com0, yaw, knots, level, level_time, axis, rotating)
+    behind = _demand_pose(np.maximum(t - h, 0.0), com0, yaw, knots, level, level_time, axis, rotating)
     rates = np.zeros((m, 6))
-    if m >= 2:
-        for k in range(1, m - 1):
-            for i in range(6):
-                rates[k, i] = (pose[k + 1, i] - pose[k - 1, i]) / (2.0 * dt)
+    for k in range(m):
+        span = h + min(t[k], h)
         for i in range(6):
-            rates[m - 1, i] = (pose[m - 1, i] - pose[m - 2, i]) / dt
+            rates[k, i] = (ahead[k, i] - behind[k, i]) / span
     for i in range(3):
         rates[0, i] = com_velocity0[i]
         rates[0, 3 + i] = angular_velocity0[i]
@@ -677,12 +698,14 @@ def schedule_rollout(
     K: np.ndarray,
     S_inv: np.ndarray,
     look_ahead: bool,
+    u_ff: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Run the time-varying law of :func:`schedule_gains` for ``n`` steps from ``x0`` (12,).
 
     With ``look_ahead`` the law is the finite-horizon optimum over the whole demand ``X_ref (N+1, 12)``
     (the affine term from a backward pass over it: the preview over the schedule); without, it regulates
-    the error to the current demand sample, ``u_k = ū − K_k (x_k − r_k)`` (the LQR over the schedule).
+    the error to the current demand sample about the demand's own wrench ``u_ff (N, 6)``,
+    ``u_k = u_ff,k − K_k (x_k − r_k)`` (the LQR over the schedule; ``u_ff`` unused with ``look_ahead``).
     ``u = 0`` in flight. Returns states ``(n+1, 12)`` and total wrenches ``(n, 6)``."""
     N = stance.shape[0]
     nx, nu = B.shape
@@ -707,6 +730,6 @@ def schedule_rollout(
             if look_ahead:
                 U[k] = k_ff[k] - K[k] @ x[k]
             else:
-                U[k] = u_bar - K[k] @ (x[k] - X_ref[k])
+                U[k] = u_ff[k] - K[k] @ (x[k] - X_ref[k])
         x[k + 1] = A @ x[k] + B @ U[k] + d
     return x, U

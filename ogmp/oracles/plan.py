@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ogmp.models.limits import body_envelope
+from ogmp.models.limits import body_envelope, foot_force_bounds
 from ogmp.models.srb import GRAVITY
 from ogmp.oracles import kernels
 from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
@@ -69,14 +69,38 @@ class ModeTiming:
     flip_edge_distance: float = 0.15  # m, the platform's edge ahead of the start when the terrain does not say
     flip_max_takeoff_speed: float = 3.5  # m/s, the largest vertical take-off speed the search may choose
     flip_max_distance: float = 2.0  # m, the longest flight the search may choose
+    # the clearance schedule's take-off and landing (the paper's schedule has neither): the push
+    # accelerates the CoM at a constant rate from a crouch to the take-off velocity over
+    # flip_push_stroke m of travel, ending flip_extension m above standing (legs extended); the
+    # spin-up gives the flip rate in the last flip_spinup s of the push; the landing touches down at
+    # the same extension and stops the fall over flip_landing_stroke m, then rises back to standing
+    flip_push_stroke: float = 0.2  # m
+    flip_extension: float = 0.08  # m
+    flip_spinup: float = 0.1  # s
+    flip_landing_stroke: float = 0.2  # m
+    # jumps and leaps (hop_profile "ballistic", the default): a push like the flip's from a crouch to
+    # the take-off velocity, the ballistic arc, a landing that stops the fall over a stroke and rises
+    # back to standing; apex and landing point chosen so that the body envelope clears the terrain
+    # (raised by up to hop_max_raise m, moved on by up to hop_max_shift m); "linear": the paper's
+    # straight segments through the apex
+    hop_profile: str = "ballistic"
+    hop_push_stroke: float = 0.1  # m (no deeper than the extension: the stances never crouch below standing)
+    hop_extension: float = 0.1  # m
+    hop_landing_stroke: float = 0.1  # m
+    hop_recovery: float = 0.15  # s, from the bottom of the landing back to standing
+    hop_clearance: float = 0.03  # m, the envelope's margin above the terrain in flight and landing
+    hop_max_raise: float = 0.3  # m
+    hop_max_shift: float = 0.4  # m
     settle_time: float = 0.5  # s, time to stop and reach the nominal height
     airborne_clearance: float = 0.05  # m, CoM above its standing height that makes a query state airborne
 
     def __post_init__(self) -> None:
         if self.flip_schedule not in ("clearance", "fixed"):
             raise ValueError(f"timing.flip_schedule: expected 'clearance' or 'fixed', got {self.flip_schedule!r}")
+        if self.hop_profile not in ("ballistic", "linear"):
+            raise ValueError(f"timing.hop_profile: expected 'ballistic' or 'linear', got {self.hop_profile!r}")
         for name, value in self.__dict__.items():
-            if name == "flip_schedule":
+            if name in ("flip_schedule", "hop_profile"):
                 continue
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"timing.{name}: must be a finite non-negative number, got {value!r}")
@@ -239,6 +263,44 @@ def _height(terrain: Terrain, x: float, y: float) -> float:
 _FLIGHTS: dict[tuple, tuple[float, float]] = {}
 
 
+@dataclass(frozen=True)
+class FlipPush:
+    """The clearance schedule's take-off push for a vertical take-off speed: ``time`` [s] (the last part of
+    the take-off stance), ``stroke`` [m] the CoM travels up in it, ``extension`` [m] above standing at
+    take-off (the rest of the stroke is the crouch below standing it starts from), ``spinup`` [s] the
+    time of the angular acceleration (its end is the take-off)."""
+
+    time: float
+    stroke: float
+    extension: float
+    spinup: float
+
+    @property
+    def crouch(self) -> float:
+        return self.stroke - self.extension
+
+
+def flip_push(timing: ModeTiming, takeoff_speed: float) -> FlipPush:
+    """The push that reaches ``takeoff_speed`` [m/s] at a constant acceleration over the timing's stroke
+    (shorter if the take-off stance leaves no time for it: at most 80 % of ``flip_stance``)."""
+    v = max(float(takeoff_speed), 1e-6)
+    T = min(2.0 * timing.flip_push_stroke / v, 0.8 * timing.flip_stance)
+    stroke = 0.5 * v * T
+    extension = min(timing.flip_extension, stroke)
+    return FlipPush(T, stroke, extension, min(timing.flip_spinup, T))
+
+
+_FORCES: dict[tuple, float] = {}
+
+
+def _leg_force(robot: RobotModel) -> float:
+    """The vertical force [N] all feet together can press at the nominal pose (the actuator-derived bound)."""
+    key = (robot.source, robot.foot_names, robot.nominal_q.tobytes())
+    if key not in _FORCES:
+        _FORCES[key] = float(np.sum(foot_force_bounds(robot)))
+    return _FORCES[key]
+
+
 def flip_flight(
     robot: RobotModel, timing: ModeTiming, fall: float, direction: tuple[float, float], edge: float
 ) -> tuple[float, float]:
@@ -247,8 +309,11 @@ def flip_flight(
     (``v² + (D/t_fl)²``, over a grid from the timing's values up to its limits) whose ballistic flight
     keeps every point of the body envelope at least ``flip_clearance`` above the platform's top while
     the point is over the platform (``edge`` m ahead of the start along the heading-frame
-    ``direction``), the body turning at a constant rate to 2π at touchdown as the plan turns it.
-    Without such a take-off within the limits, the one of largest clearance."""
+    ``direction``), the body turning as the plan turns it (spun up in the push, then at a constant
+    rate to 2π at touchdown), from the take-off point and height the push (:func:`flip_push`) leaves.
+    Only take-offs whose push the legs can deliver count: the push's vertical force ``m (g + v / T)``
+    within the feet's actuator-derived bound (:func:`ogmp.models.limits.foot_force_bounds`). Without
+    such a take-off within the limits, the one of largest clearance."""
     v0, D0 = timing.flip_takeoff_speed, timing.flip_distance
     if timing.flip_schedule == "fixed":
         return v0, D0
@@ -260,6 +325,7 @@ def flip_flight(
     points = body_envelope(robot).points  # (k, 3) base frame
     c_body = np.asarray(robot.com_offset_base, dtype=float)
     z_nom = float(robot.nominal_com_height)
+    force = _leg_force(robot)
     d = np.array([direction[0], direction[1], 0.0])
     axis = np.array([-direction[1], direction[0], 0.0])  # ẑ × direction
     K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
@@ -269,20 +335,23 @@ def flip_flight(
     feasible: list[tuple[float, float, float]] = []  # (energy, v, D)
     fallback: tuple[float, float, float] = (-np.inf, v0, D0)  # (margin, v, D)
     for v in speeds:
+        push = flip_push(timing, v)
+        deliverable = robot.mass * (g + v / push.time) <= force
         t_fl = (v + math.sqrt(v * v + 2.0 * g * fall)) / g
         t = tau * t_fl
-        theta0 = 2.0 * math.pi * timing.flip_lead / (timing.flip_lead + t_fl) if timing.flip_lead > 0 else 0.0
-        theta = theta0 + (2.0 * math.pi - theta0) * tau
+        omega = 2.0 * math.pi / (t_fl + 0.5 * push.spinup)
+        theta = 0.5 * omega * push.spinup + omega * t
         # Rodrigues about the axis, per sample: (nt, 3, 3)
         R = np.eye(3) + np.sin(theta)[:, None, None] * K + (1 - np.cos(theta))[:, None, None] * (K @ K)
         rel = np.einsum("tij,kj->tki", R, points - c_body)  # envelope points from the CoM, world axes
-        height = z_nom + v * t - 0.5 * g * t * t  # the CoM above the platform top
-        along = distances[:, None, None] * tau[None, :, None] + (rel @ d)[None, :, :]  # (nD, nt, k)
+        height = z_nom + push.extension + v * t - 0.5 * g * t * t  # the CoM above the platform top
+        travel = distances[:, None] * (0.5 * push.time / t_fl + tau[None, :])  # (nD, nt): push, then flight
+        along = travel[:, :, None] + (rel @ d)[None, :, :]  # (nD, nt, k)
         above = height[:, None] + rel[:, :, 2]  # (nt, k) each point above the top
         over = along <= edge + timing.flip_clearance  # over the platform, or within the margin of its edge
         margin = np.where(over, above[None] - timing.flip_clearance, np.inf).min(axis=(1, 2))  # (nD,)
         ok = np.flatnonzero(margin >= 0)
-        if len(ok):
+        if len(ok) and deliverable:
             D = round(float(distances[ok[0]]), 6)
             feasible.append((float(v * v + (D / t_fl) ** 2), float(v), D))
         elif margin.max() > fallback[0]:
@@ -290,6 +359,136 @@ def flip_flight(
     best = min(feasible)[1:] if feasible else fallback[1:]
     _FLIGHTS[key] = best
     return _FLIGHTS[key]
+
+
+def _eased(t0: float, t1: float, x0: float, x1: float, kind: str, samples: int = 12) -> list[tuple[float, float]]:
+    """Knots ``(t, x)`` from ``(t0, x0)`` to ``(t1, x1)`` (the first left out): ``"accelerate"`` from rest
+    at a constant rate, ``"decelerate"`` to rest at a constant rate, ``"smooth"`` a cosine (rest at both)."""
+    s = np.linspace(0.0, 1.0, samples + 1)[1:]
+    if kind == "accelerate":
+        f = s * s
+    elif kind == "decelerate":
+        f = s * (2.0 - s)
+    else:
+        f = 0.5 - 0.5 * np.cos(np.pi * s)
+    return [(t0 + float(a) * (t1 - t0), x0 + float(b) * (x1 - x0)) for a, b in zip(s, f, strict=True)]
+
+
+@dataclass(frozen=True)
+class Hop:
+    """A take-off stance, ballistic flight and landing along the heading: knots ``(t, x)`` of the travel
+    ``along`` [m] and of the CoM height ``z`` [m] (absolute), the take-off time ``takeoff`` [s] and the
+    flight time ``flight`` [s]."""
+
+    along: list[tuple[float, float]]
+    z: list[tuple[float, float]]
+    takeoff: float
+    flight: float
+
+
+def ballistic_hop(
+    timing: ModeTiming, T_s: float, z_to: float, z_land: float, z_apex: float, w: float, v0: float = 0.0,
+    dt: float = 0.0,
+) -> Hop:  # fmt: skip
+    """The hop that stands at height ``z_to`` [m] until the push, takes off at ``T_s`` [s] with the legs
+    extended, flies ballistically through the CoM apex ``z_apex`` [m] and lands standing at ``z_land`` [m]
+    after travelling ``w`` [m] from the start (approach, push, flight and landing together), approaching
+    at ``v0`` [m/s] and flying at one horizontal speed (the push accelerates from one to the other). With
+    a control step ``dt`` [s], the take-off and the touchdown fall on steps: both times round up to one,
+    the take-off speed follows from the flight time."""
+    g = GRAVITY
+    stroke, e = timing.hop_push_stroke, timing.hop_extension
+    # the apex is given for standing heights: the legs' extension at take-off and touchdown raises it
+    z_apex = max(z_apex, z_to + 1e-3, z_land + 1e-3) + e
+    e_used = e
+    for _ in range(8):  # the push's stroke and extension: a fixed point where the stance is too short
+        v_z = math.sqrt(2.0 * g * (z_apex - z_to - e_used))
+        T_p = min(2.0 * stroke / max(v_z, 1e-6), 0.8 * T_s)
+        e_used = min(e, 0.5 * v_z * T_p)
+    z_off, z_low = z_to + e_used, z_to + e_used - 0.5 * v_z * T_p
+    z_td = z_land + e_used
+    t_fl = v_z / g + math.sqrt(2.0 * max(z_apex - z_td, 0.0) / g)
+    if dt > 0:  # take-off and touchdown on control steps (a transition inside a step is no step's to make)
+        T_s = math.ceil(T_s / dt - 1e-9) * dt
+        t_fl = math.ceil(t_fl / dt - 1e-9) * dt
+        v_z = (z_land - z_to + 0.5 * g * t_fl * t_fl) / t_fl
+        for _ in range(8):
+            T_p = min(2.0 * stroke / max(v_z, 1e-6), 0.8 * T_s)
+            e_used = min(e, 0.5 * v_z * T_p)
+        z_off, z_low, z_td = z_to + e_used, z_to + e_used - 0.5 * v_z * T_p, z_land + e_used
+    v_td = g * t_fl - v_z
+    T_d = min(2.0 * timing.hop_landing_stroke / max(v_td, 1e-6), 0.2)
+    s_a = v0 * (T_s - T_p) + 0.5 * v0 * T_p  # the approach's travel, and the push's at v0
+    v_h = max(w - s_a, 0.0) / (0.5 * T_p + t_fl + 0.5 * T_d)
+    t_td = T_s + t_fl
+    z_bottom = z_td - 0.5 * v_td * T_d
+    z = [(0.0, z_to), *_eased(0.0, T_s - T_p, z_to, z_low, "smooth", 6)]
+    z += _eased(T_s - T_p, T_s, z_low, z_off, "accelerate")
+    arc = np.linspace(0.0, t_fl, max(13, math.ceil(4.0 * t_fl / dt) + 1) if dt > 0 else 25)[1:]
+    z += [(T_s + float(a), float(z_off + v_z * a - 0.5 * g * a * a)) for a in arc]
+    z += _eased(t_td, t_td + T_d, z_td, z_bottom, "decelerate", 6)
+    z += _eased(t_td + T_d, t_td + T_d + timing.hop_recovery, z_bottom, z_land, "smooth", 6)
+    x_p = v0 * (T_s - T_p)  # where the push starts
+    push = [(T_s - T_p + float(a), x_p + v0 * float(a) + 0.5 * (v_h - v0) / T_p * float(a) ** 2)
+            for a in np.linspace(0.0, T_p, 13)[1:]]  # fmt: skip
+    x_to = push[-1][1]
+    along = [(0.0, 0.0), (T_s - T_p, x_p), *push, (t_td, x_to + v_h * t_fl)]
+    along += _eased(t_td, t_td + T_d, x_to + v_h * t_fl, x_to + v_h * t_fl + 0.5 * v_h * T_d, "decelerate", 6)
+    return Hop(along, z, T_s, t_fl)
+
+
+def _hop_margin(robot: RobotModel, terrain: Terrain, com0: Array, yaw: float, hop: Hop, dt: float) -> float:
+    """The least height [m] of the body envelope (level, at the heading) above the terrain under it, over
+    the hop's flight and landing (from take-off to the end of its knots)."""
+    points = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
+    low = points[points[:, 2] < points[:, 2].min() + 0.2]  # the points that can touch first
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    t1 = max(hop.along[-1][0], hop.z[-1][0])
+    t = np.arange(hop.takeoff, t1 + 1e-9, 0.5 * dt)
+    ta, xa = np.array(hop.along).T
+    tz, za = np.array(hop.z).T
+    a = np.interp(t, ta, xa)
+    z = np.interp(t, tz, za)
+    px = com0[0] + a[:, None] * cy + low[None, :, 0] * cy - low[None, :, 1] * sy
+    py = com0[1] + a[:, None] * sy + low[None, :, 0] * sy + low[None, :, 1] * cy
+    ground = terrain_height(terrain, px.ravel(), py.ravel()).reshape(px.shape)
+    return float((z[:, None] + low[None, :, 2] - ground).min())
+
+
+def clear_hop(
+    robot: RobotModel, timing: ModeTiming, terrain: Terrain, com0: Array, yaw: float, dt: float,
+    T_s: float, z_to: float, z_land: float, z_apex: float, w: float, v0: float = 0.0,
+) -> tuple[Hop, float]:  # fmt: skip
+    """The :func:`ballistic_hop` of least change whose body envelope clears the terrain by
+    ``hop_clearance``: first the landing moved on (up to ``hop_max_shift``), then the apex raised (up to
+    ``hop_max_raise``). Returns the hop and its margin [m] (negative if none within the limits clears)."""
+    best: tuple[float, Hop] | None = None
+    shifts = np.arange(0.0, timing.hop_max_shift + 1e-9, 0.05)
+    raises = np.arange(0.0, timing.hop_max_raise + 1e-9, 0.05)
+    surface = z_land - float(robot.nominal_com_height)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    feet = np.asarray(robot.foot_offsets_com, dtype=float)
+    for raise_ in raises:
+        for shift in shifts:
+            hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex + raise_, w + shift, v0, dt)
+            # the feet must land on the surface the landing was planned on (not over a pit or on a block)
+            t_td = hop.takeoff + hop.flight
+            ta, xa = np.array(hop.along).T
+            a = np.interp([t_td, ta[-1]], ta, xa)
+            fx = com0[0] + a[:, None] * cy + feet[None, :, 0] * cy - feet[None, :, 1] * sy
+            fy = com0[1] + a[:, None] * sy + feet[None, :, 0] * sy + feet[None, :, 1] * cy
+            ground = terrain_height(terrain, fx.ravel(), fy.ravel())
+            if np.any(np.abs(ground - surface) > 0.02):
+                continue
+            margin = _hop_margin(robot, terrain, com0, yaw, hop, dt)
+            if margin >= timing.hop_clearance:
+                return hop, margin
+            if best is None or margin > best[0]:
+                best = (margin, hop)
+    if best is None:  # no landing on the planned surface within the limits: the one asked for
+        hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, v0, dt)
+        return hop, _hop_margin(robot, terrain, com0, yaw, hop, dt)
+    return best[1], best[0]
 
 
 def build_plan(
@@ -344,6 +543,9 @@ def build_plan(
         else:
             edge = timing.flip_edge_distance
         flip_v, flip_D = flip_flight(robot, timing, fall, (fdx, fdy), edge)
+        if timing.flip_schedule != "fixed":  # touchdown on a control step (see ballistic_hop)
+            t_fl = math.ceil(timing.flip_flight_time(fall, flip_v) / dt - 1e-9) * dt
+            flip_v = (0.5 * g * t_fl * t_fl - fall) / t_fl
         if horizon is None:
             horizon = math.ceil(timing.flip_duration(fall, flip_v) / dt - 1e-9)
     n = int(horizon if horizon is not None else default_horizon)
@@ -375,6 +577,26 @@ def build_plan(
         if timing.pace_flight > 0:
             phase_start = [k * cycle + s for k in hops for s in (0.0, timing.pace_stance)]
             phase_contact = [True, False] * len(hops)
+            if timing.hop_profile == "ballistic":
+                # each hop's flight a ballistic arc, each stance turning the fall into the next rise at a
+                # constant rate: the CoM bounces between standing and g T_f (T_f + T_s) / 8 above it
+                T_s, T_f = timing.pace_stance, timing.pace_flight
+                v_z = 0.5 * g * T_f
+                a_s = 2.0 * v_z / T_s
+                lift = v_z * v_z / (2.0 * a_s)  # the stance's dip below its start height
+                tau = np.linspace(0.0, 1.0, 13)[:-1]
+                times, bounce = [], []
+                for k in hops:
+                    for u in tau:
+                        ts = u * T_s
+                        times.append(k * cycle + ts)
+                        bounce.append(lift - v_z * ts + 0.5 * a_s * ts * ts)
+                    for u in tau:
+                        tf = u * T_f
+                        times.append(k * cycle + T_s + tf)
+                        bounce.append(lift + v_z * tf - 0.5 * g * tf * tf)
+                zt, zv = np.array(z_knots).T
+                z_knots = [(tk, float(np.interp(tk, zt, zv)) + b) for tk, b in zip(times, bounce, strict=True)]
         else:
             phase_start, phase_contact = [k * cycle for k in hops], [True] * len(hops)
         phase_height = [ground0] * len(phase_start)
@@ -382,11 +604,17 @@ def build_plan(
         w, h = float(params["w"]), float(params["h"])
         z_to, z_land = ground0 + z_nom, ground0 + h + z_nom
         z_apex = max(z_to, z_land) + timing.jump_clearance
-        t_up = math.sqrt(2.0 * (z_apex - z_to) / g)
-        t_fl = t_up + math.sqrt(2.0 * (z_apex - z_land) / g)
         T_s = timing.jump_stance
-        fwd += [(T_s, 0.0), (T_s + t_fl, w)]
-        z_knots += [(T_s, z_to), (T_s + t_up, z_apex), (T_s + t_fl, z_land)]
+        if timing.hop_profile == "ballistic":
+            hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_s, z_to, z_land,
+                               z_apex, w)  # fmt: skip
+            t_fl, T_s = hop.flight, hop.takeoff
+            fwd, z_knots = hop.along, [(0.0, z0), *hop.z[1:]]
+        else:
+            t_up = math.sqrt(2.0 * (z_apex - z_to) / g)
+            t_fl = t_up + math.sqrt(2.0 * (z_apex - z_land) / g)
+            fwd += [(T_s, 0.0), (T_s + t_fl, w)]
+            z_knots += [(T_s, z_to), (T_s + t_up, z_apex), (T_s + t_fl, z_land)]
         phase_start += [T_s, T_s + t_fl]
         phase_contact += [False, True]
         phase_height += [ground0, ground0 + h]
@@ -403,8 +631,15 @@ def build_plan(
         if ground_land < ground0 - 0.1:  # never plan a landing into the pit being leapt over
             ground_land = ground0
         z_land = ground_land + z_nom
-        fwd += [(T_a, x_to), (T_a + t_fl, x_to + span)]
-        z_knots += [(T_a, z_lvl), (T_a + t_fl / 2, max(z_lvl, z_land) + apex), (T_a + t_fl, z_land)]
+        if timing.hop_profile == "ballistic":
+            # the approach to the take-off point at its speed, pushing off in its end, then the hop
+            hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_a, z_lvl, z_land,
+                               max(z_lvl, z_land) + apex, x_to + span, x_to / T_a)  # fmt: skip
+            t_fl, T_a = hop.flight, hop.takeoff
+            fwd, z_knots = hop.along, [(0.0, z0), *hop.z[1:]]
+        else:
+            fwd += [(T_a, x_to), (T_a + t_fl, x_to + span)]
+            z_knots += [(T_a, z_lvl), (T_a + t_fl / 2, max(z_lvl, z_land) + apex), (T_a + t_fl, z_land)]
         phase_start += [T_a, T_a + t_fl]
         phase_contact += [False, True]
         phase_height += [ground0, ground_land]
@@ -415,8 +650,14 @@ def build_plan(
         axis = (-direction[1], direction[0], 0.0)  # ẑ × direction
         t_fl = timing.flip_flight_time(fall, flip_v)
         T_s = timing.flip_stance
+        if timing.flip_schedule != "fixed":  # on control steps (above)
+            T_s = math.ceil(T_s / dt - 1e-9) * dt
         v_up, D = flip_v, flip_D
-        ground_land = _height(terrain, float(com0[0]) + D * direction[0], float(com0[1]) + D * direction[1])
+        if timing.flip_schedule == "fixed":
+            reach = D
+        else:  # the push travels too
+            reach = D + 0.5 * (D / t_fl) * flip_push(timing, v_up).time
+        ground_land = _height(terrain, float(com0[0]) + reach * direction[0], float(com0[1]) + reach * direction[1])
         start_surface = ground_land + fall  # the platform top
         if z0 - (start_surface + z_nom) > timing.airborne_clearance:
             raise ValueError(
@@ -425,16 +666,44 @@ def build_plan(
                 "height there: an airborne state cannot start a flip (query 'settle' to land)"
             )
         z_to = start_surface + z_nom
-        fwd += [(T_s, 0.0), (T_s + t_fl, dx * D)]
-        lat += [(T_s, 0.0), (T_s + t_fl, dy * D)]
         if timing.flip_schedule == "fixed":  # the paper's: straight segments through the apex
+            fwd += [(T_s, 0.0), (T_s + t_fl, dx * D)]
+            lat += [(T_s, 0.0), (T_s + t_fl, dy * D)]
             z_knots += [(T_s, z_to), (T_s + v_up / g, z_to + v_up**2 / (2 * g)), (T_s + t_fl, ground_land + z_nom)]
-        else:  # the ballistic arc itself (to the landing height), so that Ξ_li flies it too
-            arc = np.linspace(0.0, t_fl, 9)
-            z_arc = z_to + v_up * arc - 0.5 * g * arc * arc
-            z_arc[-1] = ground_land + z_nom
+            phi += [(max(T_s - timing.flip_lead, 0.0), 0.0), (T_s + t_fl, 2.0 * math.pi)]
+        else:
+            # the push (a crouch, then a constant acceleration to the take-off velocity, the flip rate
+            # spun up at its end), the ballistic arc itself (so that Ξ_li flies it too), and the landing
+            # (touchdown at the take-off extension, the fall stopped at a constant rate over the landing
+            # stroke, then back up to standing)
+            push = flip_push(timing, v_up)
+            T_p, e = push.time, push.extension
+            v_h = D / t_fl
+            s_h = 0.5 * v_h * T_p  # travel along the direction in the push
+            z_low = z_to - push.crouch
+            z_knots += _eased(0.0, T_s - T_p, z_to, z_low, "smooth")
+            z_knots += _eased(T_s - T_p, T_s, z_low, z_to + e, "accelerate")
+            along = [(T_s - T_p, 0.0), *_eased(T_s - T_p, T_s, 0.0, s_h, "accelerate")]
+            arc = np.linspace(0.0, t_fl, max(13, math.ceil(4.0 * t_fl / dt) + 1))[1:]
+            z_arc = z_to + e + v_up * arc - 0.5 * g * arc * arc
             z_knots += [(T_s + float(a), float(z)) for a, z in zip(arc, z_arc, strict=True)]
-        phi += [(max(T_s - timing.flip_lead, 0.0), 0.0), (T_s + t_fl, 2.0 * math.pi)]
+            along.append((T_s + t_fl, s_h + D))
+            # the landing: the fall's vertical speed stopped over the stroke, the travel with it
+            z_td = ground_land + z_nom + e
+            v_td = math.sqrt(v_up * v_up + 2.0 * g * fall)
+            stroke = max(timing.flip_landing_stroke, 1e-3)
+            T_d = min(2.0 * stroke / v_td, 0.5 * timing.flip_landing)
+            t_td = T_s + t_fl
+            z_knots += _eased(t_td, t_td + T_d, z_td, z_td - 0.5 * v_td * T_d, "decelerate")
+            z_knots += _eased(t_td + T_d, t_td + timing.flip_landing, z_td - 0.5 * v_td * T_d, ground_land + z_nom,
+                              "smooth")  # fmt: skip
+            along += _eased(t_td, t_td + T_d, s_h + D, s_h + D + 0.5 * v_h * T_d, "decelerate")
+            fwd += [(t, dx * a) for t, a in along]
+            lat += [(t, dy * a) for t, a in along]
+            omega = 2.0 * math.pi / (t_fl + 0.5 * push.spinup)
+            T_r = push.spinup
+            phi += [(T_s - T_r, 0.0), *_eased(T_s - T_r, T_s, 0.0, 0.5 * omega * T_r, "accelerate"),
+                    (T_s + t_fl, 2.0 * math.pi)]  # fmt: skip
         phase_start = [0.0, T_s, T_s + t_fl]
         phase_contact = [True, False, True]
         phase_height = [start_surface, start_surface, ground_land]

@@ -147,7 +147,9 @@ class ScheduleLaw:
     the gravity compensation ``ū``. The gains depend only on the schedule; they are cached per schedule.
 
     ``look_ahead=True``: the finite-horizon optimum over the whole demand (the preview); ``False``: the
-    error to the current demand sample (the LQR)."""
+    error to the current demand sample about the demand's own wrench (the LQR: a time-varying LQR about
+    the demand, whose feed-forward is the least-squares wrench that moves the SRB from each demand
+    sample to the next)."""
 
     def __init__(self, A: Array, B: Array, d: Array, Q: Array, R: Array, u_bar: Array, *, look_ahead: bool,
                  cache_size: int = 64) -> None:  # fmt: skip
@@ -155,6 +157,8 @@ class ScheduleLaw:
         self.Q, self.R = np.diag(Q), np.diag(R)
         self.u_bar = np.asarray(u_bar, dtype=float)
         self.look_ahead = bool(look_ahead)
+        self._B_pinv = np.linalg.pinv(B)
+        self._no_ff = np.zeros((0, B.shape[1]))
         self._cache: OrderedDict[bytes, tuple[Array, Array, Array]] = OrderedDict()
         self._cache_size = cache_size
 
@@ -175,7 +179,12 @@ class ScheduleLaw:
         X_ref = phase_frame_demand(plan)
         stance = np.ascontiguousarray(plan.contact[: len(X_ref) - 1].any(axis=1))
         P, K, S_inv = self.gains(stance)
+        if self.look_ahead:
+            u_ff = self._no_ff
+        else:  # the demand's own wrench: least squares of x_ref,k+1 = A x_ref,k + B u + d (ū in flight)
+            u_ff = (X_ref[1 : len(stance) + 1] - X_ref[: len(stance)] @ self.A.T - self.d) @ self._B_pinv.T
+            u_ff[~stance] = self.u_bar
         return kernels.schedule_rollout(
             np.ascontiguousarray(X_ref), start_state(plan), stance, plan.n, self.A, self.B, self.d, self.Q,
-            self.R, self.u_bar, P, K, S_inv, self.look_ahead,
+            self.R, self.u_bar, P, K, S_inv, self.look_ahead, np.ascontiguousarray(u_ff),
         )  # fmt: skip
