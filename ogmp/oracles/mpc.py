@@ -137,7 +137,7 @@ class MPCOracle(Oracle):
         R: Sequence[float] = DEFAULT_MPC_R,
         mu: float = 0.5,
         f_max: float | None = None,
-        input_block: int = 4,
+        input_block: int = 1,
         iterations: int = 10,
         moment_tol: float = 0.1,
         cache_size: int = 64,
@@ -291,6 +291,18 @@ class MPCOracle(Oracle):
             self._limits, INF,
         )  # fmt: skip
 
+    def _keep_out_rows(self, S: _Structure, plan: ModePlan, x_free: Array) -> tuple | None:
+        """The plan's clearance half-spaces as QP rows ``normal · com_k ≥ bound`` in the (whitened)
+        variables: ``(A, lo, hi, key, pattern)``, or None without any."""
+        if plan.keep_out is None or len(plan.keep_out[0]) == 0:
+            return None
+        steps, normals, bounds = plan.keep_out
+        com = S.gamma.reshape(S.n, 12, S.nz)[steps - 1, 3:6, :]  # (r, 3, nz): states 1..n
+        rows = np.einsum("ri,riz->rz", normals, com) @ S.W
+        lo = bounds - np.einsum("ri,ri->r", normals, x_free[steps - 1, 3:6])
+        pattern = (np.abs(com).max(axis=1) > 0).astype(float) @ (np.abs(S.W) > 0) > 0
+        return rows, lo, np.full(len(steps), INF), steps.tobytes(), pattern
+
     # ------------------------------------------------------------------- solve
     def _solve(self, plan: ModePlan) -> Reference:
         S = self._structure(plan)
@@ -316,10 +328,16 @@ class MPCOracle(Oracle):
         f_bar[:, :, 2] = fz_bar
         touchdowns = [(k0, k1) for k0, k1, stance in plan.segments() if stance and k0 > 0]
         info: dict[str, Any] = {"solver": self.backend.name, "iterations": []}
+        extra = self._keep_out_rows(S, plan, x_free)
+        key, pattern = S.key, S.pattern
+        if extra is not None:
+            key, pattern = (S.key, extra[3]), np.vstack([S.pattern, extra[4]])
         for it in range(self.iterations):
             A, lo, hi = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free)
+            if extra is not None:
+                A, lo, hi = np.vstack([A, extra[0]]), np.concatenate([lo, extra[1]]), np.concatenate([hi, extra[2]])
             hessian = self._identity(S.nz) if self.whiten else S.H
-            result = self.backend.solve(S.key, hessian, q_w, A, lo, hi, S.pattern, slot=it)
+            result = self.backend.solve(key, hessian, q_w, A, lo, hi, pattern, slot=it)
             info["solver_status"] = result.status
             info["iterations"].append(result.iterations)
             z = None if result.x is None else S.W @ result.x

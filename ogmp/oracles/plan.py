@@ -153,6 +153,9 @@ class ModePlan:
     duration: float
     pose: Array
     rates: Array
+    #: half-spaces the CoM must keep to for the body envelope to clear the terrain: ``(steps (r,),
+    #: normals (r, 3), bounds (r,))``, ``normals[i] · com[steps[i]] ≥ bounds[i]`` (None: no such rows)
+    keep_out: tuple[NDArray[np.int64], Array, Array] | None = None
     _segments: list[tuple[int, int, bool]] | None = field(default=None, repr=False)
 
     def segments(self) -> list[tuple[int, int, bool]]:
@@ -361,6 +364,36 @@ def flip_flight(
     return _FLIGHTS[key]
 
 
+def keep_out(
+    robot: RobotModel,
+    timing: ModeTiming,
+    pose: Array,
+    contact: NDArray[np.bool_],
+    n: int,
+    R0: Array,
+    flip_edge: tuple[float, tuple[float, float], float],
+) -> tuple[NDArray[np.int64], Array, Array]:
+    """The half-spaces of a flip's flight samples within the horizon: with the body turned and raised as
+    the demand ``pose (m, 6)`` has it (rotation vectors relative to ``R0``), every envelope point below the
+    platform's top (plus the clearance) must be beyond its edge (plus the clearance), which bounds the
+    CoM's travel along the direction from below. ``flip_edge`` = (top [m], direction (2,), edge [m] along
+    the direction, world)."""
+    top, (dx, dy), edge = flip_edge
+    normal = np.array([dx, dy, 0.0])
+    points = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
+    steps, bounds = [], []
+    for k in range(1, min(n, len(pose) - 1) + 1):
+        if contact[k].any():
+            continue
+        R = kernels._rotvec_matrix(pose[k, 3], pose[k, 4], pose[k, 5]) @ R0
+        rel = points @ R.T
+        low = pose[k, 2] + rel[:, 2] < top + timing.flip_clearance
+        if low.any():
+            steps.append(k)
+            bounds.append(edge + timing.flip_clearance - float((rel[low] @ normal).min()))
+    return np.array(steps, dtype=np.int64), np.tile(normal, (len(steps), 1)), np.array(bounds)
+
+
 def _eased(t0: float, t1: float, x0: float, x1: float, kind: str, samples: int = 12) -> list[tuple[float, float]]:
     """Knots ``(t, x)`` from ``(t0, x0)`` to ``(t1, x1)`` (the first left out): ``"accelerate"`` from rest
     at a constant rate, ``"decelerate"`` to rest at a constant rate, ``"smooth"`` a cosine (rest at both)."""
@@ -567,6 +600,7 @@ def build_plan(
     phase_height: list[float] = [ground0]
     duration = T_h
     stance_anchor = _NO_ANCHOR  # where the feet of the first stance are, if not under the CoM
+    flip_edge = None  # a flip's platform edge: (top height [m], horizontal direction (2,), edge [m] along it)
 
     if mode == "pace":
         v = float(params["v"])
@@ -666,6 +700,8 @@ def build_plan(
                 "height there: an airborne state cannot start a flip (query 'settle' to land)"
             )
         z_to = start_surface + z_nom
+        if timing.flip_schedule != "fixed":  # the edge in world coordinates along the direction
+            flip_edge = (start_surface, direction, float(com0[0] * direction[0] + com0[1] * direction[1]) + edge)
         if timing.flip_schedule == "fixed":  # the paper's: straight segments through the apex
             fwd += [(T_s, 0.0), (T_s + t_fl, dx * D)]
             lat += [(T_s, 0.0), (T_s + t_fl, dy * D)]
@@ -783,4 +819,5 @@ def build_plan(
         duration=float(duration),
         pose=pose,
         rates=rates,
+        keep_out=keep_out(robot, timing, pose, contact, n, R0, flip_edge) if flip_edge is not None else None,
     )
