@@ -70,12 +70,14 @@ class ModeTiming:
     flip_max_takeoff_speed: float = 3.5  # m/s, the largest vertical take-off speed the search may choose
     flip_max_distance: float = 2.0  # m, the longest flight the search may choose
     # the clearance schedule's take-off and landing (the paper's schedule has neither): the push
-    # accelerates the CoM at a constant rate from a crouch to the take-off velocity over
-    # flip_push_stroke m of travel, ending flip_extension m above standing (legs extended); the
-    # spin-up gives the flip rate in the last flip_spinup s of the push; the landing touches down at
-    # the same extension and stops the fall over flip_landing_stroke m, then rises back to standing
-    flip_push_stroke: float = 0.2  # m
-    flip_extension: float = 0.08  # m
+    # accelerates the CoM at a constant rate to the take-off velocity over flip_push_stroke m of travel,
+    # ending flip_extension m above standing (legs extended; a stroke longer than the extension starts
+    # from a crouch, which a 0.3 s stance has no time for: lowering the CoM by c in time T asks a
+    # downward acceleration of about 5 c / T², more than g for 2 cm in 0.14 s); the spin-up gives the
+    # flip rate in the last flip_spinup s of the push; the landing touches down at the same extension and
+    # stops the fall over flip_landing_stroke m, then rises back to standing
+    flip_push_stroke: float = 0.15  # m
+    flip_extension: float = 0.15  # m
     flip_spinup: float = 0.1  # s
     flip_landing_stroke: float = 0.2  # m
     # jumps and leaps (hop_profile "ballistic", the default): a push like the flip's from a crouch to
@@ -92,7 +94,9 @@ class ModeTiming:
     hop_max_raise: float = 0.3  # m
     hop_max_shift: float = 0.4  # m
     settle_time: float = 0.5  # s, time to stop and reach the nominal height
-    airborne_clearance: float = 0.05  # m, CoM above its standing height that makes a query state airborne
+    # m, CoM above its standing height that makes a query state airborne (above the legs' extension at
+    # take-off and touchdown, flip_extension and hop_extension, which are stance states)
+    airborne_clearance: float = 0.13
 
     def __post_init__(self) -> None:
         if self.flip_schedule not in ("clearance", "fixed"):
@@ -394,6 +398,60 @@ def keep_out(
     return np.array(steps, dtype=np.int64), np.tile(normal, (len(steps), 1)), np.array(bounds)
 
 
+def hop_keep_out(
+    robot: RobotModel,
+    timing: ModeTiming,
+    terrain: Terrain,
+    pose: Array,
+    contact: NDArray[np.bool_],
+    n: int,
+    yaw: float,
+    reach: float = 0.15,
+) -> tuple[NDArray[np.int64], Array, Array] | None:
+    """The half-spaces of a level body's flight samples over ``terrain``: at each flight sample within the
+    horizon, the CoM's shifts along the heading (within ``reach`` m either way, on a 1 cm grid) for which
+    the body envelope (level, at the heading) stays ``hop_clearance`` above the terrain under it, as
+    bounds on the CoM's travel along the heading; a sample where the demand itself does not clear, or
+    where every shift clears, adds none. None without any."""
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    normal = np.array([cy, sy, 0.0])
+    rel = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
+    # the body's lower profile: its lowest point per 1 cm of length, as world offsets at the heading
+    bins = np.round(rel[:, 0] / 0.01).astype(np.int64)
+    order = np.lexsort((rel[:, 2], bins))
+    low = rel[order[np.r_[True, bins[order][1:] != bins[order][:-1]]]]
+    ax, ay, az = low[:, 0] * cy - low[:, 1] * sy, low[:, 0] * sy + low[:, 1] * cy, low[:, 2]
+    shifts = np.arange(-reach, reach + 1e-9, 0.01)
+    flight = [k for k in range(1, min(n, len(pose) - 1) + 1) if not contact[k].any()]
+    if not flight:
+        return None
+    ks = np.array(flight)
+    px = pose[ks, 0][:, None, None] + shifts[None, :, None] * cy + ax[None, None, :]
+    py = pose[ks, 1][:, None, None] + shifts[None, :, None] * sy + ay[None, None, :]
+    ground = terrain_height(terrain, px.ravel(), py.ravel()).reshape(px.shape)
+    margin = (pose[ks, 2][:, None, None] + az[None, None, :] - ground).min(axis=2)  # (nk, ns)
+    ok = margin >= timing.hop_clearance
+    centre = len(shifts) // 2
+    steps, normals, bounds = [], [], []
+    for i, k in enumerate(ks):
+        if not ok[i, centre] or ok[i].all():
+            continue
+        bad = np.flatnonzero(~ok[i])
+        below, above = bad[bad < centre], bad[bad > centre]
+        x_here = float(pose[k, 0] * cy + pose[k, 1] * sy)
+        if len(below):
+            steps.append(k)
+            normals.append(normal)
+            bounds.append(x_here + float(shifts[below.max() + 1]))
+        if len(above):
+            steps.append(k)
+            normals.append(-normal)
+            bounds.append(-(x_here + float(shifts[above.min() - 1])))
+    if not steps:
+        return None
+    return np.array(steps, dtype=np.int64), np.array(normals), np.array(bounds)
+
+
 def _eased(t0: float, t1: float, x0: float, x1: float, kind: str, samples: int = 12) -> list[tuple[float, float]]:
     """Knots ``(t, x)`` from ``(t0, x0)`` to ``(t1, x1)`` (the first left out): ``"accelerate"`` from rest
     at a constant rate, ``"decelerate"`` to rest at a constant rate, ``"smooth"`` a cosine (rest at both)."""
@@ -473,8 +531,7 @@ def ballistic_hop(
 def _hop_margin(robot: RobotModel, terrain: Terrain, com0: Array, yaw: float, hop: Hop, dt: float) -> float:
     """The least height [m] of the body envelope (level, at the heading) above the terrain under it, over
     the hop's flight and landing (from take-off to the end of its knots)."""
-    points = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
-    low = points[points[:, 2] < points[:, 2].min() + 0.2]  # the points that can touch first
+    low = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
     cy, sy = math.cos(yaw), math.sin(yaw)
     t1 = max(hop.along[-1][0], hop.z[-1][0])
     t = np.arange(hop.takeoff, t1 + 1e-9, 0.5 * dt)
@@ -551,20 +608,31 @@ def build_plan(
     ground0 = _height(terrain, x_here, y_here)
     # an airborne start (the CoM above its standing height over the ground below): every mode but the
     # flip begins with the ballistic flight to touchdown, when the CoM falls to its standing height
-    t_air, drift, z_air = 0.0, np.zeros(2), [(0.0, z0)]
+    # (with the ballistic hop profile: touchdown with the legs extended, the fall stopped over the landing
+    # stroke as a hop lands, and the mode starts at the bottom of that stroke)
+    t_air, t_land, drift, z_air = 0.0, 0.0, np.zeros(2), [(0.0, z0)]
     if mode != "flip" and z0 - (ground0 + z_nom) > timing.airborne_clearance:
         vz = float(vcom0[2])
+        e_td = timing.hop_extension if timing.hop_profile == "ballistic" else 0.0
         ground_td = ground0
         for _ in range(2):  # the ground under the touchdown point (once more where the flight ends)
-            t_air = (vz + math.sqrt(vz * vz + 2.0 * g * max(z0 - ground_td - z_nom, 0.0))) / g
+            t_air = (vz + math.sqrt(vz * vz + 2.0 * g * max(z0 - ground_td - z_nom - e_td, 0.0))) / g
             drift = np.asarray(vcom0[:2], dtype=float) * t_air
             ground_td = _height(terrain, float(com0[0] + drift[0]), float(com0[1] + drift[1]))
-        if vz > 0:
-            z_air.append((vz / g, z0 + vz * vz / (2.0 * g)))  # the apex
-        z_air.append((t_air, ground_td + z_nom))
+        z_td = ground_td + z_nom + e_td
+        arc = np.linspace(0.0, t_air, max(3, math.ceil(4.0 * t_air / dt) + 1))[1:-1]
+        z_air += [(float(a), float(z0 + vz * a - 0.5 * g * a * a)) for a in arc]  # the ballistic fall
+        z_air.append((t_air, z_td))
+        t_land = t_air
+        if timing.hop_profile == "ballistic":
+            v_td = g * t_air - vz
+            T_d = min(2.0 * timing.hop_landing_stroke / max(v_td, 1e-6), 0.2)
+            z_air += _eased(t_air, t_air + T_d, z_td, z_td - 0.5 * v_td * T_d, "decelerate", 6)
+            t_land = t_air + T_d
+            drift = np.asarray(vcom0[:2], dtype=float) * t_land
         x_here, y_here = float(com0[0] + drift[0]), float(com0[1] + drift[1])
-        ground0, z0 = ground_td, ground_td + z_nom
-        vcom0_mode = np.array([vcom0[0], vcom0[1], vz - g * t_air])
+        ground0, z0 = ground_td, z_air[-1][1]
+        vcom0_mode = np.array([vcom0[0], vcom0[1], 0.0 if t_land > t_air else vz - g * t_air])
     else:
         vcom0_mode = vcom0
 
@@ -624,7 +692,10 @@ def build_plan(
                     for u in tau:
                         ts = u * T_s
                         times.append(k * cycle + ts)
-                        bounce.append(lift - v_z * ts + 0.5 * a_s * ts * ts)
+                        if k == 0:  # from rest at the query height to the bounce's take-off (a cubic)
+                            bounce.append(-v_z * ts * ts / (4.0 * T_s) + v_z * ts**3 / (2.0 * T_s * T_s))
+                        else:
+                            bounce.append(lift - v_z * ts + 0.5 * a_s * ts * ts)
                     for u in tau:
                         tf = u * T_f
                         times.append(k * cycle + T_s + tf)
@@ -760,12 +831,15 @@ def build_plan(
     else:  # pragma: no cover - validated upstream
         raise ValueError(f"mode: unknown mode {mode!r}")
 
-    if t_air > 0:  # the mode starts at touchdown: its profiles and phases follow the flight
-        fwd = [(0.0, 0.0), *((t + t_air, x + drift[0] * cy + drift[1] * sy) for t, x in fwd)]
-        lat = [(0.0, 0.0), *((t + t_air, y - drift[0] * sy + drift[1] * cy) for t, y in lat)]
-        z_knots = [*z_air, *((t + t_air, z) for t, z in z_knots[1:])]
-        phi = [(0.0, 0.0), *((t + t_air, a) for t, a in phi)]
-        phase_start = [0.0, *(t + t_air for t in phase_start)]
+    if t_air > 0:  # the mode starts after the landing: its profiles and phases follow the flight
+        fwd = [(0.0, 0.0), *((t + t_land, x + drift[0] * cy + drift[1] * sy) for t, x in fwd)]
+        lat = [(0.0, 0.0), *((t + t_land, y - drift[0] * sy + drift[1] * cy) for t, y in lat)]
+        z_knots = [*z_air, *((t + t_land, z) for t, z in z_knots[1:])]
+        phi = [(0.0, 0.0), *((t + t_land, a) for t, a in phi)]
+        if t_land > t_air and phase_contact[0]:  # the landing stance runs on into the mode's first stance
+            phase_start = [0.0, t_air, *(t + t_land for t in phase_start[1:])]
+        else:
+            phase_start = [0.0, *(t + t_land for t in phase_start)]
         phase_contact = [False, *phase_contact]
         phase_height = [ground0, *phase_height]
 
@@ -819,5 +893,11 @@ def build_plan(
         duration=float(duration),
         pose=pose,
         rates=rates,
-        keep_out=keep_out(robot, timing, pose, contact, n, R0, flip_edge) if flip_edge is not None else None,
+        keep_out=(
+            keep_out(robot, timing, pose, contact, n, R0, flip_edge)
+            if flip_edge is not None
+            else hop_keep_out(robot, timing, terrain, pose, contact, n, yaw)
+            if timing.hop_profile == "ballistic" and type(terrain) is not FlatTerrain
+            else None
+        ),
     )

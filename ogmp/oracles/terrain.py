@@ -200,7 +200,8 @@ def select_mode(
     """The ``(mode, params)`` for the next horizon from CoM position ``x`` [m, world] on ``terrain``.
 
     The first height change within ``lookahead`` m decides: a pit (ground more than 0.1 m below the
-    current level that comes back up within 1 m) gives ``leap`` with ``w`` = distance to its edge
+    current level that comes back up to within 0.1 m of it within 1 m: a gap, or a ditch between two
+    blocks) gives ``leap`` with ``w`` = distance to its edge
     and ``d`` = its length; any other change gives ``jump`` with ``w`` = distance to the edge +
     ``landing_margin`` and ``h`` = the height change. With nothing that close, ``pace``: at
     ``pace_speed``, or slower if an edge further ahead would otherwise be overrun within the
@@ -220,7 +221,7 @@ def select_mode(
     new = heights[i]
     if new < here - 0.1:
         # a drop: a gap if the ground comes back up to the current level within reach, else jump down
-        back = np.flatnonzero(heights[i:] >= here - 1e-6)
+        back = np.flatnonzero(heights[i:] >= here - 0.1)
         if len(back) > 0 and xs[i + back[0]] - edge <= 1.0:
             return "leap", {"w": float(edge - x), "d": float(xs[i + back[0]] - edge)}
     return "jump", {"w": float(edge - x + landing_margin), "h": float(new - here)}

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from oracle_helpers import standing
 
+from ogmp.oracles import make_oracle
 from ogmp.oracles.consistency import constraint_violation, dynamic_consistency, implied_wrenches
+from ogmp.oracles.plan import ModeTiming
 
 
 def test_srb_backends_are_consistent_with_their_own_wrenches(oracles, robot):
@@ -18,13 +20,18 @@ def test_srb_backends_are_consistent_with_their_own_wrenches(oracles, robot):
             assert report.max_rotation_error < 0.15  # frozen inertia, gyroscopic terms neglected
 
 
-def test_linear_interpolation_is_not_ballistic(oracles, robot):
-    """Ξ_li flies straight lines: no wrench that is zero in flight explains it."""
-    ref = oracles["li"].query(standing(robot, 1.5), "flip", {"direction": "back", "h": 1.5})
-    report = dynamic_consistency(ref, robot)
-    assert not report.planned and report.max_position_error > 0.3
-    forces, _, planned = implied_wrenches(ref, robot)
-    assert not planned and np.all(forces[~ref.contact[:-1]] == 0.0)
+def test_the_papers_linear_interpolation_is_not_ballistic_and_the_default_flies_its_arc(oracles, robot):
+    """With the paper's schedule Ξ_li flies straight lines: no wrench that is zero in flight explains it
+    (2.6 m off over a back flip, 1.2 m over a jump). The default plans fly the ballistic arc and push off
+    and land at finite accelerations, so the wrenches implied in stance nearly explain them (0.08 and 0.06 m)."""
+    paper = make_oracle("li", timing=ModeTiming(flip_schedule="fixed", hop_profile="linear"))
+    for mode, params, z in [("flip", {"direction": "back", "h": 1.5}, 1.5), ("jump", {"w": 0.5, "h": 0.3}, 0.0)]:
+        ref = paper.query(standing(robot, z), mode, params)
+        report = dynamic_consistency(ref, robot)
+        assert not report.planned and report.max_position_error > 0.3
+        forces, _, planned = implied_wrenches(ref, robot)
+        assert not planned and np.all(forces[~ref.contact[:-1]] == 0.0)
+        assert dynamic_consistency(oracles["li"].query(standing(robot, z), mode, params), robot).max_position_error < 0.1
 
 
 def test_standing_still_needs_exactly_the_weight(oracles, robot):
@@ -48,8 +55,12 @@ def test_violation_report_flags_what_was_broken(oracles, robot):
 
 
 def test_ground_penetration_is_reported(oracles, robot):
-    """LQR lags the jump's take-off, its ballistic arc falls short and sinks below the ground."""
-    ref = oracles["lqr"].query(standing(robot), "jump", {"w": 0.5, "h": 0.3})
+    """The paper's LQR (its LTI law on the paper's straight-segment jump) lags the take-off, its ballistic
+    arc falls short and sinks below the ground (0.43 m); the default plan and law stay above it."""
+    paper = make_oracle("lqr", law="lti", timing=ModeTiming(flip_schedule="fixed", hop_profile="linear"))
+    ref = paper.query(standing(robot), "jump", {"w": 0.5, "h": 0.3})
+    assert constraint_violation(oracles["lqr"].query(standing(robot), "jump", {"w": 0.5, "h": 0.3}),
+                                robot).ground_penetration == 0.0  # fmt: skip
     assert constraint_violation(ref, robot).ground_penetration == pytest.approx(max(0.0, -ref.position[:, 2].min()))
     assert constraint_violation(ref, robot).ground_penetration > 0.05
     standing_ref = oracles["li"].query(standing(robot), "settle", {"v": 0.0})

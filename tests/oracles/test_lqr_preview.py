@@ -91,8 +91,9 @@ def test_preview_reacts_before_a_step_and_lqr_does_not(robot):
     # preview: already moving toward the step well before it arrives
     assert ref_p.com_position[k_step - 1, 0] - x0 > 0.005
     assert abs(ref_p.com_position[k_step - 5, 0] - x0) > 0.0005  # (a small preparatory dip first)
-    # LQR: does not move at all before the demand changes
-    np.testing.assert_allclose(ref_l.com_position[: k_step + 1, 0], x0, atol=1e-12)
+    # LQR: no look-ahead beyond the demand's next sample (its feed-forward is the wrench from one demand
+    # sample to the next): it does not move before the step's sample
+    np.testing.assert_allclose(ref_l.com_position[:k_step, 0], x0, atol=1e-12)
     assert ref_l.com_position[k_step + 3, 0] - x0 > 0.005
 
 

@@ -56,13 +56,18 @@ JUMP = ("jump", {"w": 0.5, "h": 0.3})
 
 
 @pytest.mark.parametrize(
-    ("solver", "rel_tol", "queries"),
-    [("piqp", 2e-3, [JUMP, FLIP]), ("casadi", 2e-3, [JUMP, FLIP]), ("osqp", 3e-2, [JUMP])],
+    ("solver", "rel_tol", "queries", "settings"),
+    [
+        ("piqp", 2e-3, [JUMP, FLIP], {}),
+        ("casadi", 2e-3, [JUMP, FLIP], {}),
+        ("osqp", 2e-3, [JUMP], {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 20000}),
+    ],
 )
-def test_a_second_solver_gives_the_same_plan(robot, solver, rel_tol, queries):
+def test_a_second_solver_gives_the_same_plan(robot, solver, rel_tol, queries, settings):
     """The default DAQP against an interior-point method (PIQP), qpOASES through CasADi, and ADMM (OSQP,
-    first-order: to its looser tolerance, on the jump; its inexact solves steer the SQP elsewhere on flips)."""
-    reference, other = MPCOracle(robot), MPCOracle(robot, solver=solver)
+    first-order: at its default tolerance (1e-3) its forces differ by 7 % of their scale with a wrench per
+    step, so it is run to 1e-6 here; on the jump, as its inexact solves steer the SQP elsewhere on flips)."""
+    reference, other = MPCOracle(robot), MPCOracle(robot, solver=solver, solver_settings=settings)
     for mode, params in queries:
         state = standing(robot, 1.2 if mode == "flip" else 0.0)
         with warnings.catch_warnings():
