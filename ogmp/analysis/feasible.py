@@ -41,6 +41,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ogmp.models.limits import force_profile
 from ogmp.models.robot import RobotModel
 from ogmp.models.srb import SRBModel
 from ogmp.oracles.base import BaseState, OracleWarning, Reference
@@ -81,7 +82,12 @@ class FeasibilityModel:
     """Contact and integration settings of the higher-fidelity model.
 
     ``mu`` friction coefficient; ``f_max_factor`` the normal-force limit per foot as a multiple of the
-    robot's weight; ``reach_margin`` [m] how much farther than at the nominal stance a stance foot may
+    robot's weight (default 4), or None for the legs' own bound: the actuator-derived
+    :func:`~ogmp.models.limits.force_profile` at each stance leg's extension (its length along the base's
+    vertical, against the nominal). The legs' bound is not the default: the packaged biped's legs cannot
+    stop a dive's fall within their stroke (the whole stroke absorbs a fall of at most 1.59 m, a flip from
+    the 1.75 m platform falls about 1.95 m), so with it the dive's ε̂ measures mostly that (0.34 m for a
+    li flip against 0.04 m) and IPOPT often stops at its iteration limit on it; ``reach_margin`` [m] how much farther than at the nominal stance a stance foot may
     be from the point of the base above it; ``foothold_slack`` [m] how far (in x and y) a foothold may
     move from the planned point; ``min_leg_fraction`` the shortest a stance leg may fold, as a fraction of
     its nominal length (the stance foot stays at least that far *below* the base, in the base frame);
@@ -89,7 +95,7 @@ class FeasibilityModel:
     """
 
     mu: float = 0.5
-    f_max_factor: float = 4.0
+    f_max_factor: float | None = 4.0
     reach_margin: float = 0.05
     foothold_slack: float = 0.25
     min_leg_fraction: float = 0.4
@@ -98,6 +104,8 @@ class FeasibilityModel:
     def __post_init__(self) -> None:
         for name in ("mu", "f_max_factor", "reach_margin", "foothold_slack", "min_leg_fraction"):
             value = getattr(self, name)
+            if name == "f_max_factor" and value is None:
+                continue
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be a positive number, got {value!r}")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
@@ -332,7 +340,14 @@ def _build_problem(
     p_max_norm = opti.parameter()
     cy, sy = p_heading[0], p_heading[1]
     weight = srb.mass * srb.gravity
-    f_max = model.f_max_factor * weight
+    if model.f_max_factor is None:  # the legs' own bound over their extension (a smooth interpolant)
+        profile = force_profile(robot)
+        bound = ca.interpolant("leg_force", "bspline", [profile.offsets.tolist()],
+                               profile.bounds.min(axis=1).tolist())  # fmt: skip
+        lowest, highest = float(profile.offsets.min()), float(profile.offsets.max())
+    else:
+        bound = None
+        f_max = model.f_max_factor * weight
     l, w_half, mu = float(robot.foot_half_length), float(robot.foot_half_width), model.mu
     mu_inner = mu * math.cos(math.pi / len(FACETS))
     anchor_body = c_body + np.asarray(robot.foot_offsets_com, dtype=float)  # nominal feet, base frame
@@ -355,6 +370,7 @@ def _build_problem(
             foot_at[k][i] = point
 
     wrenches: list[tuple[int, int, ca.MX]] = []
+    normal_limits: list[tuple[int, int, ca.MX]] = []  # (step, foot, f_z) bounded by the leg's extension
     for k in range(n):
         parts, feet_k = [], []
         for i in range(n_feet):
@@ -367,7 +383,11 @@ def _build_problem(
                 # foot (heading) frame: x forward, y left
                 fx, fy = cy * f[0] + sy * f[1], -sy * f[0] + cy * f[1]
                 tx, ty = cy * tau[0] + sy * tau[1], -sy * tau[0] + cy * tau[1]
-                opti.subject_to(opti.bounded(0.0, fz, f_max))
+                if bound is None:
+                    opti.subject_to(opti.bounded(0.0, fz, f_max))
+                else:
+                    opti.subject_to(fz >= 0.0)
+                    normal_limits.append((k, i, fz))
                 for c_j, s_j in FACETS:  # the cone, by an inscribed 8-sided pyramid
                     opti.subject_to(c_j * fx + s_j * fy <= mu_inner * fz)
                 opti.subject_to(opti.bounded(-w_half * fz, tx, w_half * fz))
@@ -401,6 +421,11 @@ def _build_problem(
                     leg = foot_at[k][i] - (p_base + R @ anchor_body[i])  # anchor to foot, world
                     opti.subject_to(ca.sumsqr(leg) <= reach[i] ** 2)
                     opti.subject_to(ca.dot(R[:, 2], leg) <= -model.min_leg_fraction * nominal_leg[i])
+                    if bound is not None:  # the force bound at this extension (held at the profile's ends)
+                        extension = -ca.dot(R[:, 2], leg) - nominal_leg[i]
+                        clipped = ca.fmin(ca.fmax(extension, lowest), highest)
+                        fz = next(f for kk, ii, f in normal_limits if kk == k and ii == i)
+                        opti.subject_to(fz <= bound(clipped))
     opti.subject_to(t_eps >= 0)
     mean_sq = sum(distances_sq) / (n + 1)
     # max norm (p_max_norm = 1): the epigraph variable, a little of the mean to pick among equals;

@@ -24,7 +24,15 @@ from ogmp.models.robot import RobotModel
 
 Array = NDArray[np.float64]
 
-__all__ = ["BodyEnvelope", "body_envelope", "foot_force_bounds", "joint_torque_limits"]
+__all__ = [
+    "BodyEnvelope",
+    "ForceProfile",
+    "body_envelope",
+    "foot_force_bounds",
+    "force_profile",
+    "joint_torque_limits",
+    "leg_configuration",
+]
 
 
 @dataclass(frozen=True)
@@ -162,3 +170,97 @@ def foot_force_bounds(robot: RobotModel, q: ArrayLike | None = None) -> Array:
         acting = jz > 1e-9
         bounds.append(float(np.min(limits[acting] / jz[acting])) if acting.any() else float("inf"))
     return np.array(bounds)
+
+
+@dataclass(frozen=True)
+class ForceProfile:
+    """The vertical force bound of each foot over the leg's extension: ``offsets (m,)`` [m] the base's
+    height above its nominal standing height (feet under their nominal points, the trunk level),
+    ``bounds (m, n_feet)`` [N] the largest vertical force each foot can press there (the legs by inverse
+    kinematics, then :func:`foot_force_bounds`), ``configurations (m, nq)`` those leg poses (Pinocchio
+    order). Offsets run from the deepest crouch asked for up to the straightest leg the inverse kinematics
+    reaches; beyond them the profile holds its end values."""
+
+    offsets: Array
+    bounds: Array
+    configurations: Array
+
+    def at(self, offset: ArrayLike) -> Array:
+        """The bounds ``(..., n_feet)`` [N] at base offsets ``(...)`` [m] (linear between the tabulated ones)."""
+        x = np.asarray(offset, dtype=float)
+        return np.stack([np.interp(x, self.offsets, b) for b in self.bounds.T], axis=-1)
+
+    def per_foot(self, offsets: ArrayLike) -> Array:
+        """Each foot's bound [N] at its own leg's offset: ``offsets (..., n_feet)`` [m] → ``(..., n_feet)``."""
+        x = np.asarray(offsets, dtype=float)
+        return np.stack([np.interp(x[..., i], self.offsets, b) for i, b in enumerate(self.bounds.T)], axis=-1)
+
+
+_PROFILES: dict[tuple, ForceProfile] = {}
+
+
+def leg_configuration(robot: RobotModel, offset: float, *, q0: ArrayLike | None = None, tol: float = 1e-6
+                      ) -> tuple[Array, float]:  # fmt: skip
+    """The joint configuration (Pinocchio order) that raises the base by ``offset`` [m] above its nominal
+    standing height with each foot frame at its nominal place and orientation (damped least squares on the
+    feet's 6-D errors over the leg joints, from ``q0``, default the nominal pose). Returns it and the largest
+    remaining foot position error [m] (large where the legs cannot reach)."""
+    model, _ = _geometry(robot)
+    data = model.createData()
+    q_nom = np.asarray(robot.nominal_q, dtype=float)
+    pin.framesForwardKinematics(model, data, q_nom)
+    ids = [model.getFrameId(name) for name in robot.foot_names]
+    targets = []
+    for fid in ids:
+        placement = data.oMf[fid].copy()
+        placement.translation = placement.translation - np.array([0.0, 0.0, offset])
+        targets.append(placement)
+    q = (q_nom if q0 is None else np.asarray(q0, dtype=float)).copy()
+    q[2] = q_nom[2]  # the base stays put; the feet move down in its frame
+    error = np.inf
+    for _ in range(100):
+        pin.framesForwardKinematics(model, data, q)
+        rows, jac = [], []
+        for fid, target in zip(ids, targets, strict=True):
+            err = pin.log6(data.oMf[fid].actInv(target)).vector
+            rows.append(err)
+            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
+            jac.append(J[:, 6:])
+        e = np.concatenate(rows)
+        error = max(float(np.abs(r[:3]).max()) for r in rows)
+        if error < tol:
+            break
+        J = np.vstack(jac)
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(len(e)), e)
+        v = np.zeros(model.nv)
+        v[6:] = dq
+        q = pin.integrate(model, q, v)
+        q = np.clip(q, model.lowerPositionLimit, model.upperPositionLimit) if np.isfinite(
+            model.lowerPositionLimit[7:]).all() else q  # fmt: skip
+    return q, error
+
+
+def force_profile(robot: RobotModel, lowest: float = -0.2, step: float = 0.01, reach_tol: float = 2e-3) -> ForceProfile:
+    """The :class:`ForceProfile` of ``robot`` from ``lowest`` [m] below standing up to the straightest leg
+    reached within ``reach_tol`` [m] (derived once per robot file, foot frames and nominal pose)."""
+    key = (robot.source, pathlib.Path(robot.source).stat().st_mtime_ns, robot.foot_names,
+           np.asarray(robot.nominal_q).tobytes(), lowest, step)  # fmt: skip
+    if key in _PROFILES:
+        return _PROFILES[key]
+    offsets, bounds, configurations = [], [], []
+    for direction in (-1.0, 1.0):  # from standing down to the crouch, then up to the straight leg
+        q = None
+        for i in range(0 if direction < 0 else 1, 200):
+            offset = direction * i * step
+            if offset < lowest - 1e-9:
+                break
+            q, error = leg_configuration(robot, offset, q0=q)
+            if error > reach_tol:
+                break
+            offsets.append(offset)
+            bounds.append(foot_force_bounds(robot, q))
+            configurations.append(q)
+    order = np.argsort(offsets)
+    profile = ForceProfile(np.array(offsets)[order], np.array(bounds)[order], np.array(configurations)[order])
+    _PROFILES[key] = profile
+    return profile

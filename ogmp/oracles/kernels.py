@@ -535,19 +535,21 @@ def mpc_constraints(
     W_pairs: np.ndarray,
     limits: np.ndarray,
     inf: float,
+    f_max: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The MPC's constraint rows in the whitened variables (see :meth:`MPCOracle._constraints`).
 
-    Per used wrench ``b``: 5 force rows (friction pyramid in heading-aligned axes, ``0 ≤ f_z ≤ f_max``)
+    Per used wrench ``b``: 5 force rows (friction pyramid in heading-aligned axes, ``0 ≤ f_z ≤ f_max[b]``)
     ``rows_f @ W_blocks[b, :3]``. Per stance pair ``q = (step, foot)``: 6 foot-frame moment rows
     ``±τ_c − lim f_z ≤ 0`` with ``τ_F = M_t τ̄' + M_f f + M_c (c_mid − c̄)``, ``M_t = Rhᵀ R̄``,
     ``M_f = −Rhᵀ [r]×`` (``r`` from ``c̄`` to the foot point), ``M_c = −Rhᵀ [f̄]×`` and ``c_mid = c_free +
     com_mid_w z`` (linearised about ``c̄ (n, 3)``, ``f̄ (n, f, 3)``).
 
-    ``limits`` = [μ, f_max, w_half, l_heel, l_toe, μ_torsion]; ``W_blocks (n_used, 6, nz)``,
+    ``limits`` = [μ, (unused), w_half, l_heel, l_toe, μ_torsion], ``f_max (n_used,)`` [N] the normal force
+    limit of each used wrench; ``W_blocks (n_used, 6, nz)``,
     ``W_pairs (p, 6, nz)``, ``com_mid_w (n, 3, nz)``. Returns ``C (5 n_used + 6 p, nz)``, ``lo``, ``hi``.
     """
-    mu, f_max = limits[0], limits[1]
+    mu = limits[0]
     lim = np.array([limits[2], limits[2], limits[3], limits[4], limits[5], limits[5]])
     sign = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -577,7 +579,7 @@ def mpc_constraints(
                     for j in range(nz):
                         C[out, j] += coef * W_blocks[b, a, j]
             lo[out] = -inf if row < 4 else 0.0
-            hi[out] = 0.0 if row < 4 else f_max
+            hi[out] = 0.0 if row < 4 else f_max[b]
     skew_r = np.zeros((3, 3))
     skew_f = np.zeros((3, 3))
     own = np.empty((6, 6))

@@ -9,7 +9,7 @@ through the exact-ZOH phase-frame model), leaving a dense QP::
     min  Σ_k ‖x_k − x_li,k‖²_Q + Σ_{k,i in contact} ‖w − ū_k,i‖²_R
     s.t. per stance foot and step, with r_i from the CoM (interval midpoint) to the planned foot point:
          |f_t1|, |f_t2| ≤ μ f_z   (friction pyramid, heading-aligned axes)
-         0 ≤ f_z ≤ f_max
+         0 ≤ f_z ≤ f_max (the legs' actuator-derived bound at the planned extension)
          τ_i = R̄ τ̄'_i − r_i × f_i in the foot frame: |τ_x| ≤ w f_z (a line foot of half-width w
          carries almost no moment about its own axis), −l_toe f_z ≤ τ_y ≤ l_heel f_z,
          |τ_z| ≤ μ (l/2) f_z
@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import cholesky, solve_triangular
 
+from ogmp.models.limits import ForceProfile, force_profile
 from ogmp.models.robot import RobotModel
 from ogmp.oracles import kernels
 from ogmp.oracles.base import Oracle, OracleWarning, Reference
@@ -113,7 +114,10 @@ class MPCOracle(Oracle):
     mu : float
         Friction coefficient of the pyramid.
     f_max : float, optional
-        Normal force limit per foot [N]; default four times the robot's weight.
+        Normal force limit per foot [N]; default the legs' own, derived from the robot file's actuator
+        limits through the leg Jacobian at the extension the demand plans for each stance step
+        (:func:`~ogmp.models.limits.force_profile`: 266 N at the packaged biped's standing crouch,
+        more as the legs extend).
     input_block : int
         Control steps sharing one wrench (move blocking); 1 gives a wrench per step.
     iterations : int
@@ -141,17 +145,24 @@ class MPCOracle(Oracle):
         iterations: int = 10,
         moment_tol: float = 0.1,
         cache_size: int = 64,
+        force_slack_weight: float = 1e-4,
         **kwargs: Any,
     ) -> None:
         super().__init__(robot, **kwargs)
+        if not (np.isfinite(force_slack_weight) and force_slack_weight > 0):
+            raise ValueError(f"force_slack_weight: must be a positive weight per N², got {force_slack_weight!r}")
+        self.force_slack_weight = float(force_slack_weight)
         self.Q = _as_weight("Q", Q, 12)
         self.R = _as_weight("R", R, 6, positive=True)
         if not (np.isfinite(mu) and mu > 0):
             raise ValueError(f"mu: must be a positive friction coefficient, got {mu!r}")
-        weight = self.srb.mass * self.srb.gravity
-        self.f_max = 4.0 * weight if f_max is None else float(f_max)
-        if not (np.isfinite(self.f_max) and self.f_max > 0):
-            raise ValueError(f"f_max: must be a positive force in N, got {f_max!r}")
+        if f_max is None:  # the legs' own bound at the planned extension
+            self.f_max: float | None = None
+            self.force_profile: ForceProfile | None = force_profile(self.robot)
+        else:
+            self.f_max, self.force_profile = float(f_max), None
+            if not (np.isfinite(self.f_max) and self.f_max > 0):
+                raise ValueError(f"f_max: must be a positive force in N, got {f_max!r}")
         if not (isinstance(input_block, int) and input_block >= 1):
             raise ValueError(f"input_block: must be a positive integer number of steps, got {input_block!r}")
         if not (isinstance(iterations, int) and iterations >= 1):
@@ -173,7 +184,7 @@ class MPCOracle(Oracle):
         self._cache: OrderedDict[Any, _Structure] = OrderedDict()
         self._cache_size = cache_size
         self.w_half = float(self.robot.foot_half_width)
-        self._limits = np.array([self.mu, self.f_max, self.w_half, self.l_heel, self.l_toe, self.mu_torsion])
+        self._limits = np.array([self.mu, np.nan, self.w_half, self.l_heel, self.l_toe, self.mu_torsion])
         self._eyes: dict[int, Array] = {}
         self._A_pow: list[Array] = [np.eye(12)]
         self._drift: list[Array] = [np.zeros(12)]
@@ -272,6 +283,17 @@ class MPCOracle(Oracle):
             self._cache.popitem(last=False)
         return structure
 
+    def normal_limits(self, plan: ModePlan) -> Array:
+        """The normal force limit [N] of every stance (step, foot) ``(n, n_feet)``: ``f_max`` if given, else
+        the robot's :func:`~ogmp.models.limits.force_profile` at the leg extension the demand plans (its CoM
+        height above the planned foot point, over the nominal one)."""
+        n = plan.n
+        if self.force_profile is None:
+            return np.full((n, self.n_feet), float(self.f_max))
+        com_z = midpoints(plan.com[: n + 1, 2])
+        offset = com_z[:, None] - plan.foot_positions[:n, :, 2] - float(self.robot.nominal_com_height)
+        return self.force_profile.per_foot(offset)
+
     def _constraints(
         self,
         S: _Structure,
@@ -281,6 +303,7 @@ class MPCOracle(Oracle):
         c_bar: Array,
         f_bar: Array,
         c_free: Array,
+        f_max: Array,
     ) -> tuple[Array, Array, Array]:
         """Constraint matrix (in the whitened variables ``y``, ``z = W y``) and bounds, the moment rows
         linearised about the CoM midpoints ``c_bar (n, 3)`` and foot forces ``f_bar (n, n_feet, 3)``;
@@ -288,7 +311,7 @@ class MPCOracle(Oracle):
         steps, fidx = S.pairs
         return kernels.mpc_constraints(
             yaw, R_bar, feet, c_bar, f_bar, c_free, steps, fidx, S.com_mid_w, S.W_blocks, S.W_pairs,
-            self._limits, INF,
+            self._limits, INF, f_max,
         )  # fmt: skip
 
     def _keep_out_rows(self, S: _Structure, plan: ModePlan, x_free: Array) -> tuple | None:
@@ -302,6 +325,31 @@ class MPCOracle(Oracle):
         lo = bounds - np.einsum("ri,ri->r", normals, x_free[steps - 1, 3:6])
         pattern = (np.abs(com).max(axis=1) > 0).astype(float) @ (np.abs(S.W) > 0) > 0
         return rows, lo, np.full(len(steps), INF), steps.tobytes(), pattern
+
+    def _leg_rows(self, S: _Structure, plan: ModePlan, x_free: Array) -> tuple | None:
+        """The legs' reach as QP rows: at every stance sample after the plan's first (the start's, or the
+        touchdown that ends a flight from an airborne start, which no wrench reaches), the CoM's height
+        above the planned foot points at most the straightest leg of the force profile, so that the MPC
+        cannot buy a softer landing with legs longer than the robot's (no lower limit: a fall the legs
+        cannot stop within the force bound sinks rather than makes the QP infeasible).
+        ``(A, lo, hi, key, pattern)`` or None."""
+        if self.force_profile is None:
+            return None
+        n = S.n
+        stance = plan.contact[: n + 1].any(axis=1)
+        first_stance = int(np.argmax(stance)) if stance.any() else n + 1  # before it: a flight from the query
+        steps = np.array([k for k in range(max(1, first_stance + 1), n + 1) if stance[k]], dtype=np.int64)
+        if len(steps) == 0:
+            return None
+        z_nom = float(self.robot.nominal_com_height)
+        feet_z = plan.foot_positions[steps, :, 2].max(axis=1)
+        com_z = S.gamma.reshape(n, 12, S.nz)[steps - 1, 5, :]  # (r, nz)
+        rows = com_z @ S.W
+        free = x_free[steps - 1, 5]
+        lo = np.full(len(steps), -INF)
+        hi = feet_z + z_nom + float(self.force_profile.offsets.max()) - free
+        pattern = (np.abs(com_z) > 0).astype(float) @ (np.abs(S.W) > 0) > 0
+        return rows, lo, hi, ("legs", steps.tobytes()), pattern
 
     # ------------------------------------------------------------------- solve
     def _solve(self, plan: ModePlan) -> Reference:
@@ -329,18 +377,50 @@ class MPCOracle(Oracle):
         touchdowns = [(k0, k1) for k0, k1, stance in plan.segments() if stance and k0 > 0]
         info: dict[str, Any] = {"solver": self.backend.name, "iterations": []}
         extra = self._keep_out_rows(S, plan, x_free)
-        key, pattern = S.key, S.pattern
-        if extra is not None:
-            key, pattern = (S.key, extra[3]), np.vstack([S.pattern, extra[4]])
+        # the normal force limit of each used wrench: the least over the contact steps its block spans
+        limits = self.normal_limits(plan)
+        per_block = np.full((S.n_blocks, nf), np.inf)
+        np.minimum.at(per_block, S.block_of, np.where(contact > 0, limits, np.inf))
+        f_max = np.ascontiguousarray(per_block[S.used])
+        rows = [r for r in (extra, self._leg_rows(S, plan, x_free)) if r is not None]
+        # a slack on every normal-force limit (weighed by force_slack_weight per N²), so that where no
+        # trajectory within the legs' reach keeps to the legs' force (a fall too high to stop within
+        # the stroke) the QP asks for the least excess rather than failing; scaled to unit weight
+        n_used = int(S.used.sum())
+        soft = self.force_profile is not None
+        n_s = n_used if soft else 0
+        slack_scale = 1.0 / np.sqrt(self.force_slack_weight)
+        key = (S.key, *(r[3] for r in rows), n_s)
+        pattern = np.vstack([S.pattern, *(r[4] for r in rows)])
+        if soft:
+            slack_pattern = np.zeros((len(pattern), n_s), dtype=bool)
+            slack_pattern[5 * np.arange(n_used) + 4, np.arange(n_used)] = True
+            pattern = np.block([[pattern, slack_pattern], [np.zeros((n_s, S.nz), dtype=bool), np.eye(n_s, dtype=bool)]])
+            q_ext = np.concatenate([q_w, np.zeros(n_s)])
+        else:
+            q_ext = q_w
+        if self.whiten:
+            hessian = self._identity(S.nz + n_s)
+        elif soft:
+            hessian = np.block([[S.H, np.zeros((S.nz, n_s))], [np.zeros((n_s, S.nz)), np.eye(n_s)]])
+        else:
+            hessian = S.H
         for it in range(self.iterations):
-            A, lo, hi = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free)
-            if extra is not None:
-                A, lo, hi = np.vstack([A, extra[0]]), np.concatenate([lo, extra[1]]), np.concatenate([hi, extra[2]])
-            hessian = self._identity(S.nz) if self.whiten else S.H
-            result = self.backend.solve(key, hessian, q_w, A, lo, hi, pattern, slot=it)
+            A, lo, hi = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free, f_max)
+            if rows:
+                A = np.vstack([A, *(r[0] for r in rows)])
+                lo, hi = np.concatenate([lo, *(r[1] for r in rows)]), np.concatenate([hi, *(r[2] for r in rows)])
+            if soft:  # f_z − s ≤ f_max on each used wrench's normal-force row; s ≥ 0
+                columns = np.zeros((len(A), n_s))
+                columns[5 * np.arange(n_used) + 4, np.arange(n_used)] = -slack_scale
+                A = np.block([[A, columns], [np.zeros((n_s, S.nz)), np.eye(n_s)]])
+                lo, hi = np.concatenate([lo, np.zeros(n_s)]), np.concatenate([hi, np.full(n_s, INF)])
+            result = self.backend.solve(key, hessian, q_ext, A, lo, hi, pattern, slot=it)
             info["solver_status"] = result.status
             info["iterations"].append(result.iterations)
-            z = None if result.x is None else S.W @ result.x
+            if result.x is not None and soft:
+                info["force_excess"] = float(np.max(result.x[S.nz :], initial=0.0) * slack_scale)
+            z = None if result.x is None else S.W @ result.x[: S.nz]
             if z is not None and not np.all(np.isfinite(z)):
                 z = None
             failed = not result.ok or z is None  # a "solved" status with no finite solution is a failure too

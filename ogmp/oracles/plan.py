@@ -79,7 +79,7 @@ class ModeTiming:
     flip_push_stroke: float = 0.15  # m
     flip_extension: float = 0.15  # m
     flip_spinup: float = 0.1  # s
-    flip_landing_stroke: float = 0.2  # m
+    flip_landing_stroke: float = 0.45  # m
     # jumps and leaps (hop_profile "ballistic", the default): a push like the flip's from a crouch to
     # the take-off velocity, the ballistic arc, a landing that stops the fall over a stroke and rises
     # back to standing; apex and landing point chosen so that the body envelope clears the terrain

@@ -55,7 +55,13 @@ def test_ogmp_epsilon_writes_a_table_json_and_plot(tmp_path, capsys):
     li = json.loads((tmp_path / "epsilon_dive_li.json").read_text())
     mpc = json.loads((tmp_path / "epsilon_dive_mpc.json").read_text())
     assert {c["mode"] for c in li["cases"]} == {"flip", "settle"}
-    assert mpc["per_mode"]["flip"]["mean"] < li["per_mode"]["flip"]["mean"]
+    for table in (li, mpc):
+        assert all(np.isfinite(c["epsilon"]) and c["epsilon"] >= 0.0 for c in table["cases"])
+    # the MPC's wrenches keep to the model's cone and normal force; the linear interpolation's implied
+    # ones do not (with the ballistic plans both flips are about 5 cm from feasible, so ε̂ does not order them)
+    for case in mpc["cases"]:
+        assert case["violations"]["friction"] < 1e-6 and case["violations"]["negative_normal"] < 1e-6
+    assert max(c["violations"]["friction"] for c in li["cases"] if c["mode"] == "flip") > 1.0
     assert (tmp_path / "epsilon_dive.png").stat().st_size > 10_000
 
 

@@ -17,11 +17,13 @@ G = 9.81
 @pytest.mark.parametrize(("mode", "params"), [("settle", {}), ("pace", {"v": 1.0}), ("jump", {"w": 0.5, "h": 0.0})])
 def test_a_state_high_above_the_ground_flies_to_touchdown_first(oracles, robot, backend, mode, params):
     """From 4.5 m above standing height, moving forward and up: no contact and no force until the CoM
-    has fallen back to its standing height (the ballistic time, computed here by hand), then stance."""
+    has fallen to where the legs touch down extended (standing height plus the timing's hop extension;
+    the ballistic time, computed here by hand), then stance."""
     state = standing(robot, 4.5)
     state[7], state[9] = 0.5, 1.0
     ref = oracles[backend].query(state, mode, params, horizon=45)
-    fall = state[2] + robot.com_offset_base[2] - robot.nominal_com_height
+    extension = oracles[backend].timing.hop_extension
+    fall = state[2] + robot.com_offset_base[2] - robot.nominal_com_height - extension
     t_touchdown = (1.0 + math.sqrt(1.0 + 2 * G * fall)) / G
     k_touchdown = math.ceil(t_touchdown / ref.dt - 1e-9)
     assert not ref.contact[:k_touchdown].any()

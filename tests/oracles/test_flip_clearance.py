@@ -6,20 +6,23 @@ import numpy as np
 import pytest
 
 from ogmp.envs.replay import replay_reference
+from ogmp.models.limits import force_profile
 from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, PlatformTerrain, make_oracle
 from ogmp.oracles.plan import ModeTiming, flip_flight
 from ogmp.tasks import Platform, get_task
 
 
-@pytest.mark.parametrize("name", ["li", "prev"])
+@pytest.mark.parametrize("name", ["li", "lqr", "prev", "mpc"])
 @pytest.mark.parametrize("height", [1.0, 1.3, 1.75])
 def test_flips_clear_the_platform_in_every_direction(name, height):
-    """Ξ_li flies the planned arc exactly, and Ξ_prev's law over the schedule delivers its take-off:
-    replayed in the dive scene (MuJoCo's contact sensors), no non-foot body touches the platform or the
-    ground in flight (with the paper's schedule and laws, 177 and 239 of 348 flight samples did over the
-    4 directions × 4 heights), and the robot lands upright near its standing height."""
+    """Ξ_li flies the planned arc exactly, Ξ_lqr and Ξ_prev's laws over the schedule deliver its take-off
+    and Ξ_mpc keeps to the plan's clearance half-spaces: replayed in the dive scene (MuJoCo's contact
+    sensors), no non-foot body touches the platform or the ground in flight (with the paper's schedule and
+    laws, 177, 261, 239 and 221 of 348 flight samples did over the 4 directions × 4 heights), and the robot
+    lands beyond the edge, upright, its base between standing and the straightest leg."""
     oracle = make_oracle(name)
     task = get_task("dive")
+    straight = oracle.robot.nominal_base_height + force_profile(oracle.robot).offsets.max()
     for direction in FLIP_DIRECTIONS:
         params = {"direction": direction, "h": height}
         terrain = PlatformTerrain(height, FLIP_VECTORS[direction])
@@ -28,7 +31,9 @@ def test_flips_clear_the_platform_in_every_direction(name, height):
         assert report.flight_samples > 10
         assert report.flight_contacts == 0, (direction, [b for b in report.bodies if b])
         landed = np.flatnonzero(~ref.contact.any(axis=1))[-1] + 1  # the first landing-contact sample
-        assert ref.position[landed, 2] == pytest.approx(oracle.robot.nominal_base_height, abs=0.06)
+        assert np.all(ref.foot_positions[landed, :, 2] == 0.0)  # on the ground below the platform
+        assert terrain.along(*ref.position[landed, :2]) > terrain.edge
+        assert oracle.robot.nominal_base_height - 0.06 < ref.position[landed, 2] < straight + 0.01
         _, x, y, _ = ref.quaternion[landed]
         assert np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0))) < 10.0
 

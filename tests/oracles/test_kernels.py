@@ -102,7 +102,8 @@ def test_mpc_constraint_rows_evaluate_the_foot_frame_limits(robot):
     x0 = start_state(plan)
     A_pow, drift = oracle._powers(n)
     c_free = midpoints(np.vstack([x0[3:6], (A_pow[1:] @ x0 + drift[1:])[:, 3:6]]))
-    C, lo, hi = oracle._constraints(S, yaw, plan.R_bar, feet, c_bar, f_bar, c_free)
+    f_max = np.random.default_rng(3).uniform(200.0, 400.0, int(S.used.sum()))
+    C, lo, hi = oracle._constraints(S, yaw, plan.R_bar, feet, c_bar, f_bar, c_free, f_max)
     y = rng.normal(0.0, 20.0, S.nz)
     z = S.W @ y
     wrench = z.reshape(-1, 6)  # (n_used, 6) = [f world, τ̄' phase frame]
@@ -116,7 +117,7 @@ def test_mpc_constraint_rows_evaluate_the_foot_frame_limits(robot):
         [f @ (t1 - mu * ez), f @ (-t1 - mu * ez), f @ (t2 - mu * ez), f @ (-t2 - mu * ez), f[:, 2]], axis=1
     )
     np.testing.assert_allclose((C @ y)[: 5 * n_used], force_margins.ravel(), atol=1e-8)
-    np.testing.assert_array_equal(hi[: 5 * n_used].reshape(-1, 5)[:, 4], oracle.f_max)
+    np.testing.assert_array_equal(hi[: 5 * n_used].reshape(-1, 5)[:, 4], f_max)
     np.testing.assert_array_equal(lo[: 5 * n_used].reshape(-1, 5)[:, 4], 0.0)
     steps, feet_idx = S.pairs
     own = wrench[S.var_of_pair // 6]  # (p, 6) the wrench acting at each stance (step, foot)

@@ -20,9 +20,15 @@ def start(robot, mode):
     return standing(robot, 1.5 if mode == "flip" else 0.0)
 
 
+@pytest.fixture(scope="module")
+def hard_mpc(robot):
+    """The MPC with a fixed normal-force limit (four times the weight per foot): a hard bound."""
+    return MPCOracle(robot, f_max=4.0 * robot.mass * 9.81)
+
+
 @pytest.mark.parametrize(("mode", "params"), QUERIES)
-def test_wrenches_inside_friction_pyramid_and_bounds(oracles, robot, mode, params):
-    oracle = oracles["mpc"]
+def test_wrenches_inside_friction_pyramid_and_bounds(hard_mpc, robot, mode, params):
+    oracle = hard_mpc
     ref = oracle.query(start(robot, mode), mode, params)
     f = ref.foot_forces
     stance = ref.contact[:-1]
@@ -36,6 +42,29 @@ def test_wrenches_inside_friction_pyramid_and_bounds(oracles, robot, mode, param
     # moment limits hold up to the residual of the Gauss-Newton linearisation of r × f
     assert report.line_moment < 1.0
     assert dynamic_consistency(ref, robot).max_position_error < 1e-6
+
+
+@pytest.mark.parametrize(("mode", "params"), QUERIES)
+def test_the_legs_force_bound_is_kept_but_where_no_plan_within_reach_can(oracles, robot, mode, params):
+    """The default MPC bounds each foot's normal force by the legs' actuator-derived bound at the extension
+    the plan asks (266 N at the standing crouch, 485 N 14 cm higher), softly: the friction pyramid holds
+    exactly, the normal forces exceed the bound by at most the reported ``force_excess``, and a leap and a
+    settle need no excess. (The excess is a landing's that no trajectory within the legs' reach avoids; a
+    flip from 1.5 m needs about 120 N more per foot than the legs give.)"""
+    oracle = oracles["mpc"]
+    state = start(robot, mode)
+    ref = oracle.query(state, mode, params)
+    plan = oracle.plan(state, mode, params, None, horizon=None if mode == "flip" else oracle.horizon)
+    limit = oracle.normal_limits(plan)
+    f = ref.foot_forces
+    stance = ref.contact[:-1]
+    excess = ref.info["force_excess"]
+    assert np.all(f[..., 2] >= -1e-6) and np.all(f[..., 2][stance] <= limit[stance] + excess + 1e-3)
+    assert np.all(np.abs(f[..., 0]) <= oracle.mu * f[..., 2] + 1e-6)
+    assert np.all(np.abs(f[..., 1]) <= oracle.mu * f[..., 2] + 1e-6)
+    if mode in ("leap", "settle"):
+        assert excess < 1e-3
+    assert 200.0 < limit[stance].min() and limit[stance].max() < 900.0
 
 
 def test_mpc_is_more_physical_than_unconstrained_backends(oracles, robot):
