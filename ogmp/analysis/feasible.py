@@ -87,7 +87,8 @@ class FeasibilityModel:
     vertical, against the nominal). The legs' bound is not the default: the packaged biped's legs cannot
     stop a dive's fall within their stroke (the whole stroke absorbs a fall of at most 1.59 m, a flip from
     the 1.75 m platform falls about 1.95 m), so with it the dive's ε̂ measures mostly that (0.34 m for a
-    li flip against 0.04 m) and IPOPT often stops at its iteration limit on it; ``reach_margin`` [m] how much farther than at the nominal stance a stance foot may
+    li flip against 0.04 m) and IPOPT often stops at its iteration limit on it; ``reach_margin`` [m] how
+    much farther than at the nominal stance a stance foot may
     be from the point of the base above it; ``foothold_slack`` [m] how far (in x and y) a foothold may
     move from the planned point; ``min_leg_fraction`` the shortest a stance leg may fold, as a fraction of
     its nominal length (the stance foot stays at least that far *below* the base, in the base frame);
@@ -430,9 +431,7 @@ def _build_problem(
     mean_sq = sum(distances_sq) / (n + 1)
     # max norm (p_max_norm = 1): the epigraph variable, a little of the mean to pick among equals;
     # mean square (0): the mean alone (a faint weight keeps the epigraph variable at its bound)
-    opti.minimize(
-        (p_max_norm + 1e-6) * t_eps + (1e-2 * p_max_norm + (1.0 - p_max_norm)) * mean_sq + objective_track
-    )
+    opti.minimize((p_max_norm + 1e-6) * t_eps + (1e-2 * p_max_norm + (1.0 - p_max_norm)) * mean_sq + objective_track)
     opti.solver("ipopt", {"expand": True, "print_time": False}, {"print_level": 0, "sb": "yes", **ipopt})
     return _Problem(
         opti, X, t_eps, footholds, wrenches, runs, p_x0, p_position, p_quaternion, p_heading, p_planned, p_max_norm

@@ -36,7 +36,6 @@ __all__ = [
 ]
 
 
-
 def register_envs() -> list[str]:
     """Register the Gymnasium id of every registered task not registered yet; returns the ids."""
     ids = []

@@ -142,9 +142,7 @@ class Task(ABC):
         return standing_state(robot)
 
     @abstractmethod
-    def query_cases(
-        self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30
-    ) -> list[QueryCase]:
+    def query_cases(self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30) -> list[QueryCase]:
         """``n_per_mode`` seeded queries for every mode (ε estimation, the analyses)."""
 
 

@@ -67,8 +67,10 @@ class DiveTask(Task):
     def check_options(self, options: Mapping[str, Any]) -> None:
         if "height" in options:
             height = options["height"]
-            if isinstance(height, bool) or not isinstance(height, int | float | np.floating | np.integer) or not (
-                math.isfinite(height) and height > 0
+            if (
+                isinstance(height, bool)
+                or not isinstance(height, int | float | np.floating | np.integer)
+                or not (math.isfinite(height) and height > 0)
             ):
                 raise ValueError(f"options.height: expected a positive platform height in m, got {height!r}")
 
@@ -106,9 +108,7 @@ class DiveTask(Task):
         """On the platform for a flip; standing on the ground otherwise."""
         return standing_state(robot, float(params["h"]) if mode == "flip" else 0.0)
 
-    def query_cases(
-        self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30
-    ) -> list[QueryCase]:
+    def query_cases(self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30) -> list[QueryCase]:
         """Flips in the four directions in turn from their platform (natural length), and settles from a
         just-landed state (touching down at the heading speed to be stopped, still falling)."""
         cases = []

@@ -105,9 +105,7 @@ class ParkourTask(Task):
             variant, com_x, pace_speed=config.pace_speed, horizon_time=config.horizon * config.control_dt
         )
 
-    def query_cases(
-        self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30
-    ) -> list[QueryCase]:
+    def query_cases(self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30) -> list[QueryCase]:
         """Pace, jump and leap from the standing state; jumps and leaps on a track that matches them."""
         cases = []
         for mode in self.modes:

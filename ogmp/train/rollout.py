@@ -32,6 +32,7 @@ from ogmp.train.policy import policy_actions, reset_policy
 
 __all__ = ["Controller", "Episode", "Rollout", "collect_episodes", "policy_controller", "run_steps"]
 
+
 class Controller(Protocol):
     """Observations ``(N, obs_dim)`` in, joint PD targets ``(N, nu)`` [rad] out; an optional
     ``reset(done (N,) bool)`` clears the memory of the worlds whose episode ended."""

@@ -31,7 +31,8 @@ def test_the_papers_linear_interpolation_is_not_ballistic_and_the_default_flies_
         assert not report.planned and report.max_position_error > 0.3
         forces, _, planned = implied_wrenches(ref, robot)
         assert not planned and np.all(forces[~ref.contact[:-1]] == 0.0)
-        assert dynamic_consistency(oracles["li"].query(standing(robot, z), mode, params), robot).max_position_error < 0.1
+        default = oracles["li"].query(standing(robot, z), mode, params)
+        assert dynamic_consistency(default, robot).max_position_error < 0.1
 
 
 def test_standing_still_needs_exactly_the_weight(oracles, robot):

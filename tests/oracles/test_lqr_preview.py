@@ -189,7 +189,20 @@ def test_the_schedule_law_is_the_finite_horizon_optimum(robot):
     x0 = rng.normal(0.0, 0.1, 12)
     P, K, S_inv = kernels.schedule_gains(law.A, law.B, law.Q, law.R, stance)
     X, U = kernels.schedule_rollout(
-        X_ref, x0, stance, len(stance), law.A, law.B, law.d, law.Q, law.R, law.u_bar, P, K, S_inv, True,
+        X_ref,
+        x0,
+        stance,
+        len(stance),
+        law.A,
+        law.B,
+        law.d,
+        law.Q,
+        law.R,
+        law.u_bar,
+        P,
+        K,
+        S_inv,
+        True,
         np.zeros((0, 6)),
     )
     U_ref = _brute_force_tracking(law.A, law.B, law.d, law.Q, law.R, law.u_bar, X_ref, stance, x0)
