@@ -1,11 +1,19 @@
-"""Do the oracles' references clear the terrain? Kinematic replay in the task scenes (the references issue).
+"""Do the oracles' references clear the terrain, and with which wrenches? (the references issue).
 
-For every oracle: the dive's flips in the four directions from platforms 1.0-1.75 m high (flight samples
-with a non-foot body in the platform or the ground, and the landing: tilt, base height above the ground
-and angular speed at the first landing-contact sample), and parkour receding-horizon runs along seeded
-training tracks, each query from the previous reference's end state (samples in contact per mode).
+Kinematic replay in the task scenes (base pose from the reference, joints at the nominal pose, MuJoCo's
+contact sensors on the non-foot bodies), for every oracle, with its defaults and with the paper's setup
+(``--setup paper``: the paper's flip schedule and straight-segment hops, the LTI laws of lqr and prev,
+the MPC with 4-step input blocks and a normal force of 4 m·g):
 
-    python examples/reference_clearance.py [--tracks 8] [--oracles li lqr prev mpc]
+* dive: flips in the four directions from platforms 1.0-1.75 m high: flight samples with a non-foot body
+  in the platform or the ground; at the first landing-contact sample the tilt and the base height; the
+  spin at touchdown against the largest spin the landing stance can stop within 10° of further turning;
+* parkour: receding-horizon runs along seeded training tracks, each query from the previous reference's
+  end state: samples in contact per mode;
+* wrenches: the take-off and landing wrenches of every flip and jump against the friction cone and the
+  legs' actuator-derived force bound (the implied ones for Ξ_li).
+
+    python examples/reference_clearance.py [--tracks 50] [--oracles li lqr prev mpc] [--setup default paper]
 """
 
 from __future__ import annotations
@@ -21,43 +29,57 @@ import warnings
 import numpy as np
 
 from ogmp.envs.replay import replay_reference
-from ogmp.oracles import FLIP_DIRECTIONS, OracleWarning, Track, make_oracle, select_mode
+from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, OracleWarning, PlatformTerrain, Track, make_oracle, select_mode
+from ogmp.oracles.consistency import landing_spin, phase_wrenches
+from ogmp.oracles.plan import ModeTiming
 from ogmp.tasks import Platform, get_task
 
 HEIGHTS = (1.0, 1.25, 1.5, 1.75)
+PAPER_TIMING = ModeTiming(flip_schedule="fixed", hop_profile="linear")
 
 
-def dive_rows(oracle) -> dict[str, float]:
+def oracle_for(name: str, setup: str):
+    """The oracle ``name`` with its defaults, or as the paper set it up."""
+    if setup == "default":
+        return make_oracle(name)
+    options = {"lqr": {"law": "lti"}, "prev": {"law": "lti"}}.get(name, {})
+    if name == "mpc":
+        robot = make_oracle("li").robot
+        options = {"input_block": 4, "f_max": 4.0 * robot.mass * 9.81}
+    return make_oracle(name, timing=PAPER_TIMING, **options)
+
+
+def dive_rows(oracle) -> dict:
     task = get_task("dive")
     flight = contacts = 0
-    tilts, heights, spins = [], [], []
+    tilts, heights, spins, stoppable = [], [], [], []
     for direction in FLIP_DIRECTIONS:
         for h in HEIGHTS:
             params = {"direction": direction, "h": h}
-            ref = oracle.query(task.start_state(oracle.robot, "flip", params), "flip", params, horizon=None)
+            terrain = PlatformTerrain(h, FLIP_VECTORS[direction])
+            ref = oracle.query(task.start_state(oracle.robot, "flip", params), "flip", params, terrain, horizon=None)
             report = replay_reference(ref, "dive", Platform(h, direction))
             flight += report.flight_samples
             contacts += report.flight_contacts
-            stance = ref.contact.any(axis=1)
-            airborne = np.flatnonzero(~stance)
-            if len(airborne) == 0:
+            spin = landing_spin(ref, oracle.robot)
+            if spin is None:
                 continue
-            landing = airborne[-1] + 1
-            if landing < len(stance):
-                _, x, y, _ = ref.quaternion[landing]
-                tilts.append(np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1, 1))))
-                heights.append(ref.position[landing, 2])
-                spins.append(np.linalg.norm(ref.angular_velocity[landing]))
+            landed = np.flatnonzero(~ref.contact.any(axis=1))[-1] + 1
+            tilts.append(np.degrees(spin.tilt))
+            heights.append(ref.position[landed, 2])
+            spins.append(spin.omega)
+            stoppable.append(spin.omega_max)
     return {
         "flight_contacts": contacts,
         "flight_samples": flight,
         "tilt": (min(tilts), max(tilts)),
         "base_height": (min(heights), max(heights)),
         "spin": (min(spins), max(spins)),
+        "stoppable": (min(stoppable), max(stoppable)),
     }
 
 
-def parkour_rows(oracle, tracks: int, seed: int = 0) -> dict[str, tuple[int, int]]:
+def parkour_rows(oracle, tracks: int, seed: int = 0) -> dict[str, tuple[int, int, int, int]]:
     rng = np.random.default_rng(seed)
     counts: dict[str, list[int]] = {}
     com_x = float(oracle.robot.com_offset_base[0])
@@ -79,29 +101,70 @@ def parkour_rows(oracle, tracks: int, seed: int = 0) -> dict[str, tuple[int, int
     return {mode: tuple(v) for mode, v in counts.items()}
 
 
+def wrench_rows(oracle) -> dict[str, dict[str, float]]:
+    """The worst take-off and landing violations over the dive's flips and a set of jumps."""
+    task = get_task("dive")
+    cases = []
+    for direction in FLIP_DIRECTIONS:
+        for h in HEIGHTS:
+            params = {"direction": direction, "h": h}
+            terrain = PlatformTerrain(h, FLIP_VECTORS[direction])
+            cases.append(("flip", oracle.query(task.start_state(oracle.robot, "flip", params), "flip", params,
+                                               terrain, horizon=None)))  # fmt: skip
+    start = get_task("parkour").start_state(oracle.robot, "pace", {})
+    for w in (0.3, 0.45, 0.6):
+        for h in (-0.35, -0.2, 0.2, 0.35):
+            cases.append(("jump", oracle.query(start, "jump", {"w": w, "h": h})))
+    out: dict[str, dict[str, float]] = {}
+    for mode, ref in cases:
+        report = phase_wrenches(ref, oracle.robot)
+        for phase in ("takeoff", "landing"):
+            row = out.setdefault(f"{mode} {phase}", {"friction": 0.0, "negative_normal": 0.0, "normal_limit": 0.0,
+                                                      "limit_steps": 0.0, "cases": 0.0})  # fmt: skip
+            values = getattr(report, phase)
+            for key in ("friction", "negative_normal", "normal_limit"):
+                row[key] = max(row[key], values[key])
+            row["limit_steps"] += values["limit_steps"]
+            row["cases"] += 1
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--tracks", type=int, default=8, help="seeded parkour training tracks")
+    parser.add_argument("--tracks", type=int, default=50, help="seeded parkour training tracks")
     parser.add_argument("--oracles", nargs="+", default=["li", "lqr", "prev", "mpc"])
+    parser.add_argument("--setup", nargs="+", default=["default", "paper"], choices=["default", "paper"])
     args = parser.parse_args()
     warnings.simplefilter("ignore", OracleWarning)
     start = time.perf_counter()
-    print(f"dive: {len(FLIP_DIRECTIONS)} directions × platforms {HEIGHTS} m")
-    print(f"{'oracle':>7} {'flight samples in contact':>27} {'landing tilt °':>16} {'base z m':>14} {'|ω| rad/s':>12}")
-    for name in args.oracles:
-        r = dive_rows(make_oracle(name))
-        print(
-            f"{name:>7} {r['flight_contacts']:>12d} of {r['flight_samples']:<11d} "
-            f"{r['tilt'][0]:6.1f}-{r['tilt'][1]:<6.1f} {r['base_height'][0]:6.2f}-{r['base_height'][1]:<6.2f} "
-            f"{r['spin'][0]:5.1f}-{r['spin'][1]:<5.1f}"
-        )
-    print(f"\nparkour: {args.tracks} seeded 3 m training tracks, each query from the last reference's end")
-    print(f"{'oracle':>7} {'mode':>6} {'samples in contact':>22} {'flight samples in contact':>27}")
-    for name in args.oracles:
-        rows = parkour_rows(make_oracle(name), args.tracks)
-        total = [sum(v[i] for v in rows.values()) for i in range(4)]
-        for mode, (c, n, fc, fn) in [*rows.items(), ("all", tuple(total))]:
-            print(f"{name:>7} {mode:>6} {c:>8d} of {n:<5d} ({c / max(n, 1):5.1%}) {fc:>11d} of {fn:<6d}")
+    for setup in args.setup:
+        print(f"\n=== setup: {setup} ===")
+        print(f"dive: {len(FLIP_DIRECTIONS)} directions × platforms {HEIGHTS} m")
+        print(f"{'oracle':>7} {'flight samples in contact':>27} {'landing tilt °':>15} {'base z m':>12} "
+              f"{'touchdown |ω| rad/s':>20} {'stoppable |ω|':>14}")  # fmt: skip
+        for name in args.oracles:
+            r = dive_rows(oracle_for(name, setup))
+            print(
+                f"{name:>7} {r['flight_contacts']:>12d} of {r['flight_samples']:<11d} "
+                f"{r['tilt'][0]:5.1f}-{r['tilt'][1]:<5.1f}   {r['base_height'][0]:5.2f}-{r['base_height'][1]:<5.2f} "
+                f"{r['spin'][0]:9.1f}-{r['spin'][1]:<5.1f}     {r['stoppable'][0]:5.1f}-{r['stoppable'][1]:<5.1f}"
+            )
+        print(f"\nparkour: {args.tracks} seeded 3 m training tracks, each query from the last reference's end")
+        print(f"{'oracle':>7} {'mode':>6} {'samples in contact':>24} {'flight samples in contact':>27}")
+        for name in args.oracles:
+            rows = parkour_rows(oracle_for(name, setup), args.tracks)
+            total = [sum(v[i] for v in rows.values()) for i in range(4)]
+            for mode, (c, n, fc, fn) in [*sorted(rows.items()), ("all", tuple(total))]:
+                print(f"{name:>7} {mode:>6} {c:>8d} of {n:<6d} ({c / max(n, 1):5.1%}) {fc:>11d} of {fn:<6d}")
+        print("\nwrenches: worst excess [N] over the cone (μ 0.5), below 0, over the legs' bound; (step, foot)"
+              " pairs over the bound")  # fmt: skip
+        for name in args.oracles:
+            for phase, row in wrench_rows(oracle_for(name, setup)).items():
+                print(
+                    f"{name:>7} {phase:>14}: friction {row['friction']:7.1f}  negative {row['negative_normal']:7.1f}"
+                    f"  over bound {row['normal_limit']:7.1f} ({int(row['limit_steps'])} over "
+                    f"{int(row['cases'])} references)"
+                )
     print(f"\n({time.perf_counter() - start:.0f} s)")
 
 

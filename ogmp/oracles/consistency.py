@@ -7,6 +7,11 @@
   drift from the reference: the dynamic-consistency residual.
 * :func:`constraint_violation`: how far the wrenches leave the friction pyramid, the normal-force
   bounds, the line-foot moment limits and the zero-wrench-in-flight rule.
+* :func:`phase_wrenches`: the take-off and landing wrenches against the friction cone and the legs'
+  actuator-derived force bound at the planned extension.
+* :func:`landing_spin`: the spin a reference lands with, against the largest one its landing stance can
+  stop within the force bound.
+* :func:`terrain_clearance`: the body envelope's clearance above the terrain.
 """
 
 from __future__ import annotations
@@ -28,10 +33,14 @@ Array = NDArray[np.float64]
 __all__ = [
     "ClearanceReport",
     "ConsistencyReport",
+    "LandingSpin",
+    "PhaseWrenchReport",
     "ViolationReport",
     "constraint_violation",
     "dynamic_consistency",
     "implied_wrenches",
+    "landing_spin",
+    "phase_wrenches",
     "terrain_clearance",
 ]
 
@@ -211,3 +220,146 @@ def terrain_clearance(
         minimum=float(per_sample.min()),
         flight_minimum=float(per_sample[flight].min()) if flight.any() else float("inf"),
     )
+
+
+@dataclass(frozen=True)
+class PhaseWrenchReport:
+    """A reference's take-off and landing wrenches against the friction cone and the legs' force bound.
+
+    Per phase (``"takeoff"``: the stance samples before each flight; ``"landing"``: those after it):
+    ``friction`` [N] the largest excess of a foot's tangential force over ``μ f_z`` (pyramid axes),
+    ``negative_normal`` [N] of ``−f_z``, ``normal_limit`` [N] of ``f_z`` over the legs' bound at the
+    extension the reference plans (its CoM height above the foot point, against standing; the bound of
+    :func:`ogmp.models.limits.force_profile`), and ``limit_steps`` how many (step, foot) pairs exceed it.
+    ``planned``: the reference's own wrenches (else those implied by its motion)."""
+
+    takeoff: dict[str, float]
+    landing: dict[str, float]
+    planned: bool
+
+
+def phase_wrenches(ref: Reference, robot: RobotModel, *, mu: float = 0.5) -> PhaseWrenchReport:
+    """The :class:`PhaseWrenchReport` of ``ref``: its (or its implied) wrenches in the stance phases around
+    its flights."""
+    from ogmp.models.limits import force_profile
+
+    forces, _, planned = implied_wrenches(ref, robot)
+    n = ref.horizon
+    stance = np.asarray(ref.contact[:n], dtype=bool).any(axis=1)
+    flights = np.flatnonzero(~stance)
+    takeoff = np.zeros(n, dtype=bool)
+    landing = np.zeros(n, dtype=bool)
+    if len(flights):
+        runs = np.flatnonzero(np.diff(np.r_[0, stance.astype(int), 0]) != 0).reshape(-1, 2)  # [start, end)
+        # every stance run that ends where a flight begins is a take-off, every one that starts after a
+        # flight a landing
+        for a, b in runs:
+            if b < n and not stance[b]:
+                takeoff[a:b] = True
+            if a > 0 and not stance[a - 1]:
+                landing[a:b] = True
+    yaw = float(heading_yaw(ref.quaternion[0]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rh = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    fF = forces @ Rh
+    com_mid = 0.5 * (ref.com_position[1:] + ref.com_position[:-1])
+    offset = com_mid[:, None, 2] - ref.foot_positions[:n, :, 2] - float(robot.nominal_com_height)
+    bound = force_profile(robot).per_foot(offset)
+    contact = np.asarray(ref.contact[:n], dtype=bool)
+
+    def summary(phase: NDArray[np.bool_]) -> dict[str, float]:
+        mask = contact & phase[:, None]
+        fz = fF[..., 2]
+        over = fz - bound
+        tangential = np.maximum(np.abs(fF[..., 0]), np.abs(fF[..., 1])) - mu * fz
+        return {
+            "friction": float(max(0.0, tangential[mask].max(initial=0.0))),
+            "negative_normal": float(max(0.0, (-fz)[mask].max(initial=0.0))),
+            "normal_limit": float(max(0.0, over[mask].max(initial=0.0))),
+            "limit_steps": float((over[mask] > 1e-6).sum()),
+        }
+
+    return PhaseWrenchReport(summary(takeoff), summary(landing), planned)
+
+
+@dataclass(frozen=True)
+class LandingSpin:
+    """The spin a reference lands with and what its landing stance can stop: ``omega`` [rad/s] the angular
+    speed at the last flight sample (the touchdown's), ``alpha_max`` [rad/s²] the largest angular
+    deceleration about that spin's axis the landing stance can give within the friction pyramid, the legs'
+    force bound and the line feet, ``omega_max`` [rad/s] the spin it can stop within ``tolerance`` [rad]
+    of further turning (``sqrt(2 α_max tolerance)``), ``tilt`` [rad] of the first landing sample."""
+
+    omega: float
+    alpha_max: float
+    omega_max: float
+    tolerance: float
+    tilt: float
+
+    @property
+    def stoppable(self) -> bool:
+        return self.omega <= self.omega_max
+
+
+def landing_spin(ref: Reference, robot: RobotModel, *, mu: float = 0.5, tolerance: float = np.radians(10.0)
+                 ) -> LandingSpin | None:  # fmt: skip
+    """The :class:`LandingSpin` of ``ref``'s last landing (None without a flight ending in contact): the
+    largest moment about the spin axis is a linear programme over the stance feet's wrenches at their
+    planned points, from the CoM at touchdown (:func:`scipy.optimize.linprog`)."""
+    from scipy.optimize import linprog
+
+    from ogmp.models.limits import force_profile
+
+    stance = np.asarray(ref.contact, dtype=bool).any(axis=1)
+    airborne = np.flatnonzero(~stance)
+    if len(airborne) == 0 or airborne[-1] + 1 >= len(stance):
+        return None
+    k_td = int(airborne[-1] + 1)
+    omega_vec = np.asarray(ref.angular_velocity[airborne[-1]], dtype=float)
+    omega = float(np.linalg.norm(omega_vec))
+    _, x, y, _ = ref.quaternion[k_td]
+    tilt = float(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0)))
+    if omega < 1e-9:
+        return LandingSpin(0.0, float("inf"), float("inf"), float(tolerance), tilt)
+    axis = omega_vec / omega
+    com = np.asarray(ref.com_position[k_td], dtype=float)
+    feet = np.asarray(ref.foot_positions[k_td], dtype=float)
+    in_contact = np.asarray(ref.contact[k_td], dtype=bool)
+    offset = com[2] - feet[:, 2] - float(robot.nominal_com_height)
+    bounds_f = force_profile(robot).per_foot(offset)
+    yaw = float(heading_yaw(ref.quaternion[k_td]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rh = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    l, w = float(robot.foot_half_length), float(robot.foot_half_width)
+    # variables per foot: [f (3, world), τ (3, foot frame)]; maximise −axis · Σ (r × f + Rh τ)
+    cost, A_ub, b_ub, bounds = [], [], [], []
+    n_var = 6 * int(in_contact.sum())
+    col = 0
+    for i in np.flatnonzero(in_contact):
+        r = feet[i] - com
+        skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        cost += list(axis @ skew) + list(axis @ Rh)  # the moment about the axis; minimised: it opposes ω
+        t1, t2 = Rh[:, 0], Rh[:, 1]
+        for row in (t1 - mu * np.array([0, 0, 1.0]), -t1 - mu * np.array([0, 0, 1.0]),
+                    t2 - mu * np.array([0, 0, 1.0]), -t2 - mu * np.array([0, 0, 1.0])):  # fmt: skip
+            a = np.zeros(n_var)
+            a[col : col + 3] = row
+            A_ub.append(a)
+            b_ub.append(0.0)
+        for j, lim in ((0, w), (1, l), (2, mu * l / 2)):  # |τ_j| ≤ lim f_z
+            for sign in (1.0, -1.0):
+                a = np.zeros(n_var)
+                a[col + 3 + j] = sign
+                a[col + 2] = -lim
+                A_ub.append(a)
+                b_ub.append(0.0)
+        bounds += [(None, None), (None, None), (0.0, float(bounds_f[i])), (None, None), (None, None), (None, None)]
+        col += 6
+    if n_var == 0:
+        return None
+    result = linprog(np.array(cost), A_ub=np.array(A_ub), b_ub=np.array(b_ub), bounds=bounds, method="highs")
+    moment = -float(result.fun) if result.success else 0.0
+    R = quat_to_matrix(ref.quaternion[k_td])
+    inertia = float(axis @ (R @ SRBModel.from_robot(robot).inertia_body @ R.T) @ axis)
+    alpha = max(moment, 0.0) / inertia
+    return LandingSpin(omega, alpha, float(np.sqrt(2.0 * alpha * tolerance)), float(tolerance), tilt)

@@ -80,6 +80,9 @@ class ModeTiming:
     flip_extension: float = 0.15  # m
     flip_spinup: float = 0.1  # s
     flip_landing_stroke: float = 0.45  # m
+    # s, from the bottom of the landing back up to standing (a cosine: 0.3 m in 0.6 s asks 0.4 g at most;
+    # it may run on past the flip's natural length, where the next query takes over)
+    flip_recovery: float = 0.6
     # jumps and leaps (hop_profile "ballistic", the default): a push like the flip's from a crouch to
     # the take-off velocity, the ballistic arc, a landing that stops the fall over a stroke and rises
     # back to standing; apex and landing point chosen so that the body envelope clears the terrain
@@ -802,8 +805,8 @@ def build_plan(
             T_d = min(2.0 * stroke / v_td, 0.5 * timing.flip_landing)
             t_td = T_s + t_fl
             z_knots += _eased(t_td, t_td + T_d, z_td, z_td - 0.5 * v_td * T_d, "decelerate")
-            z_knots += _eased(t_td + T_d, t_td + timing.flip_landing, z_td - 0.5 * v_td * T_d, ground_land + z_nom,
-                              "smooth")  # fmt: skip
+            z_knots += _eased(t_td + T_d, t_td + T_d + timing.flip_recovery, z_td - 0.5 * v_td * T_d,
+                              ground_land + z_nom, "smooth")  # fmt: skip
             along += _eased(t_td, t_td + T_d, s_h + D, s_h + D + 0.5 * v_h * T_d, "decelerate")
             fwd += [(t, dx * a) for t, a in along]
             lat += [(t, dy * a) for t, a in along]
