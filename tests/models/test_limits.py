@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ogmp.models import RobotModel, load_biped
-from ogmp.models.limits import body_envelope, foot_force_bounds, joint_torque_limits
+from ogmp.models.limits import body_envelope, foot_force_bounds, force_profile, joint_torque_limits, leg_configuration
 from ogmp.models.robot import biped_mjcf_path
 
 
@@ -66,7 +66,42 @@ def test_the_foot_force_bound_is_the_knee_limit_through_mujocos_jacobian(robot, 
         acting = jz > 1e-9
         hand = np.min(np.abs(model.actuator_forcerange[:, 1])[acting] / jz[acting])
         assert bounds[foot] == pytest.approx(hand, rel=1e-6)
-    assert 1.8 < bounds[0] / (robot.mass * 9.81) < 2.0  # about 266 N: far from the 4 m·g the MPC allows
+    assert 1.8 < bounds[0] / (robot.mass * 9.81) < 2.0  # about 266 N: far from the 4 m·g the MPC allowed
+
+
+@pytest.mark.parametrize("offset", [-0.15, 0.0, 0.1, 0.17])
+def test_the_leg_configuration_puts_the_feet_where_mujoco_finds_them(robot, offset):
+    """Inverse kinematics: MuJoCo, posed with the returned joints, finds each sole site ``offset`` below its
+    nominal place (relative to the base) and level, and the force bound there is MuJoCo's Jacobian one."""
+    q, error = leg_configuration(robot, offset)
+    assert error < 1e-6
+    model = mujoco.MjModel.from_xml_path(str(biped_mjcf_path()))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("nominal").id)
+    mujoco.mj_forward(model, data)
+    sites = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in ("L_foot_site", "R_foot_site")]
+    nominal = [data.site_xpos[s] - data.qpos[:3] for s in sites]
+    data.qpos[7:] = q[7:]  # Pinocchio and MuJoCo order the biped's joints alike
+    mujoco.mj_forward(model, data)
+    for s, before in zip(sites, nominal, strict=True):
+        np.testing.assert_allclose(data.site_xpos[s] - data.qpos[:3], before - [0.0, 0.0, offset], atol=1e-5)
+        np.testing.assert_allclose(data.site_xmat[s].reshape(3, 3), np.eye(3), atol=1e-5)
+        jacp = np.zeros((3, model.nv))
+        mujoco.mj_jacSite(model, data, jacp, None, s)
+        jz = np.abs(jacp[2, 6:])
+        acting = jz > 1e-9
+        hand = np.min(np.abs(model.actuator_forcerange[:, 1])[acting] / jz[acting])
+        assert force_profile(robot).per_foot(np.full(2, offset))[sites.index(s)] == pytest.approx(hand, rel=2e-3)
+
+
+def test_the_force_profile_grows_as_the_legs_extend_up_to_their_reach(robot):
+    profile = force_profile(robot)
+    assert profile.offsets.min() == pytest.approx(-0.2) and 0.15 < profile.offsets.max() < 0.2
+    np.testing.assert_allclose(profile.at(0.0), foot_force_bounds(robot), rtol=1e-9)
+    assert np.all(np.diff(profile.bounds[:, 0]) > 0)  # deeper crouch, weaker legs
+    assert profile.bounds[-1, 0] > 2.5 * profile.at(0.0)[0]  # nearly straight legs: about 800 N
+    # beyond the straightest leg the inverse kinematics cannot put the feet there
+    assert leg_configuration(robot, profile.offsets.max() + 0.05)[1] > 1e-3
 
 
 def test_a_urdf_robot_gets_its_envelope_and_effort_limits(tmp_path: pathlib.Path):

@@ -88,3 +88,47 @@ def test_terrain_clearance_of_a_standing_and_a_sunk_reference(oracles, robot):
     assert terrain_clearance(sunk, robot, envelope=envelope).minimum == pytest.approx(report.minimum - 0.35)
     platform = PlatformTerrain(0.2, (1.0, 0.0), edge=1.0)  # the robot stands 0.2 m below its top
     assert terrain_clearance(ref, robot, platform, envelope).minimum == pytest.approx(report.minimum - 0.2)
+
+
+def test_take_off_and_landing_wrenches_are_checked_against_the_cone_and_the_legs_bound(oracles, robot):
+    """A jump's take-off and landing phases are the stance runs before and after its flight; a tangential
+    force beyond μ f_z and a normal force beyond the legs' bound placed in the take-off are reported there."""
+    from ogmp.models.limits import force_profile
+    from ogmp.oracles.consistency import phase_wrenches
+
+    ref = oracles["mpc"].query(standing(robot), "jump", {"w": 0.5, "h": 0.0})
+    clean = phase_wrenches(ref, robot)
+    assert clean.planned and clean.takeoff["friction"] < 1e-6 and clean.landing["friction"] < 1e-6
+    stance = ref.contact[:-1].any(axis=1)
+    k = int(np.flatnonzero(~stance)[0]) - 1  # the last take-off step
+    ref.foot_forces = ref.foot_forces.copy()
+    fz = ref.foot_forces[k, 0, 2]
+    ref.foot_forces[k, 0, 0] = 0.5 * fz + 40.0  # 40 N outside the pyramid
+    offset = 0.5 * (ref.com_position[k, 2] + ref.com_position[k + 1, 2]) - ref.foot_positions[k, 0, 2]
+    bound = force_profile(robot).per_foot(np.full(2, offset - robot.nominal_com_height))[0]
+    ref.foot_forces[k, 1, 2] = bound + 25.0
+    report = phase_wrenches(ref, robot)
+    assert report.takeoff["friction"] == pytest.approx(40.0, abs=1e-6)
+    assert report.takeoff["normal_limit"] == pytest.approx(25.0, abs=1e-6)
+    assert report.landing == clean.landing
+
+
+def test_the_landing_spin_bound_is_the_cone_and_line_feet_under_the_com(oracles, robot):
+    """With both feet under the CoM (a back flip's landing stance, heading +x), the largest moment about
+    the pitch axis is each foot's bound times (μ h + l): friction at the CoM's height h plus the line foot's
+    toe; the spin it stops within 10° is sqrt(2 α 10°)."""
+    from ogmp.models.limits import force_profile
+    from ogmp.oracles.consistency import landing_spin
+
+    ref = oracles["li"].query(standing(robot, 1.5), "flip", {"direction": "back", "h": 1.5})
+    spin = landing_spin(ref, robot)
+    k = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+    h = ref.com_position[k, 2] - ref.foot_positions[k, 0, 2]
+    assert np.allclose(ref.foot_positions[k, :, 0], ref.com_position[k, 0], atol=0.02)  # under the CoM
+    bounds = force_profile(robot).per_foot(h - robot.nominal_com_height + np.zeros(2))
+    inertia = np.diag(robot.inertia_com)[1]
+    hand = np.sum(bounds * (0.5 * h + robot.foot_half_length)) / inertia
+    assert spin.alpha_max == pytest.approx(hand, rel=0.05)  # (the feet within 2 cm of the CoM's x: ±4 %)
+    assert spin.omega == pytest.approx(np.linalg.norm(ref.angular_velocity[k - 1]))
+    assert spin.omega_max == pytest.approx(np.sqrt(2 * spin.alpha_max * np.radians(10.0)))
+    assert spin.stoppable and spin.tilt < np.radians(1.0)
