@@ -3,8 +3,9 @@
 ``python tests/env_golden.py`` writes ``tests/data/env_golden.npz``; ``tests/envs/test_golden.py``
 replays the same seeds and actions and requires bitwise-identical observations, rewards and episode
 ends (on one machine: another CPU may round differently, and then the file is regenerated there).
-Re-recorded: when the flips began to clear the platform (ModeTiming.flip_schedule "clearance"), and when
-lqr and prev moved to the time-varying law over the contact schedule (law="schedule").
+Re-recorded: when the flips began to clear the platform (ModeTiming.flip_schedule "clearance"), when
+lqr and prev moved to the time-varying law over the contact schedule (law="schedule"), and when the plans
+got their push-offs, ballistic hops and landings and the MPC the legs' force bound (the references issue).
 The file pins behaviour across refactors: a change that *means* to change what the environments
 compute (a new reference, a new reward) regenerates it with this script and says so in its commit.
 """

@@ -57,11 +57,13 @@ def test_ogmp_epsilon_writes_a_table_json_and_plot(tmp_path, capsys):
     assert {c["mode"] for c in li["cases"]} == {"flip", "settle"}
     for table in (li, mpc):
         assert all(np.isfinite(c["epsilon"]) and c["epsilon"] >= 0.0 for c in table["cases"])
-    # the MPC's wrenches keep to the model's cone and normal force; the linear interpolation's implied
-    # ones do not (with the ballistic plans both flips are about 5 cm from feasible, so ε̂ does not order them)
+    # the MPC's wrenches keep to the cone and the line feet; the linear interpolation's implied ones leave
+    # the line feet in the spin-up (with the ballistic plans both flips are a few cm from feasible, so ε̂
+    # does not order them)
     for case in mpc["cases"]:
         assert case["violations"]["friction"] < 1e-6 and case["violations"]["negative_normal"] < 1e-6
-    assert max(c["violations"]["friction"] for c in li["cases"] if c["mode"] == "flip") > 1.0
+        assert case["violations"]["line_moment"] < 0.2
+    assert max(c["violations"]["line_moment"] for c in li["cases"] if c["mode"] == "flip") > 5.0
     assert (tmp_path / "epsilon_dive.png").stat().st_size > 10_000
 
 

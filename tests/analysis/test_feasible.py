@@ -150,14 +150,16 @@ def test_the_nearest_feasible_trajectory_satisfies_the_model():
 
 
 def test_mpc_reference_is_closer_to_feasible_than_linear_interpolation():
-    """With the paper's flip schedule (straight segments through the apex); the clearance schedule's Ξ_li
-    flies the ballistic arc itself and is far closer to feasible in flight."""
+    """With the paper's setup (its flip schedule, straight segments through the apex, and its MPC: 4-step
+    input blocks, a normal force of 4 m·g, the ε̂ model's own); the clearance schedule's Ξ_li flies the
+    ballistic arc itself and is far closer to feasible in flight."""
     from ogmp.oracles.plan import ModeTiming
 
     state = standing(ROBOT, 1.0)
     eps = {}
+    paper_mpc = {"input_block": 4, "f_max": 4.0 * ROBOT.mass * 9.81}
     for name in ("li", "mpc"):
-        oracle = make_oracle(name, timing=ModeTiming(flip_schedule="fixed"))
+        oracle = make_oracle(name, timing=ModeTiming(flip_schedule="fixed"), **(paper_mpc if name == "mpc" else {}))
         ref = oracle.query(state, "flip", {"direction": "front", "h": 1.0}, horizon=None)
         eps[name] = nearest_feasible(ref, ROBOT, weights=(0.0, 0.0, 1.0)).epsilon
     assert eps["mpc"] < 0.1 * eps["li"]
