@@ -197,8 +197,9 @@ def estimate_epsilon(
             raise ValueError(f"oracle {name!r}: query({case.mode!r}, {case.params}) failed: {exc}") from exc
         check_reference(ref, name, case.horizon)
         sol = nearest_feasible(
-            ref, oracle.robot, weights=w, orientation_weight=orientation_weight, start=case.state, model=model
-        )
+            ref, oracle.robot, weights=w, orientation_weight=orientation_weight, start=case.state, model=model,
+            terrain=case.terrain,
+        )  # fmt: skip
         k = int(np.argmax(sol.distances))
         results.append(
             CaseResult(

@@ -46,6 +46,8 @@ from ogmp.models.robot import RobotModel
 from ogmp.models.srb import SRBModel
 from ogmp.oracles.base import BaseState, OracleWarning, Reference
 from ogmp.oracles.consistency import implied_wrenches
+from ogmp.oracles.plan import reference_keep_out
+from ogmp.oracles.terrain import Terrain
 from ogmp.rotations import cross, heading_yaw, quat_to_matrix
 
 Array = NDArray[np.float64]
@@ -308,6 +310,8 @@ class _Problem:
     p_heading: ca.MX  # (2,) cos, sin of the heading
     p_planned: ca.MX  # (3, n_runs) planned foothold of each run
     p_max_norm: ca.MX  # 1: the max-norm objective; 0: the mean-square one
+    p_keep_normal: ca.MX | None = None  # (3, r) the clearance half-spaces' normals: normal · p_com,k ≥ bound
+    p_keep_bound: ca.MX | None = None  # (r,)
 
 
 #: built problems by structure (contact schedule, robot, model, weights, solver settings), most recent last
@@ -324,6 +328,7 @@ def _build_problem(
     w_pos: Array,
     orientation_weight: float,
     ipopt: dict[str, object],
+    keep_steps: tuple[int, ...] = (),
 ) -> _Problem:
     n, n_feet = contact.shape
     c_body = np.asarray(robot.com_offset_base, dtype=float)
@@ -403,6 +408,12 @@ def _build_problem(
         opti.subject_to(X[:, k + 1] == step(X[:, k], ca.vertcat(*parts), ca.vertcat(*feet_k)))
 
     opti.subject_to(X[:, 0] == p_x0)
+    p_keep_normal = p_keep_bound = None
+    if keep_steps:  # the terrain clearance: the CoM within the half-spaces that keep the body out of it
+        p_keep_normal = opti.parameter(3, len(keep_steps))
+        p_keep_bound = opti.parameter(len(keep_steps))
+        for j, k in enumerate(keep_steps):
+            opti.subject_to(ca.dot(p_keep_normal[:, j], X[0:3, k]) >= p_keep_bound[j])
     distances_sq = []
     for k in range(n + 1):
         p, q = X[0:3, k], X[3:7, k]
@@ -434,8 +445,9 @@ def _build_problem(
     opti.minimize((p_max_norm + 1e-6) * t_eps + (1e-2 * p_max_norm + (1.0 - p_max_norm)) * mean_sq + objective_track)
     opti.solver("ipopt", {"expand": True, "print_time": False}, {"print_level": 0, "sb": "yes", **ipopt})
     return _Problem(
-        opti, X, t_eps, footholds, wrenches, runs, p_x0, p_position, p_quaternion, p_heading, p_planned, p_max_norm
-    )
+        opti, X, t_eps, footholds, wrenches, runs, p_x0, p_position, p_quaternion, p_heading, p_planned, p_max_norm,
+        p_keep_normal, p_keep_bound,
+    )  # fmt: skip
 
 
 def _problem(
@@ -447,9 +459,11 @@ def _problem(
     w_pos: Array,
     orientation_weight: float,
     ipopt: dict[str, object],
+    keep_steps: tuple[int, ...] = (),
 ) -> _Problem:
     """The cached :class:`_Problem` of this structure (built on first use)."""
     key = (
+        keep_steps,
         contact.shape, contact.tobytes(), float(dt), float(srb.mass), srb.inertia_body.tobytes(),
         np.asarray(robot.com_offset_base, dtype=float).tobytes(),
         np.asarray(robot.foot_offsets_com, dtype=float).tobytes(),
@@ -458,7 +472,7 @@ def _problem(
     )  # fmt: skip
     problem = _PROBLEMS.get(key)
     if problem is None:
-        problem = _build_problem(contact, dt, srb, robot, model, w_pos, orientation_weight, ipopt)
+        problem = _build_problem(contact, dt, srb, robot, model, w_pos, orientation_weight, ipopt, keep_steps)
         _PROBLEMS[key] = problem
         if len(_PROBLEMS) > _PROBLEM_CACHE_SIZE:
             _PROBLEMS.popitem(last=False)
@@ -478,6 +492,8 @@ def nearest_feasible(
     max_iter: int = 500,
     tol: float = 1e-7,
     starts: Sequence[str] = DEFAULT_STARTS,
+    terrain: Terrain | None = None,
+    clearance: bool = True,
 ) -> NearestFeasible:
     """The feasible trajectory nearest to ``ref`` in ``max_k ‖x_k − x^Ξ_k‖_W`` from ``start``.
 
@@ -506,6 +522,14 @@ def nearest_feasible(
         repeat an earlier one (``"shifted"`` when the reference already begins at ``start``) is skipped,
         and the search stops once a solution reaches the distance of sample 0, which no trajectory from
         ``start`` can beat.
+    terrain : the scene's terrain (a platform, a track), optional
+    clearance : bool
+        Keep the feasible trajectory's body out of the terrain as the oracles plan it
+        (:func:`ogmp.oracles.plan.reference_keep_out`): a flip's CoM far enough along its direction that
+        the body envelope, turned and raised as the reference has it, is beyond the platform's edge
+        wherever it is below its top; a hop's CoM, in flight, within the shifts along the heading that
+        keep the level envelope above the terrain. (Linear in the CoM: the envelope's pose is the
+        reference's, so the feasible trajectory is held to the reference's clearance, not a body of its own.)
     """
     check_reference(ref, ref.oracle)
     starts = tuple(starts)
@@ -542,6 +566,10 @@ def nearest_feasible(
     contact = np.ascontiguousarray(ref.contact[:n], dtype=bool)
     yaw = float(heading_yaw(ref.quaternion[0]))
     runs = _stance_runs(contact)
+    half_spaces = reference_keep_out(ref, robot, terrain) if clearance else None
+    keep_steps: tuple[int, ...] = ()
+    if half_spaces is not None and len(half_spaces[0]):
+        keep_steps = tuple(int(k) for k in half_spaces[0])
     planned = np.zeros((3, max(len(runs), 1)))
     for j, (i, k0, _) in enumerate(runs):
         planned[:, j] = np.asarray(ref.foot_positions[k0, i], dtype=float)
@@ -554,6 +582,9 @@ def nearest_feasible(
         opti.set_value(problem.p_heading, [math.cos(yaw), math.sin(yaw)])
         opti.set_value(problem.p_planned, planned)
         opti.set_value(problem.p_max_norm, max_norm)
+        if keep_steps:
+            opti.set_value(problem.p_keep_normal, half_spaces[1].T)
+            opti.set_value(problem.p_keep_bound, half_spaces[2])
 
     # the warm starts: states (n+1, 13) and wrenches (n, n_feet, 6) in N and N·m
     init_f, init_m, _ = implied_wrenches(ref, robot)
@@ -606,7 +637,7 @@ def nearest_feasible(
         iterations = 0
         for attempt, options in enumerate(IPOPT_ATTEMPTS):
             ipopt = {"max_iter": int(max_iter), "tol": float(tol), **options}
-            problem = _problem(contact, dt, srb, robot, model, w_pos, orientation_weight, ipopt)
+            problem = _problem(contact, dt, srb, robot, model, w_pos, orientation_weight, ipopt, keep_steps)
             numbers(problem, max_norm)
             initial(problem)
             try:

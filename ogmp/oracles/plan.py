@@ -29,6 +29,7 @@ from ogmp.oracles import kernels
 from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
 from ogmp.oracles.reference import BaseState, Reference
 from ogmp.oracles.terrain import FlatTerrain, PlatformTerrain, Terrain, terrain_height
+from ogmp.rotations import heading_yaw, quat_to_matrix
 
 if TYPE_CHECKING:
     from ogmp.models.robot import RobotModel
@@ -453,6 +454,37 @@ def hop_keep_out(
     if not steps:
         return None
     return np.array(steps, dtype=np.int64), np.array(normals), np.array(bounds)
+
+
+def reference_keep_out(
+    ref: Reference, robot: RobotModel, terrain: Terrain | None, timing: ModeTiming | None = None
+) -> tuple[NDArray[np.int64], Array, Array] | None:
+    """The clearance half-spaces (:attr:`ModePlan.keep_out`) of a reference's own pose: for a flip, those
+    of :func:`keep_out` against the platform of ``terrain`` (a :class:`PlatformTerrain`; otherwise the one
+    the plan assumes: ``params.h`` high, its edge ``timing.flip_edge_distance`` ahead along the flip's
+    direction); for the other modes on a terrain that is not flat, :func:`hop_keep_out`. None without any."""
+    timing = timing if timing is not None else ModeTiming()
+    pose = np.hstack([ref.com_position, ref.rotation_vector])
+    R0 = quat_to_matrix(ref.quaternion[0])
+    contact = np.asarray(ref.contact, dtype=bool)
+    n = ref.horizon
+    yaw = float(heading_yaw(ref.quaternion[0]))
+    if ref.mode.mode == "flip":
+        if isinstance(terrain, PlatformTerrain):
+            dx, dy = terrain.direction
+            edge = terrain.edge + terrain.origin[0] * dx + terrain.origin[1] * dy
+            top = float(terrain.height)
+        else:
+            fdx, fdy = FLIP_VECTORS[str(ref.mode.params["direction"])]
+            cy, sy = math.cos(yaw), math.sin(yaw)
+            dx, dy = fdx * cy - fdy * sy, fdx * sy + fdy * cy
+            com0 = ref.com_position[0]
+            edge = float(com0[0] * dx + com0[1] * dy) + timing.flip_edge_distance
+            top = float(ref.mode.params["h"])
+        return keep_out(robot, timing, pose, contact, n, R0, (top, (dx, dy), float(edge)))
+    if terrain is None or type(terrain) is FlatTerrain:
+        return None
+    return hop_keep_out(robot, timing, terrain, pose, contact, n, yaw)
 
 
 def _eased(t0: float, t1: float, x0: float, x1: float, kind: str, samples: int = 12) -> list[tuple[float, float]]:

@@ -48,3 +48,23 @@ def test_the_fixed_schedule_is_the_papers_and_the_clearance_one_flies_further():
     assert flip_flight(robot, ModeTiming(), 1.4, (1.0, 0.0), 0.6)[1] > D
     with pytest.raises(ValueError, match="flip_schedule"):
         ModeTiming(flip_schedule="bold")
+
+
+def test_the_clearance_half_spaces_hold_on_the_plans_and_fail_on_the_papers():
+    """:func:`reference_keep_out` (the MPC's and ε̂'s clearance rows): the default Ξ_li flip keeps its CoM
+    inside every half-space; the paper's straight-segment flip, whose body passes through the platform,
+    leaves them by up to tens of cm."""
+    from ogmp.oracles.plan import reference_keep_out
+
+    task = get_task("dive")
+    params = {"direction": "back", "h": 1.4}
+    terrain = PlatformTerrain(1.4, FLIP_VECTORS["back"])
+    for timing, inside in ((ModeTiming(), True), (ModeTiming(flip_schedule="fixed"), False)):
+        oracle = make_oracle("li", timing=timing)
+        ref = oracle.query(task.start_state(oracle.robot, "flip", params), "flip", params, terrain, horizon=None)
+        steps, normals, bounds = reference_keep_out(ref, oracle.robot, terrain, timing)
+        assert len(steps) > 0
+        slack = np.einsum("ri,ri->r", normals, ref.com_position[steps]) - bounds
+        assert (slack.min() >= -1e-9) == inside
+        if not inside:
+            assert slack.min() < -0.1
