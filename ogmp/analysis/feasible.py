@@ -90,8 +90,10 @@ class FeasibilityModel:
     stop a dive's fall within their stroke (the whole stroke absorbs a fall of at most 1.59 m, a flip from
     the 1.75 m platform falls about 1.95 m), so with it the dive's ε̂ measures mostly that (0.34 m for a
     li flip against 0.04 m) and IPOPT often stops at its iteration limit on it; ``reach_margin`` [m] how
-    much farther than at the nominal stance a stance foot may
-    be from the point of the base above it; ``foothold_slack`` [m] how far (in x and y) a foothold may
+    much farther than at the nominal stance a stance foot may be from the point of the base above it
+    (default None: the legs' own reach, the straightest leg of :func:`~ogmp.models.limits.force_profile`,
+    0.18 m for the packaged biped, where the plans touch down with the legs extended 0.10-0.15 m; 0.05 m
+    before the references issue); ``foothold_slack`` [m] how far (in x and y) a foothold may
     move from the planned point; ``min_leg_fraction`` the shortest a stance leg may fold, as a fraction of
     its nominal length (the stance foot stays at least that far *below* the base, in the base frame);
     ``substeps`` RK4 steps per control period.
@@ -99,7 +101,7 @@ class FeasibilityModel:
 
     mu: float = 0.5
     f_max_factor: float | None = 4.0
-    reach_margin: float = 0.05
+    reach_margin: float | None = None
     foothold_slack: float = 0.25
     min_leg_fraction: float = 0.4
     substeps: int = 2
@@ -107,7 +109,7 @@ class FeasibilityModel:
     def __post_init__(self) -> None:
         for name in ("mu", "f_max_factor", "reach_margin", "foothold_slack", "min_leg_fraction"):
             value = getattr(self, name)
-            if name == "f_max_factor" and value is None:
+            if name in ("f_max_factor", "reach_margin") and value is None:
                 continue
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be a positive number, got {value!r}")
@@ -358,7 +360,8 @@ def _build_problem(
     mu_inner = mu * math.cos(math.pi / len(FACETS))
     anchor_body = c_body + np.asarray(robot.foot_offsets_com, dtype=float)  # nominal feet, base frame
     nominal_leg = np.abs(anchor_body[:, 2])
-    reach = nominal_leg + model.reach_margin
+    margin = float(force_profile(robot).offsets.max()) if model.reach_margin is None else model.reach_margin
+    reach = nominal_leg + margin
     anchor_body[:, 2] = 0.0  # the point of the base above each nominal foot
 
     # footholds: one variable point per stance run, on the planned surface height

@@ -419,11 +419,7 @@ def hop_keep_out(
     where every shift clears, adds none. None without any."""
     cy, sy = math.cos(yaw), math.sin(yaw)
     normal = np.array([cy, sy, 0.0])
-    rel = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
-    # the body's lower profile: its lowest point per 1 cm of length, as world offsets at the heading
-    bins = np.round(rel[:, 0] / 0.01).astype(np.int64)
-    order = np.lexsort((rel[:, 2], bins))
-    low = rel[order[np.r_[True, bins[order][1:] != bins[order][:-1]]]]
+    low = _lower_profile(robot)  # as world offsets at the heading:
     ax, ay, az = low[:, 0] * cy - low[:, 1] * sy, low[:, 0] * sy + low[:, 1] * cy, low[:, 2]
     shifts = np.arange(-reach, reach + 1e-9, 0.01)
     flight = [k for k in range(1, min(n, len(pose) - 1) + 1) if not contact[k].any()]
@@ -436,24 +432,22 @@ def hop_keep_out(
     margin = (pose[ks, 2][:, None, None] + az[None, None, :] - ground).min(axis=2)  # (nk, ns)
     ok = margin >= timing.hop_clearance
     centre = len(shifts) // 2
-    steps, normals, bounds = [], [], []
-    for i, k in enumerate(ks):
-        if not ok[i, centre] or ok[i].all():
-            continue
-        bad = np.flatnonzero(~ok[i])
-        below, above = bad[bad < centre], bad[bad > centre]
-        x_here = float(pose[k, 0] * cy + pose[k, 1] * sy)
-        if len(below):
-            steps.append(k)
-            normals.append(normal)
-            bounds.append(x_here + float(shifts[below.max() + 1]))
-        if len(above):
-            steps.append(k)
-            normals.append(-normal)
-            bounds.append(-(x_here + float(shifts[above.min() - 1])))
-    if not steps:
+    ns = len(shifts)
+    bad = ~ok
+    rows = ok[:, centre] & bad.any(axis=1)  # the demand clears, some shift does not
+    if not rows.any():
         return None
-    return np.array(steps, dtype=np.int64), np.array(normals), np.array(bounds)
+    along_now = pose[ks, 0] * cy + pose[ks, 1] * sy
+    below = bad[:, :centre].any(axis=1) & rows
+    above = bad[:, centre + 1 :].any(axis=1) & rows
+    last_below = centre - 1 - np.argmax(bad[:, :centre][:, ::-1], axis=1)  # the nearest bad shift behind
+    first_above = centre + 1 + np.argmax(bad[:, centre + 1 :], axis=1)  # and ahead
+    lower = along_now + shifts[np.minimum(last_below + 1, ns - 1)]
+    upper = along_now + shifts[np.maximum(first_above - 1, 0)]
+    steps = np.concatenate([ks[below], ks[above]]).astype(np.int64)
+    normals = np.concatenate([np.tile(normal, (int(below.sum()), 1)), np.tile(-normal, (int(above.sum()), 1))])
+    bounds = np.concatenate([lower[below], -upper[above]])
+    return steps, normals, bounds
 
 
 def reference_keep_out(
@@ -563,13 +557,28 @@ def ballistic_hop(
     return Hop(along, z, T_s, t_fl)
 
 
+_PROFILES: dict[tuple, Array] = {}
+
+
+def _lower_profile(robot: RobotModel) -> Array:
+    """The body envelope's lowest point per 1 cm of its length ``(k, 3)`` [m, from the CoM, base frame]: what
+    a level body can touch first over a terrain that varies along the heading (a track's blocks and gaps)."""
+    key = (robot.source, robot.foot_names, np.asarray(robot.nominal_q).tobytes())
+    if key not in _PROFILES:
+        rel = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
+        bins = np.round(rel[:, 0] / 0.01).astype(np.int64)
+        order = np.lexsort((rel[:, 2], bins))
+        _PROFILES[key] = rel[order[np.r_[True, bins[order][1:] != bins[order][:-1]]]]
+    return _PROFILES[key]
+
+
 def _hop_margin(robot: RobotModel, terrain: Terrain, com0: Array, yaw: float, hop: Hop, dt: float) -> float:
     """The least height [m] of the body envelope (level, at the heading) above the terrain under it, over
     the hop's flight and landing (from take-off to the end of its knots)."""
-    low = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
+    low = _lower_profile(robot)
     cy, sy = math.cos(yaw), math.sin(yaw)
     t1 = max(hop.along[-1][0], hop.z[-1][0])
-    t = np.arange(hop.takeoff, t1 + 1e-9, 0.5 * dt)
+    t = np.arange(hop.takeoff, t1 + 1e-9, dt)
     ta, xa = np.array(hop.along).T
     tz, za = np.array(hop.z).T
     a = np.interp(t, ta, xa)
@@ -593,8 +602,15 @@ def clear_hop(
     surface = z_land - float(robot.nominal_com_height)
     cy, sy = math.cos(yaw), math.sin(yaw)
     feet = np.asarray(robot.foot_offsets_com, dtype=float)
+    # the landings on the planned surface (the hop ends w + shift along the heading; checked there first,
+    # before any hop is built, so that a query whose terrain says otherwise costs little)
+    ends = w + shifts
+    ex = com0[0] + ends[:, None] * cy + feet[None, :, 0] * cy - feet[None, :, 1] * sy
+    ey = com0[1] + ends[:, None] * sy + feet[None, :, 0] * sy + feet[None, :, 1] * cy
+    on_surface = np.all(np.abs(terrain_height(terrain, ex.ravel(), ey.ravel()).reshape(ex.shape) - surface) <= 0.02,
+                        axis=1)  # fmt: skip
     for raise_ in raises:
-        for shift in shifts:
+        for shift in shifts[on_surface]:
             hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex + raise_, w + shift, v0, dt)
             # the feet must land on the surface the landing was planned on (not over a pit or on a block)
             t_td = hop.takeoff + hop.flight
@@ -722,21 +738,16 @@ def build_plan(
                 a_s = 2.0 * v_z / T_s
                 lift = v_z * v_z / (2.0 * a_s)  # the stance's dip below its start height
                 tau = np.linspace(0.0, 1.0, 13)[:-1]
-                times, bounce = [], []
-                for k in hops:
-                    for u in tau:
-                        ts = u * T_s
-                        times.append(k * cycle + ts)
-                        if k == 0:  # from rest at the query height to the bounce's take-off (a cubic)
-                            bounce.append(-v_z * ts * ts / (4.0 * T_s) + v_z * ts**3 / (2.0 * T_s * T_s))
-                        else:
-                            bounce.append(lift - v_z * ts + 0.5 * a_s * ts * ts)
-                    for u in tau:
-                        tf = u * T_f
-                        times.append(k * cycle + T_s + tf)
-                        bounce.append(lift + v_z * tf - 0.5 * g * tf * tf)
+                ts, tf = tau * T_s, tau * T_f
+                start = np.arange(len(hops))[:, None] * cycle
+                stance_bounce = np.tile(lift - v_z * ts + 0.5 * a_s * ts * ts, (len(hops), 1))
+                # the first stance from rest at the query height to the bounce's take-off (a cubic)
+                stance_bounce[0] = -v_z * ts * ts / (4.0 * T_s) + v_z * ts**3 / (2.0 * T_s * T_s)
+                flight_bounce = np.tile(lift + v_z * tf - 0.5 * g * tf * tf, (len(hops), 1))
+                times = np.hstack([start + ts, start + T_s + tf]).ravel()
+                bounce = np.hstack([stance_bounce, flight_bounce]).ravel()
                 zt, zv = np.array(z_knots).T
-                z_knots = [(tk, float(np.interp(tk, zt, zv)) + b) for tk, b in zip(times, bounce, strict=True)]
+                z_knots = list(zip(times.tolist(), (np.interp(times, zt, zv) + bounce).tolist(), strict=True))
         else:
             phase_start, phase_contact = [k * cycle for k in hops], [True] * len(hops)
         phase_height = [ground0] * len(phase_start)
@@ -745,9 +756,12 @@ def build_plan(
         z_to, z_land = ground0 + z_nom, ground0 + h + z_nom
         z_apex = max(z_to, z_land) + timing.jump_clearance
         T_s = timing.jump_stance
-        if timing.hop_profile == "ballistic":
+        if timing.hop_profile == "ballistic" and terrain is _FLAT:  # no terrain to clear: the hop asked for
+            hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, 0.0, dt)
+        if timing.hop_profile == "ballistic" and terrain is not _FLAT:
             hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_s, z_to, z_land,
                                z_apex, w)  # fmt: skip
+        if timing.hop_profile == "ballistic":
             t_fl, T_s = hop.flight, hop.takeoff
             fwd, z_knots = hop.along, [(0.0, z0), *hop.z[1:]]
         else:
@@ -773,8 +787,11 @@ def build_plan(
         z_land = ground_land + z_nom
         if timing.hop_profile == "ballistic":
             # the approach to the take-off point at its speed, pushing off in its end, then the hop
-            hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_a, z_lvl, z_land,
-                               max(z_lvl, z_land) + apex, x_to + span, x_to / T_a)  # fmt: skip
+            if terrain is _FLAT:  # no terrain to clear: the hop asked for
+                hop = ballistic_hop(timing, T_a, z_lvl, z_land, max(z_lvl, z_land) + apex, x_to + span, x_to / T_a, dt)
+            else:
+                hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_a, z_lvl, z_land,
+                                   max(z_lvl, z_land) + apex, x_to + span, x_to / T_a)  # fmt: skip
             t_fl, T_a = hop.flight, hop.takeoff
             fwd, z_knots = hop.along, [(0.0, z0), *hop.z[1:]]
         else:
