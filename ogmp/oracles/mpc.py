@@ -405,16 +405,26 @@ class MPCOracle(Oracle):
             hessian = np.block([[S.H, np.zeros((S.nz, n_s))], [np.zeros((n_s, S.nz)), np.eye(n_s)]])
         else:
             hessian = S.H
+        # the full constraint matrix, allocated once per query: the MPC's rows, the extra rows, and with soft
+        # force limits a slack column per normal-force row (f_z − s ≤ f_max) and the rows s ≥ 0
+        n_extra = sum(len(r[1]) for r in rows)
+        n_base = 5 * n_used + 6 * len(S.pairs[0])
+        A_full = np.zeros((n_base + n_extra + n_s, S.nz + n_s))
+        lo_full, hi_full = np.empty(len(A_full)), np.empty(len(A_full))
+        row = n_base
+        for r in rows:
+            A_full[row : row + len(r[1]), : S.nz] = r[0]
+            lo_full[row : row + len(r[1])], hi_full[row : row + len(r[1])] = r[1], r[2]
+            row += len(r[1])
+        if soft:
+            A_full[5 * np.arange(n_used) + 4, S.nz + np.arange(n_used)] = -slack_scale
+            A_full[row:, S.nz :] = np.eye(n_s)
+            lo_full[row:], hi_full[row:] = 0.0, INF
         for it in range(self.iterations):
-            A, lo, hi = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free, f_max)
-            if rows:
-                A = np.vstack([A, *(r[0] for r in rows)])
-                lo, hi = np.concatenate([lo, *(r[1] for r in rows)]), np.concatenate([hi, *(r[2] for r in rows)])
-            if soft:  # f_z − s ≤ f_max on each used wrench's normal-force row; s ≥ 0
-                columns = np.zeros((len(A), n_s))
-                columns[5 * np.arange(n_used) + 4, np.arange(n_used)] = -slack_scale
-                A = np.block([[A, columns], [np.zeros((n_s, S.nz)), np.eye(n_s)]])
-                lo, hi = np.concatenate([lo, np.zeros(n_s)]), np.concatenate([hi, np.full(n_s, INF)])
+            A_mpc, lo_mpc, hi_mpc = self._constraints(S, plan.yaw, plan.R_bar, feet, c_bar, f_bar, c_free, f_max)
+            A_full[:n_base, : S.nz] = A_mpc
+            lo_full[:n_base], hi_full[:n_base] = lo_mpc, hi_mpc
+            A, lo, hi = A_full, lo_full, hi_full
             result = self.backend.solve(key, hessian, q_ext, A, lo, hi, pattern, slot=it)
             info["solver_status"] = result.status
             info["iterations"].append(result.iterations)

@@ -389,17 +389,23 @@ def keep_out(
     top, (dx, dy), edge = flip_edge
     normal = np.array([dx, dy, 0.0])
     points = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
-    steps, bounds = [], []
-    for k in range(1, min(n, len(pose) - 1) + 1):
-        if contact[k].any():
-            continue
-        R = kernels._rotvec_matrix(pose[k, 3], pose[k, 4], pose[k, 5]) @ R0
-        rel = points @ R.T
-        low = pose[k, 2] + rel[:, 2] < top + timing.flip_clearance
-        if low.any():
-            steps.append(k)
-            bounds.append(edge + timing.flip_clearance - float((rel[low] @ normal).min()))
-    return np.array(steps, dtype=np.int64), np.tile(normal, (len(steps), 1)), np.array(bounds)
+    ks = np.array([k for k in range(1, min(n, len(pose) - 1) + 1) if not contact[k].any()], dtype=np.int64)
+    if len(ks) == 0:
+        return ks, np.zeros((0, 3)), np.zeros(0)
+    # Rodrigues for every flight sample at once: R_k = exp([θ_k]×) R0
+    theta = pose[ks, 3:6]
+    angle = np.linalg.norm(theta, axis=1)
+    unit = theta / np.maximum(angle, 1e-12)[:, None]
+    K = np.zeros((len(ks), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -unit[:, 2], unit[:, 1], -unit[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = unit[:, 2], -unit[:, 1], unit[:, 0]
+    R = np.eye(3) + np.sin(angle)[:, None, None] * K + (1.0 - np.cos(angle))[:, None, None] * (K @ K)
+    rel = points @ np.swapaxes(R @ R0, 1, 2)  # (nk, p, 3) envelope points from the CoM, world axes
+    low = pose[ks, 2][:, None] + rel[:, :, 2] < top + timing.flip_clearance
+    reach = np.where(low, rel @ normal, np.inf).min(axis=1)
+    keep = np.isfinite(reach)
+    steps = ks[keep]
+    return steps, np.tile(normal, (len(steps), 1)), edge + timing.flip_clearance - reach[keep]
 
 
 def hop_keep_out(
@@ -578,7 +584,7 @@ def _hop_margin(robot: RobotModel, terrain: Terrain, com0: Array, yaw: float, ho
     low = _lower_profile(robot)
     cy, sy = math.cos(yaw), math.sin(yaw)
     t1 = max(hop.along[-1][0], hop.z[-1][0])
-    t = np.arange(hop.takeoff, t1 + 1e-9, dt)
+    t = np.arange(hop.takeoff, t1 + 1e-9, 0.5 * dt)
     ta, xa = np.array(hop.along).T
     tz, za = np.array(hop.z).T
     a = np.interp(t, ta, xa)
@@ -903,7 +909,11 @@ def build_plan(
     # 0 and landing near 2π average to near 0, not π).
     profiles = (fwd, lat, z_knots, phi)
     n_knots = max(len(p) for p in profiles)
-    knots = np.array([[*p, *[p[-1]] * (n_knots - len(p))] for p in profiles]).transpose(2, 0, 1).copy()
+    knots = np.empty((2, 4, n_knots))
+    for i, p in enumerate(profiles):
+        arr = np.asarray(p, dtype=float)  # (K_i, 2): times, values; a shorter profile repeats its last knot
+        knots[:, i, : len(arr)] = arr.T
+        knots[:, i, len(arr) :] = arr[-1][:, None]
     pose, rates, contact, feet, R_bar, phase = kernels.plan_demand(
         t,
         dt,
