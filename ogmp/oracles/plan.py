@@ -354,7 +354,7 @@ def flip_flight(
         theta = 0.5 * omega * push.spinup + omega * t
         # Rodrigues about the axis, per sample: (nt, 3, 3)
         R = np.eye(3) + np.sin(theta)[:, None, None] * K + (1 - np.cos(theta))[:, None, None] * (K @ K)
-        rel = np.einsum("tij,kj->tki", R, points - c_body)  # envelope points from the CoM, world axes
+        rel = (points - c_body) @ np.swapaxes(R, 1, 2)  # (nt, k, 3) envelope points from the CoM, world axes
         height = z_nom + push.extension + v * t - 0.5 * g * t * t  # the CoM above the platform top
         travel = distances[:, None] * (0.5 * push.time / t_fl + tau[None, :])  # (nD, nt): push, then flight
         along = travel[:, :, None] + (rel @ d)[None, :, :]  # (nD, nt, k)
