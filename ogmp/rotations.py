@@ -36,6 +36,7 @@ __all__ = [
     "quat_rotate",
     "quat_to_matrix",
     "rotate_by_rotvec",
+    "rotation_about",
     "rotvec_from_quat",
     "skew",
 ]
@@ -235,3 +236,13 @@ def quat_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
     R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
     R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
     return R
+
+
+def rotation_about(q_from: ArrayLike, q_to: ArrayLike, axis: ArrayLike) -> Array:
+    """The rotation [rad] about the world-frame ``axis (..., 3)`` (unit, or zero: none) from orientations
+    ``q_from`` to ``q_to (..., 4)`` (w, x, y, z): the world-frame rotation vector of ``q_to q_from⁻¹``
+    projected on the axis. Summed over the samples of a path it is the turn about the axis (a flip's 2π),
+    each step's rotation being less than π."""
+    increment = rotvec_from_quat(quat_multiply(np.asarray(q_to, dtype=float), quat_conjugate(q_from)))
+    return np.sum(increment * np.asarray(axis, dtype=float), axis=-1)
+

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -91,3 +92,20 @@ def test_average_is_sign_invariant_and_matches_small_spread():
     aligned = quat_average(qs, method="aligned")
     assert np.linalg.norm(rotvec_from_quat(quat_multiply(markley, base * [1, -1, -1, -1]))) < 0.05
     assert np.linalg.norm(rotvec_from_quat(quat_multiply(aligned, markley * [1, -1, -1, -1]))) < 1e-3
+
+
+def test_the_turn_about_an_axis_sums_to_a_flip_and_ignores_other_axes():
+    """Summed over a path sampled at 40 steps, a 2π rotation about world +y with a 0.3 rad wobble about the
+    body's own z on the way (always perpendicular to y) turns 2π about +y and nothing about x; a path that
+    only tilts back and forth turns 0."""
+    from ogmp.rotations import quat_from_rotvec, quat_multiply, rotation_about
+
+    t = np.linspace(0.0, 1.0, 41)
+    pitch = quat_from_rotvec(np.outer(2 * np.pi * t, [0.0, 1.0, 0.0]))
+    yaw = quat_from_rotvec(np.outer(0.3 * np.sin(2 * np.pi * t), [0.0, 0.0, 1.0]))
+    path = quat_multiply(pitch, yaw)
+    for axis, expected in (([0.0, 1.0, 0.0], 2 * np.pi), ([1.0, 0.0, 0.0], 0.0)):
+        turned = rotation_about(path[:-1], path[1:], np.tile(axis, (40, 1))).sum()
+        assert turned == pytest.approx(expected, abs=0.05)
+    tilt = quat_from_rotvec(np.outer(0.6 * np.sin(2 * np.pi * t), [0.0, 1.0, 0.0]))
+    assert rotation_about(tilt[:-1], tilt[1:], [0.0, 1.0, 0.0]).sum() == pytest.approx(0.0, abs=1e-9)

@@ -22,6 +22,7 @@ from ogmp.envs import kernels
 from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
 from ogmp.oracles import MODES, Reference, make_oracle
+from ogmp.rotations import rotation_about
 from ogmp.tasks import get_task, task_names
 
 Array = NDArray[np.float64]
@@ -108,6 +109,8 @@ class TaskConfig:
     min_reward: float = 0.5
     # a dive has landed when the trunk is tilted less than this [deg] on the ground below the platform
     landed_tilt: float = 30.0
+    # a landed dive is a flip when the base turned 2π ± this [rad] about the commanded axis over the episode
+    flip_turn_tolerance: float = math.pi / 4
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -125,7 +128,8 @@ class TaskConfig:
         for name in ("horizon", "episode_steps", "heightmap_samples"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"{name}: must be a positive integer, got {getattr(self, name)!r}")
-        for name in ("rho", "kp", "kv", "control_dt", "timestep", "track_length", "fall_height", "landed_tilt"):
+        for name in ("rho", "kp", "kv", "control_dt", "timestep", "track_length", "fall_height", "landed_tilt",
+                     "flip_turn_tolerance"):  # fmt: skip
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name}: must be a positive number, got {getattr(self, name)!r}")
         for name in (
@@ -215,6 +219,11 @@ class TaskCore:
         self._ref_phase = np.zeros((N, 1))
         self._mode_codes = np.zeros((N, self._mode_size()))
         self._start_x = np.zeros(N)
+        # the rotation about each world's commanded axis since its episode began [rad] (sum of the
+        # sample-to-sample increments), the axis (zero: none) and the last orientation
+        self._turned = np.zeros(N)
+        self._turn_axis = np.zeros((N, 3))
+        self._last_quaternion = np.tile([1.0, 0.0, 0.0, 0.0], (N, 1))
         #: every world's terrain as arrays (the task's :class:`~ogmp.tasks.TerrainBatch`)
         self.terrain = self.task.terrain_batch(N, config)
         self._heightmap_ahead = np.linspace(0.0, config.heightmap_length, config.heightmap_samples)
@@ -246,6 +255,10 @@ class TaskCore:
         self.sim.reset(i, qpos=qpos, qvel=options.get("qvel"))
         self.steps[i] = 0
         self._start_x[i] = self.sim.state[i, self.sim.qpos_columns][0]
+        axis = self.task.commanded_turn_axis(world.variant)
+        self._turn_axis[i] = 0.0 if axis is None else axis
+        self._turned[i] = 0.0
+        self._last_quaternion[i] = self.sim.state[i, self.sim.qpos_columns][3:7]
         world.ref = None
         world.command = (str(options["mode"]), dict(options.get("params") or {})) if "mode" in options else None
         world.latent = None
@@ -318,7 +331,9 @@ class TaskCore:
         """Apply joint targets ``actions (N, nu)`` [rad] (one per actuator) for one control period in every world.
 
         Returns observations, rewards, terminated, truncated and an info dict of ``(N,)`` arrays (the
-        reward terms and errors, ``displacement``, ``landed``, ``mode`` and ``params`` per world, and the
+        reward terms and errors, ``displacement``, ``landed``, ``flip_turn`` [rad] (the base's rotation about
+        the commanded axis since the episode began), ``flipped`` (landed having turned 2π ± the config's
+        ``flip_turn_tolerance``), ``mode`` and ``params`` per world, and the
         reference sample compared with: ``ref_position (N, 3)``, ``ref_quaternion (N, 4)``); finished
         worlds are *not* reset here (the caller decides).
         """
@@ -344,6 +359,15 @@ class TaskCore:
         off_platform = np.abs(qpos[:, 2] - heights) <= 1e-9  # the terrain under it is the ground
         upright = 1 - 2 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2) > np.cos(np.radians(self.config.landed_tilt))
         info["landed"] = off_platform & upright & (heights > self.config.fall_height)
+        # a flip: landed, having turned 2π ± flip_turn_tolerance about the commanded axis (stepping off the
+        # edge and landing upright is not one)
+        quaternion = qpos[:, 3:7]
+        self._turned += rotation_about(self._last_quaternion, quaternion, self._turn_axis)
+        self._last_quaternion = quaternion.copy()
+        info["flip_turn"] = self._turned.copy()
+        commanded = np.any(self._turn_axis != 0.0, axis=1)
+        turned_once = np.abs(self._turned - 2.0 * math.pi) <= self.config.flip_turn_tolerance
+        info["flipped"] = info["landed"] & commanded & turned_once
         info["ref_position"], info["ref_quaternion"] = self._last_ref
         # a new reference once the current one is used up (parkour every Δt; dive: flip, then settle)
         used_up = (self.steps - self.ref_starts >= self._ref_horizon) & ~(terminated | truncated)

@@ -126,6 +126,11 @@ class Task(ABC):
         """The terrain the oracle is told of for ``variant`` (``None``: flat ground at 0)."""
         return None
 
+    def commanded_turn_axis(self, variant: Any) -> Array | None:
+        """The world-frame unit axis ``(3,)`` the base is commanded to turn about over an episode of
+        ``variant`` (a flip's), or None for a task that commands no turn."""
+        return None
+
     @abstractmethod
     def start_qpos(self, nominal_qpos: Array, variant: Any) -> Array:
         """The episode's initial generalised positions ``(nq,)`` from the robot's nominal ones."""

@@ -74,6 +74,11 @@ class DiveTask(Task):
             ):
                 raise ValueError(f"options.height: expected a positive platform height in m, got {height!r}")
 
+    def commanded_turn_axis(self, variant: Platform) -> Array:
+        """ẑ × the flip direction (world frame: the start faces +x): front +y, back −y, left −x, right +x."""
+        dx, dy = FLIP_VECTORS[variant.direction]
+        return np.array([-dy, dx, 0.0])
+
     def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Platform:
         low, high = config.platform_heights
         height = float(options.get("height", rng.uniform(low, high)))

@@ -168,7 +168,9 @@ def run_steps(
 class Episode:
     """One episode of :func:`collect_episodes`: the world it ran in, per step ``rewards``,
     ``weighted_errors`` (``‖x − x_ref‖_W`` [m]) and commanded ``modes``, and how it ended: ``terminated``
-    or ``truncated`` (the time limit), ``landed`` and ``displacement`` [m] at its final step."""
+    or ``truncated`` (the time limit), ``landed``, ``flipped`` (landed having turned a flip about the
+    commanded axis), ``flip_turn`` [rad] (that turn) and ``displacement`` [m] at its final step; ``variant``
+    the task variant it ran (a track, a platform)."""
 
     world: int
     rewards: list[float]
@@ -178,6 +180,9 @@ class Episode:
     truncated: bool
     landed: bool
     displacement: float
+    flipped: bool = False
+    flip_turn: float = 0.0
+    variant: Any = None
 
     @property
     def length(self) -> int:
@@ -233,6 +238,9 @@ def collect_episodes(
                     truncated=bool(truncated[i]),
                     landed=bool(info["landed"][i]),
                     displacement=float(info["displacement"][i]),
+                    flipped=bool(info["flipped"][i]),
+                    flip_turn=float(info["flip_turn"][i]),
+                    variant=core.worlds[int(i)].variant,
                 )
             )
             rewards[i], errors[i], modes[i] = [], [], []

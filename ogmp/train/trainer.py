@@ -9,6 +9,7 @@ leaves a corrupt one).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import pathlib
@@ -23,9 +24,9 @@ from rsl_rl.runners import OnPolicyRunner
 from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.io import write_atomic, write_json, write_text
-from ogmp.oracles import oracle_class
+from ogmp.oracles import FLIP_DIRECTIONS, oracle_class
 from ogmp.tasks import get_task
-from ogmp.train.rollout import collect_episodes, policy_controller
+from ogmp.train.rollout import Episode, collect_episodes, policy_controller
 from ogmp.train.rsl_env import RslVecEnv
 
 __all__ = [
@@ -320,19 +321,27 @@ def load_policy(run_dir: str | os.PathLike, checkpoint: str = "last.pt", num_env
     return runner.get_inference_policy(), env, cfg
 
 
+#: platform-height bins [m] of the dive's flips-landed report (the training domain is [1.0, 1.75])
+HEIGHT_BINS: tuple[float, ...] = (1.0, 1.25, 1.5, 1.75)
+
+
 @dataclass
 class EvalResult:
     """Per-episode returns, lengths and displacements over ``n`` test episodes, and (dive) the fraction
     of flips landed: episodes that reached the time limit standing upright (trunk tilt below 30°) on the
-    ground below the platform (not on the platform)."""
+    ground below the platform, having turned 2π ± π/4 about the commanded axis (stepping off the edge and
+    landing upright is not a flip); ``landed_by_direction`` and ``landed_by_height`` break it down (the
+    fraction of the episodes of each direction, and of each platform-height bin of :data:`HEIGHT_BINS`)."""
 
     returns: list[float]
     lengths: list[int]
     displacements: list[float]
     landed: float
+    landed_by_direction: dict[str, float] = field(default_factory=dict)
+    landed_by_height: dict[str, float] = field(default_factory=dict)
 
     def summary(self) -> dict[str, float]:
-        return {
+        out = {
             "episodes": len(self.returns),
             "return_mean": float(np.mean(self.returns)),
             "return_std": float(np.std(self.returns)),
@@ -340,6 +349,33 @@ class EvalResult:
             "displacement_mean": float(np.mean(self.displacements)),
             "flips_landed": self.landed,
         }
+        out.update({f"flips_landed_{k}": v for k, v in self.landed_by_direction.items()})
+        out.update({f"flips_landed_h{k}": v for k, v in self.landed_by_height.items()})
+        return out
+
+
+def flips_landed(episodes: list[Episode]) -> tuple[float, dict[str, float], dict[str, float]]:
+    """The fraction of ``episodes`` that landed a flip, and by direction and platform-height bin."""
+    flips = [e.truncated and e.flipped for e in episodes]
+    by_direction: dict[str, list[bool]] = {}
+    by_height: dict[str, list[bool]] = {}
+    edges = np.asarray(HEIGHT_BINS)
+    for e, f in zip(episodes, flips, strict=True):
+        direction = getattr(e.variant, "direction", None)
+        height = getattr(e.variant, "height", None)
+        if direction is not None:
+            by_direction.setdefault(str(direction), []).append(f)
+        if height is not None:
+            b = int(np.clip(np.searchsorted(edges, float(height), side="right") - 1, 0, len(edges) - 2))
+            by_height.setdefault(f"{edges[b]:.2f}-{edges[b + 1]:.2f}", []).append(f)
+    mean = float(np.mean(flips)) if flips else float("nan")
+    bins = [f"{a:.2f}-{b:.2f}" for a, b in itertools.pairwise(edges)]
+    # every direction and bin is reported (NaN where no episode ran it), so that rows line up
+    return (
+        mean,
+        {k: float(np.mean(by_direction[k])) if k in by_direction else float("nan") for k in FLIP_DIRECTIONS},
+        {k: float(np.mean(by_height[k])) if k in by_height else float("nan") for k in bins},
+    )
 
 
 def evaluate(
@@ -374,9 +410,12 @@ def evaluate_policy(
     :func:`ogmp.train.rollout.collect_episodes`."""
     core = env if isinstance(env, TaskCore) else env.core if isinstance(env, BipedTaskVectorEnv) else env.env.core
     done = collect_episodes(core, policy_controller(policy), episodes, seed=seed)
+    landed, by_direction, by_height = flips_landed(done) if task == "dive" else (float("nan"), {}, {})
     return EvalResult(
         returns=[e.total_reward for e in done],
         lengths=[e.length for e in done],
         displacements=[e.displacement for e in done],
-        landed=float(np.mean([e.truncated and e.landed for e in done])) if task == "dive" else float("nan"),
+        landed=landed,
+        landed_by_direction=by_direction,
+        landed_by_height=by_height,
     )

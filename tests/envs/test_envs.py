@@ -196,3 +196,17 @@ def test_batched_terrain_height_equals_each_worlds_terrain():
     edge = dive.config.platform_edge
     np.testing.assert_array_equal(h[0], np.where(pts[0, :, 1] <= edge, 1.2, 0.0))
     np.testing.assert_array_equal(h[1], np.where(-pts[1, :, 0] <= edge, 1.6, 0.0))
+
+
+def test_standing_upright_below_the_platform_is_a_landing_but_not_a_flip():
+    """Placed on the ground beyond the edge, upright: ``landed`` (upright on the ground below the platform),
+    but the base has turned nothing about the commanded axis, so not ``flipped``: stepping off the edge and
+    landing upright is not a flip. The turn accumulates from the episode's start."""
+    env = DiveEnv(test=True)
+    qpos = env.core.nominal_q.copy()
+    qpos[0] = 1.5  # well beyond the front edge, standing on the ground
+    env.reset(seed=3, options={"height": 1.2, "direction": "front", "qpos": qpos})
+    np.testing.assert_allclose(env.core._turn_axis[0], [0.0, 1.0, 0.0])  # front: ẑ × x̂
+    _, _, _, _, info = env.step(env.core.nominal_q[7:])
+    assert info["landed"] and not info["flipped"]
+    assert abs(info["flip_turn"]) < 0.05

@@ -57,3 +57,28 @@ def test_run_steps_holds_finished_worlds_and_counts_their_steps():
         assert (out.qpos[length:, w] == out.qpos[length, w]).all()  # held at the final state
         assert (out.rewards[length:, w] == 0).all()
     assert controller.resets == 1
+
+
+def test_flips_landed_counts_flips_only_and_breaks_them_down():
+    """A flip counts when the episode reached the time limit having landed a flip (``flipped``); stepping
+    off and landing upright (``landed`` only) does not. By direction and height bin, over the episodes of
+    each; a direction or bin no episode ran reports NaN."""
+    from ogmp.tasks import Platform
+    from ogmp.train.rollout import Episode
+    from ogmp.train.trainer import flips_landed
+
+    def episode(direction, height, flipped, truncated=True):
+        return Episode(0, [1.0], [0.0], ["flip"], not truncated, truncated, True, 0.0, flipped, 6.3 if flipped else 0.0,
+                       Platform(height, direction))  # fmt: skip
+
+    episodes = [
+        episode("front", 1.1, True),
+        episode("front", 1.6, False),  # landed upright without the turn
+        episode("back", 1.3, True),
+        episode("back", 1.4, True, truncated=False),  # a flip, but the episode ended early
+    ]
+    mean, by_direction, by_height = flips_landed(episodes)
+    assert mean == 0.5
+    assert by_direction["front"] == 0.5 and by_direction["back"] == 0.5
+    assert np.isnan(by_direction["left"]) and np.isnan(by_direction["right"])
+    assert by_height == {"1.00-1.25": 1.0, "1.25-1.50": 0.5, "1.50-1.75": 0.0}
