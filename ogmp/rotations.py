@@ -245,4 +245,3 @@ def rotation_about(q_from: ArrayLike, q_to: ArrayLike, axis: ArrayLike) -> Array
     each step's rotation being less than π."""
     increment = rotvec_from_quat(quat_multiply(np.asarray(q_to, dtype=float), quat_conjugate(q_from)))
     return np.sum(increment * np.asarray(axis, dtype=float), axis=-1)
-

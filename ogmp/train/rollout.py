@@ -200,56 +200,85 @@ def collect_episodes(
     *,
     seed: int | None = 0,
     options: dict[str, Any] | None = None,
+    episode_options: Callable[[int], dict[str, Any]] | None = None,
+    every_started: bool = False,
 ) -> list[Episode]:
-    """Run ``controller`` in every world of ``core``, resetting worlds as their episodes end, until
-    ``episodes`` episodes have ended; returns the first ``episodes`` to end, in the order they ended.
+    """Run ``controller`` in every world of ``core``, resetting worlds as their episodes end.
 
-    ``options`` fixes the task variant of every episode (the first reset's and each later one's,
-    seeded from ``SeedSequence(seed + 1)``); without it each world draws its variants from its own
-    generator."""
+    By default until ``episodes`` episodes have ended, returning the first ``episodes`` to end, in the order
+    they ended (quick, but it favours short episodes). With ``every_started``, exactly ``episodes`` episodes
+    are started (a world idles once none is left to start) and every one is run to its end: returned in the
+    order they were started, so a summary over them counts every episode it began.
+
+    ``options`` fixes the task variant of every episode (the first reset's and each later one's, seeded
+    from ``SeedSequence(seed + 1)``); ``episode_options(k)`` gives the k-th started episode's reset options
+    on top (for example the k-th direction of a stratified evaluation); without either each world draws its
+    variants from its own generator."""
     if not (isinstance(episodes, int | np.integer) and episodes >= 1):
         raise ValueError(f"episodes: must be a positive integer, got {episodes!r}")
     n = core.n_worlds
+    fixed_seeds = np.random.SeedSequence((0 if seed is None else seed) + 1)
+
+    def options_of(k: int) -> dict[str, Any] | None:
+        if episode_options is None:
+            return options
+        return {**(options or {}), **episode_options(k)}
+
+    active = np.ones(n, dtype=bool)
+    episode_of = np.arange(n)
     for i, world_seed in enumerate(_world_seeds(seed, n)):
-        core.reset_world(i, seed=world_seed, options=options)
+        core.reset_world(i, seed=world_seed, options=options_of(i))
+    if every_started:
+        active[episodes:] = False
+    started = min(n, episodes) if every_started else n
     obs = core.observations()
     _reset_controller(controller)
-    fixed_seeds = np.random.SeedSequence((0 if seed is None else seed) + 1)
     rewards: list[list[float]] = [[] for _ in range(n)]
     errors: list[list[float]] = [[] for _ in range(n)]
     modes: list[list[str]] = [[] for _ in range(n)]
-    finished: list[Episode] = []
-    while len(finished) < episodes:
+    finished: list[tuple[int, Episode]] = []
+    while (len(finished) < episodes) if not every_started else active.any():
         obs, reward, terminated, truncated, info = core.step(controller(obs))
-        for i in range(n):
+        for i in np.flatnonzero(active):
             rewards[i].append(float(reward[i]))
             errors[i].append(float(info["weighted_error"][i]))
             modes[i].append(str(info["mode"][i]))
-        done = terminated | truncated
+        done = (terminated | truncated) & active
         ended = np.flatnonzero(done)
         for i in ended:
             finished.append(
-                Episode(
-                    world=int(i),
-                    rewards=rewards[i],
-                    weighted_errors=errors[i],
-                    modes=modes[i],
-                    terminated=bool(terminated[i]),
-                    truncated=bool(truncated[i]),
-                    landed=bool(info["landed"][i]),
-                    displacement=float(info["displacement"][i]),
-                    flipped=bool(info["flipped"][i]),
-                    flip_turn=float(info["flip_turn"][i]),
-                    variant=core.worlds[int(i)].variant,
+                (
+                    int(episode_of[i]),
+                    Episode(
+                        world=int(i),
+                        rewards=rewards[i],
+                        weighted_errors=errors[i],
+                        modes=modes[i],
+                        terminated=bool(terminated[i]),
+                        truncated=bool(truncated[i]),
+                        landed=bool(info["landed"][i]),
+                        displacement=float(info["displacement"][i]),
+                        flipped=bool(info["flipped"][i]),
+                        flip_turn=float(info["flip_turn"][i]),
+                        variant=core.worlds[int(i)].variant,
+                    ),
                 )
             )
             rewards[i], errors[i], modes[i] = [], [], []
+            if every_started and started >= episodes:
+                active[i] = False  # nothing left to start: the world idles (its steps are not counted)
+                continue
+            episode_of[i] = started
+            started += 1
             core.reset_world(int(i))  # as the vector env does: the world's own generator draws the next variant
-            if options is not None:  # then put the fixed variant back
+            chosen = options_of(int(episode_of[i]))
+            if chosen is not None:  # then put the chosen variant back
                 child = fixed_seeds.spawn(1)[0]
-                core.reset_world(int(i), seed=int(child.generate_state(1)[0]), options=options)
+                core.reset_world(int(i), seed=int(child.generate_state(1)[0]), options=chosen)
         if len(ended):
             obs = obs.copy()
             obs[ended] = core.observations(ended)
             _reset_controller(controller, done)
-    return finished[:episodes]
+    if every_started:
+        return [e for _, e in sorted(finished, key=lambda pair: pair[0])]
+    return [e for _, e in finished[:episodes]]

@@ -407,9 +407,14 @@ def evaluate_policy(
 ) -> EvalResult:
     """Run ``episodes`` episodes of ``policy`` in ``env`` (test-environment worlds) from a reset with
     ``seed`` (the same seed gives the same task variants, so evaluations are comparable): a summary over
-    :func:`ogmp.train.rollout.collect_episodes`."""
+    :func:`ogmp.train.rollout.collect_episodes` of exactly the episodes it starts (every one run to its
+    end, long ones included). Dive episodes are stratified: the k-th started flips in direction
+    ``FLIP_DIRECTIONS[k % 4]`` (25 each of 100), its platform height drawn by its world."""
     core = env if isinstance(env, TaskCore) else env.core if isinstance(env, BipedTaskVectorEnv) else env.env.core
-    done = collect_episodes(core, policy_controller(policy), episodes, seed=seed)
+    stratify = (lambda k: {"direction": FLIP_DIRECTIONS[k % len(FLIP_DIRECTIONS)]}) if task == "dive" else None
+    done = collect_episodes(
+        core, policy_controller(policy), episodes, seed=seed, episode_options=stratify, every_started=True
+    )
     landed, by_direction, by_height = flips_landed(done) if task == "dive" else (float("nan"), {}, {})
     return EvalResult(
         returns=[e.total_reward for e in done],

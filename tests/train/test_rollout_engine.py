@@ -82,3 +82,22 @@ def test_flips_landed_counts_flips_only_and_breaks_them_down():
     assert by_direction["front"] == 0.5 and by_direction["back"] == 0.5
     assert np.isnan(by_direction["left"]) and np.isnan(by_direction["right"])
     assert by_height == {"1.00-1.25": 1.0, "1.25-1.50": 0.5, "1.50-1.75": 0.0}
+
+
+def test_every_started_episode_is_counted_and_dive_evaluations_are_stratified():
+    """With ``every_started`` exactly the episodes started are run to their end and returned in start
+    order (10 over 3 worlds: no world starts an 11th), and ``episode_options`` gives the k-th its variant:
+    the directions cycle front, back, left, right."""
+    from ogmp.envs.core import TaskConfig, TaskCore
+    from ogmp.oracles import FLIP_DIRECTIONS
+    from ogmp.train.rollout import collect_episodes
+
+    core = TaskCore(TaskConfig.for_task("dive", test=True), 3)
+    nominal = core.nominal_q[7:]
+    episodes = collect_episodes(
+        core, lambda obs: np.tile(nominal, (len(obs), 1)), 10, seed=4,
+        episode_options=lambda k: {"direction": FLIP_DIRECTIONS[k % 4]}, every_started=True,
+    )  # fmt: skip
+    assert len(episodes) == 10
+    assert [e.variant.direction for e in episodes] == [FLIP_DIRECTIONS[k % 4] for k in range(10)]
+    assert all(e.terminated or e.truncated for e in episodes)
