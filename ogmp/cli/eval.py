@@ -27,7 +27,10 @@ def main(argv: list[str] | None = None) -> None:
         "--curve", action="store_true", help="evaluate every model_<it>.pt: write eval_curve.csv and eval_curve.png"
     )
     parser.add_argument("--video", type=pathlib.Path, default=None, help="also render one episode to this GIF")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the rendered episode")
+    parser.add_argument(
+        "--seed", type=int, default=None,
+        help="seed of the test episodes (default the run's seed + 1) and of the rendered one (default 0)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
 
     from ogmp.train import evaluate
@@ -37,7 +40,9 @@ def main(argv: list[str] | None = None) -> None:
         if args.curve:
             _curve(args)
             return
-        result = evaluate(args.run_dir, episodes=args.episodes, checkpoint=args.checkpoint, num_envs=args.num_envs)
+        result = evaluate(
+            args.run_dir, episodes=args.episodes, checkpoint=args.checkpoint, num_envs=args.num_envs, seed=args.seed
+        )
     except RunSetupError as err:  # a missing or unreadable run directory or checkpoint, named
         parser.error(str(err))
     summary = result.summary()
@@ -45,7 +50,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{key:>18}: {value:.3f}" if isinstance(value, float) else f"{key:>18}: {value}")
     write_json(args.run_dir / f"eval_{pathlib.Path(args.checkpoint).stem}.json", summary)
     if args.video is not None:
-        _video(args.run_dir, args.checkpoint, args.video, args.seed)
+        _video(args.run_dir, args.checkpoint, args.video, 0 if args.seed is None else args.seed)
 
 
 def _video(run_dir: pathlib.Path, checkpoint: str, path: pathlib.Path, seed: int) -> None:

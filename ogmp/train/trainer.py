@@ -379,14 +379,21 @@ def flips_landed(episodes: list[Episode]) -> tuple[float, dict[str, float], dict
 
 
 def evaluate(
-    run_dir: str | os.PathLike, episodes: int = 100, checkpoint: str = "last.pt", num_envs: int = 10
+    run_dir: str | os.PathLike,
+    episodes: int = 100,
+    checkpoint: str = "last.pt",
+    num_envs: int = 10,
+    seed: int | None = None,
 ) -> EvalResult:
-    """Run ``episodes`` episodes of the run's policy in the paper's test environment."""
+    """Run ``episodes`` episodes of the run's policy in the paper's test environment, their variants seeded
+    by ``seed`` (default the run's seed + 1: the same test episodes as its periodic evaluations)."""
     for name, value in (("episodes", episodes), ("num_envs", num_envs)):
         if not (isinstance(value, int) and value >= 1):
             raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+    if seed is not None and not isinstance(seed, int):
+        raise ValueError(f"seed: must be an integer, got {seed!r}")
     policy, env, cfg = load_policy(run_dir, checkpoint, num_envs)
-    return evaluate_policy(policy, env, episodes, cfg.task, seed=cfg.seed + 1)
+    return evaluate_policy(policy, env, episodes, cfg.task, seed=cfg.seed + 1 if seed is None else seed)
 
 
 def evaluate_checkpoints(run_dir: str | os.PathLike, episodes: int = 20, num_envs: int = 10) -> list[dict[str, Any]]:

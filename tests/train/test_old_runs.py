@@ -41,3 +41,13 @@ def test_an_old_run_resumes_and_its_pipeline_runs(tmp_path):
     pipe = InferencePipeline.from_run(run, num_envs=2)
     rollout = pipe.rollout(20, seed=0)
     assert rollout.rewards.shape[1] == 2
+
+
+def test_the_evaluation_seed_chooses_the_test_episodes():
+    """``evaluate(seed=...)``, as ``ogmp-eval --seed``: the same seed, the same episodes; another seed, other
+    platform heights."""
+    a = evaluate(OLD_RUN, episodes=4, num_envs=2, seed=5).summary()
+    b = evaluate(OLD_RUN, episodes=4, num_envs=2, seed=5).summary()
+    c = evaluate(OLD_RUN, episodes=4, num_envs=2, seed=6).summary()
+    same = json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)  # (NaN-aware: a bin no episode ran)
+    assert same and json.dumps(a, sort_keys=True) != json.dumps(c, sort_keys=True)
