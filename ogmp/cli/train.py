@@ -112,6 +112,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--device", default="cpu", help="torch device of the policy and the PPO update, e.g. cuda (worlds: CPU)"
     )
+    parser.add_argument(
+        "--policy", choices=("lstm", "mlp"), default="lstm",
+        help="the learner: the paper's recurrent LSTM, or a feed-forward MLP with observation normalisation",
+    )  # fmt: skip
+    parser.add_argument("--mlp-hidden", type=positive_int, nargs="+", default=[256, 256], help="MLP layer sizes")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -141,6 +146,8 @@ def main(argv: list[str] | None = None) -> None:
         min_std=args.min_std,
         device=args.device,
         seed=args.seed,
+        policy=args.policy,
+        mlp_hidden=tuple(args.mlp_hidden),
     )
     if not args.paper:
         fields.update(

@@ -47,6 +47,10 @@ class RunSetupError(ValueError):
     environment cannot be built. Raised before anything is written."""
 
 
+#: the learners ``TrainConfig.policy`` chooses from
+POLICIES: tuple[str, ...] = ("lstm", "mlp")
+
+
 @dataclass
 class TrainConfig:
     """A training run. Defaults are sized for a 2-vCPU machine: 64 worlds × 24 steps = 1536 samples per
@@ -87,6 +91,11 @@ class TrainConfig:
     rnn_hidden: int = 128
     rnn_layers: int = 2
     packed_update: bool = True
+    # the learner: "lstm" (the paper's recurrent actor and critic) or "mlp" (feed-forward, hidden layers
+    # mlp_hidden, rsl_rl's empirical observation normalisation when obs_normalization)
+    policy: str = "lstm"
+    mlp_hidden: tuple[int, ...] = (256, 256)
+    obs_normalization: bool = True
     device: str = "cpu"
     save_interval: int = 10
     eval_episodes: int = 10
@@ -105,6 +114,14 @@ class TrainConfig:
                 f"mini_batches: must divide num_envs = {self.num_envs} (each mini-batch holds whole worlds), "
                 f"got {self.mini_batches}"
             )
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy: expected one of {list(POLICIES)}, got {self.policy!r}")
+        hidden = tuple(self.mlp_hidden) if isinstance(self.mlp_hidden, list | tuple) else None
+        if not hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden):
+            raise ValueError(f"mlp_hidden: expected positive integer layer sizes, got {self.mlp_hidden!r}")
+        object.__setattr__(self, "mlp_hidden", hidden)
+        if not isinstance(self.obs_normalization, bool):
+            raise ValueError(f"obs_normalization: expected True or False, got {self.obs_normalization!r}")
         for name in ("learning_rate", "init_std"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
@@ -150,15 +167,24 @@ class TrainConfig:
 
 
 def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
-    """rsl_rl (5.x) runner configuration: separate 2-layer LSTM actor and critic, GAE, a learned std."""
-    rnn = {
-        "class_name": "ogmp.train.packed_rnn:PackedRNNModel" if cfg.packed_update else "RNNModel",
-        "hidden_dims": [cfg.rnn_hidden],
-        "activation": "elu",
-        "rnn_type": "lstm",
-        "rnn_hidden_dim": cfg.rnn_hidden,
-        "rnn_num_layers": cfg.rnn_layers,
-    }
+    """rsl_rl (5.x) runner configuration: separate actor and critic (2-layer LSTMs, or with ``policy="mlp"``
+    feed-forward networks with empirical observation normalisation), GAE, a learned std."""
+    if cfg.policy == "mlp":
+        rnn = {
+            "class_name": "MLPModel",
+            "hidden_dims": list(cfg.mlp_hidden),
+            "activation": "elu",
+            "obs_normalization": cfg.obs_normalization,
+        }
+    else:
+        rnn = {
+            "class_name": "ogmp.train.packed_rnn:PackedRNNModel" if cfg.packed_update else "RNNModel",
+            "hidden_dims": [cfg.rnn_hidden],
+            "activation": "elu",
+            "rnn_type": "lstm",
+            "rnn_hidden_dim": cfg.rnn_hidden,
+            "rnn_num_layers": cfg.rnn_layers,
+        }
     return {
         "num_steps_per_env": cfg.steps_per_env,
         "save_interval": cfg.save_interval,

@@ -159,3 +159,29 @@ def test_min_std_floors_the_policy_std(tmp_path):
     assert cfg.min_std == 0.2
     policy.distribution.update(torch.zeros(1, 10))  # the action distribution for some mean
     assert torch.allclose(policy.distribution.std, torch.full((1, 10), 0.2))
+
+
+def test_a_feed_forward_learner_with_observation_normalisation(tmp_path):
+    """``--policy mlp``: rsl_rl's MLP actor and critic, their empirical observation normalisers fed by the
+    rollouts (counts after two iterations of 2 worlds × 8 steps), saved, resumed and evaluated; the run's
+    config keeps the choice; bad layer sizes are named."""
+    from ogmp.train import TrainConfig
+
+    run = tmp_path / "mlp"
+    train_main([*TINY, "--policy", "mlp", "--mlp-hidden", "32", "16", "--iterations", "2", "--run-dir", str(run)])
+    checkpoint = torch.load(run / "last.pt", weights_only=False)
+    actor = checkpoint["actor_state_dict"]
+    assert actor["mlp.0.weight"].shape[0] == 32 and actor["mlp.2.weight"].shape == (16, 32)
+    assert not any("rnn" in key for key in actor)
+    assert float(actor["obs_normalizer.count"]) >= 16  # the rollouts' observations were counted
+    assert float(checkpoint["critic_state_dict"]["obs_normalizer.count"]) >= 16
+    config = json.loads((run / "config.json").read_text())
+    assert config["policy"] == "mlp" and config["mlp_hidden"] == [32, 16]
+    train_main([*TINY, "--iterations", "1", "--run-dir", str(run), "--resume"])
+    assert torch.load(run / "last.pt", weights_only=False)["iter"] == 2
+    eval_main(["--run-dir", str(run), "--episodes", "2", "--num-envs", "2"])
+    assert json.loads((run / "eval_last.json").read_text())["episodes"] == 2
+    with pytest.raises(ValueError, match="policy: expected one of"):
+        TrainConfig(policy="transformer")
+    with pytest.raises(ValueError, match="mlp_hidden"):
+        TrainConfig(policy="mlp", mlp_hidden=(64, 0))
