@@ -9,10 +9,11 @@ critic, 8 epochs) for a few iterations at each world count and, in the same run,
 * the PPO update; the rest of the loop is the collection phase (env + policy inference + rsl_rl's
   storage and logging).
 
-Each size runs twice: with rsl_rl's own recurrent model, whose update pass steps the LSTM over
-episodes padded to the rollout length (the baseline), and with ogmp's packed update
-(:class:`ogmp.train.packed_rnn.PackedRNNModel`, the default); the last column is the packed run's
-training rate over the padded one's.
+Each size runs three times: with rsl_rl's own recurrent model, whose update pass steps the LSTM over
+episodes padded to the rollout length (the baseline), with ogmp's packed update
+(:class:`ogmp.train.packed_rnn.PackedRNNModel`, the default), and with the feed-forward learner
+(``policy="mlp"``: MLP 256×256 actor and critic, observation normalisation); the last column is each
+run's training rate over the padded one's.
 
 It prints samples per second of the whole training loop and of the collection phase, each as a ratio
 to the env's own rate at the same number of worlds (goal: the whole loop at ≥ 60 %), and the update's
@@ -63,9 +64,12 @@ class Clock:
         setattr(self.owner, self.name, self.original)
 
 
-def measure(worlds: int, steps_per_env: int, iterations: int, packed: bool = True) -> dict[str, float]:
+def measure(
+    worlds: int, steps_per_env: int, iterations: int, packed: bool = True, policy: str = "lstm"
+) -> dict[str, float]:
     cfg = TrainConfig(
         packed_update=packed,
+        policy=policy,
         task="dive",
         oracle="prev",
         num_envs=worlds,
@@ -98,7 +102,7 @@ def main() -> None:
     parser.add_argument("--steps-per-env", type=int, nargs="+", default=[24, 64])
     parser.add_argument("--iterations", type=int, default=4)
     args = parser.parse_args()
-    print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches, LSTM 2×128 actor and critic")
+    print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches; LSTM 2×128 or MLP 256×256")
     print(
         f"{'worlds':>6} {'steps/env':>9} {'update':>7} {'env rate':>9} {'training':>9} {'ratio':>6} "
         f"{'collection':>10} {'ratio':>6} {'update share':>12} {'vs padded':>9}"
@@ -106,11 +110,11 @@ def main() -> None:
     for worlds in args.worlds:
         for steps in args.steps_per_env:
             baseline = None
-            for packed in (False, True):
-                r = measure(worlds, steps, args.iterations, packed)
+            for label, packed, policy in (("padded", False, "lstm"), ("packed", True, "lstm"), ("mlp", True, "mlp")):
+                r = measure(worlds, steps, args.iterations, packed, policy)
                 baseline = baseline or r["train_rate"]
                 print(
-                    f"{worlds:>6} {steps:>9} {'packed' if packed else 'padded':>7} {r['env_rate']:>9,.0f} "
+                    f"{worlds:>6} {steps:>9} {label:>7} {r['env_rate']:>9,.0f} "
                     f"{r['train_rate']:>9,.0f} {r['train_rate'] / r['env_rate']:>6.2f} {r['collection_rate']:>10,.0f} "
                     f"{r['collection_rate'] / r['env_rate']:>6.2f} {r['update_share']:>12.0%} "
                     f"{r['train_rate'] / baseline:>8.2f}×"
