@@ -29,8 +29,10 @@ from ogmp.oracles.srb_common import (
 
 __all__ = ["LQROracle"]
 
-#: default state weights over [θ' (3), p (3), ω' (3), v (3)]
-DEFAULT_LQR_Q = (200.0, 200.0, 200.0, 1000.0, 1000.0, 2000.0, 2.0, 2.0, 2.0, 20.0, 20.0, 20.0)
+#: default state weights over [θ' (3), p (3), ω' (3), v (3)]; position and velocity four times the MPC's:
+#: with no look-ahead the law lags the hops' landings, and at the MPC's weights it sank 3–4 cm below
+#: standing after them (0.97 % of parkour samples with a body in contact over 50 tracks, 0.40 % now)
+DEFAULT_LQR_Q = (200.0, 200.0, 200.0, 4000.0, 4000.0, 8000.0, 2.0, 2.0, 2.0, 80.0, 80.0, 80.0)
 #: default input weights over [F (3) N, τ̄' (3) N·m]
 DEFAULT_LQR_R = (1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2)
 
