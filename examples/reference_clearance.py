@@ -28,8 +28,8 @@ import warnings
 
 import numpy as np
 
-from ogmp.envs.replay import replay_reference
-from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, OracleWarning, PlatformTerrain, Track, make_oracle, select_mode
+from ogmp.envs.replay import replay_reference, replay_track_queries
+from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, OracleWarning, PlatformTerrain, make_oracle
 from ogmp.oracles.consistency import landing_spin, phase_wrenches
 from ogmp.oracles.plan import ModeTiming
 from ogmp.tasks import Platform, get_task
@@ -77,28 +77,6 @@ def dive_rows(oracle) -> dict:
         "spin": (min(spins), max(spins)),
         "stoppable": (min(stoppable), max(stoppable)),
     }
-
-
-def parkour_rows(oracle, tracks: int, seed: int = 0) -> dict[str, tuple[int, int, int, int]]:
-    rng = np.random.default_rng(seed)
-    counts: dict[str, list[int]] = {}
-    com_x = float(oracle.robot.com_offset_base[0])
-    for _ in range(tracks):
-        track = Track.random(rng, 3.0)
-        state = get_task("parkour").start_state(oracle.robot, "pace", {})
-        for _ in range(12):
-            mode, params = select_mode(track, state[0] + com_x)
-            ref = oracle.query(state, mode, params, terrain=track)
-            report = replay_reference(ref, "parkour", track)
-            c = counts.setdefault(mode, [0, 0, 0, 0])
-            c[0] += report.contacts
-            c[1] += len(report.contact)
-            c[2] += report.flight_contacts
-            c[3] += report.flight_samples
-            state = ref.states()[-1]
-            if state[0] > track.edges[-1]:
-                break
-    return {mode: tuple(v) for mode, v in counts.items()}
 
 
 def wrench_rows(oracle) -> dict[str, dict[str, float]]:
@@ -152,7 +130,7 @@ def main() -> None:
         print(f"\nparkour: {args.tracks} seeded 3 m training tracks, each query from the last reference's end")
         print(f"{'oracle':>7} {'mode':>6} {'samples in contact':>24} {'flight samples in contact':>27}")
         for name in args.oracles:
-            rows = parkour_rows(oracle_for(name, setup), args.tracks)
+            rows = replay_track_queries(oracle_for(name, setup), args.tracks)
             total = [sum(v[i] for v in rows.values()) for i in range(4)]
             for mode, (c, n, fc, fn) in [*sorted(rows.items()), ("all", tuple(total))]:
                 print(f"{name:>7} {mode:>6} {c:>8d} of {n:<6d} ({c / max(n, 1):5.1%}) {fc:>11d} of {fn:<6d}")

@@ -20,10 +20,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from ogmp.envs.core import TaskConfig
 from ogmp.envs.scene import Scene
-from ogmp.oracles import Reference
+from ogmp.oracles import Reference, Track, select_mode
 from ogmp.tasks import get_task
 
-__all__ = ["ReplayReport", "replay_reference"]
+__all__ = ["ReplayReport", "replay_reference", "replay_track_queries"]
 
 
 @dataclass
@@ -88,3 +88,31 @@ def replay_reference(
         bodies.append(tuple(name for name, hit in zip(scene.touch_bodies, found, strict=True) if hit))
     flight = ~np.asarray(reference.contact, dtype=bool).any(axis=1)
     return ReplayReport(np.array(contact), flight, bodies)
+
+
+def replay_track_queries(
+    oracle: Any, tracks: int, *, seed: int = 0, length: float = 3.0, queries: int = 12
+) -> dict[str, tuple[int, int, int, int]]:
+    """Chain ``oracle``'s queries along ``tracks`` seeded random parkour tracks (``length`` m; each query
+    from the previous reference's end state, the mode from :func:`ogmp.oracles.select_mode`, at most
+    ``queries`` per track) and replay every reference in the parkour scene. Per mode: (samples with a
+    non-foot body in contact, samples, flight samples in contact, flight samples)."""
+    rng = np.random.default_rng(seed)
+    counts: dict[str, list[int]] = {}
+    com_x = float(oracle.robot.com_offset_base[0])
+    for _ in range(tracks):
+        track = Track.random(rng, length)
+        state = get_task("parkour").start_state(oracle.robot, "pace", {})
+        for _ in range(queries):
+            mode, params = select_mode(track, state[0] + com_x)
+            ref = oracle.query(state, mode, params, terrain=track)
+            report = replay_reference(ref, "parkour", track)
+            c = counts.setdefault(mode, [0, 0, 0, 0])
+            c[0] += report.contacts
+            c[1] += len(report.contact)
+            c[2] += report.flight_contacts
+            c[3] += report.flight_samples
+            state = ref.states()[-1]
+            if state[0] > track.edges[-1]:
+                break
+    return {mode: (c[0], c[1], c[2], c[3]) for mode, c in counts.items()}

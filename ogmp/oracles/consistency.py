@@ -26,7 +26,15 @@ from ogmp.models.robot import RobotModel
 from ogmp.models.srb import SRBModel
 from ogmp.oracles.base import Reference
 from ogmp.oracles.terrain import FlatTerrain, Terrain, terrain_height
-from ogmp.rotations import cross, heading_yaw, quat_conjugate, quat_multiply, quat_to_matrix, rotvec_from_quat
+from ogmp.rotations import (
+    cross,
+    heading_yaw,
+    quat_conjugate,
+    quat_from_yaw,
+    quat_multiply,
+    quat_to_matrix,
+    rotvec_from_quat,
+)
 
 Array = NDArray[np.float64]
 
@@ -43,6 +51,11 @@ __all__ = [
     "phase_wrenches",
     "terrain_clearance",
 ]
+
+
+def _heading_matrix(q: Array) -> Array:
+    """The heading frame's rotation ``(3, 3)`` (x forward, y left, z up) of orientation ``q (4,)``."""
+    return quat_to_matrix(quat_from_yaw(heading_yaw(q)))
 
 
 def implied_wrenches(ref: Reference, robot: RobotModel) -> tuple[Array, Array, bool]:
@@ -161,9 +174,7 @@ def constraint_violation(
     n = ref.horizon
     f_max = 4.0 * robot.mass * 9.81 if f_max is None else f_max
     contact = ref.contact[:n]
-    yaw = float(heading_yaw(ref.quaternion[0]))
-    yaw_c, yaw_s = np.cos(yaw), np.sin(yaw)
-    Rh = np.array([[yaw_c, -yaw_s, 0.0], [yaw_s, yaw_c, 0.0], [0.0, 0.0, 1.0]])
+    Rh = _heading_matrix(ref.quaternion[0])
     fF = forces @ Rh  # foot-frame components (Rhᵀ f)
     tF = moments @ Rh
     l = float(robot.foot_half_length)
@@ -258,9 +269,7 @@ def phase_wrenches(ref: Reference, robot: RobotModel, *, mu: float = 0.5) -> Pha
                 takeoff[a:b] = True
             if a > 0 and not stance[a - 1]:
                 landing[a:b] = True
-    yaw = float(heading_yaw(ref.quaternion[0]))
-    c, s = np.cos(yaw), np.sin(yaw)
-    Rh = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    Rh = _heading_matrix(ref.quaternion[0])
     fF = forces @ Rh
     com_mid = 0.5 * (ref.com_position[1:] + ref.com_position[:-1])
     offset = com_mid[:, None, 2] - ref.foot_positions[:n, :, 2] - float(robot.nominal_com_height)
@@ -327,9 +336,7 @@ def landing_spin(ref: Reference, robot: RobotModel, *, mu: float = 0.5, toleranc
     in_contact = np.asarray(ref.contact[k_td], dtype=bool)
     offset = com[2] - feet[:, 2] - float(robot.nominal_com_height)
     bounds_f = force_profile(robot).per_foot(offset)
-    yaw = float(heading_yaw(ref.quaternion[k_td]))
-    c, s = np.cos(yaw), np.sin(yaw)
-    Rh = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    Rh = _heading_matrix(ref.quaternion[k_td])
     l, w = float(robot.foot_half_length), float(robot.foot_half_width)
     # variables per foot: [f (3, world), τ (3, foot frame)]; maximise −axis · Σ (r × f + Rh τ)
     cost, A_ub, b_ub, bounds = [], [], [], []

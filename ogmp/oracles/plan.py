@@ -29,7 +29,7 @@ from ogmp.oracles import kernels
 from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
 from ogmp.oracles.reference import BaseState, Reference
 from ogmp.oracles.terrain import FlatTerrain, PlatformTerrain, Terrain, terrain_height
-from ogmp.rotations import heading_yaw, quat_to_matrix
+from ogmp.rotations import heading_yaw, quat_from_rotvec, quat_to_matrix
 
 if TYPE_CHECKING:
     from ogmp.models.robot import RobotModel
@@ -392,15 +392,8 @@ def keep_out(
     ks = np.array([k for k in range(1, min(n, len(pose) - 1) + 1) if not contact[k].any()], dtype=np.int64)
     if len(ks) == 0:
         return ks, np.zeros((0, 3)), np.zeros(0)
-    # Rodrigues for every flight sample at once: R_k = exp([θ_k]×) R0
-    theta = pose[ks, 3:6]
-    angle = np.linalg.norm(theta, axis=1)
-    unit = theta / np.maximum(angle, 1e-12)[:, None]
-    K = np.zeros((len(ks), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -unit[:, 2], unit[:, 1], -unit[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = unit[:, 2], -unit[:, 1], unit[:, 0]
-    R = np.eye(3) + np.sin(angle)[:, None, None] * K + (1.0 - np.cos(angle))[:, None, None] * (K @ K)
-    rel = points @ np.swapaxes(R @ R0, 1, 2)  # (nk, p, 3) envelope points from the CoM, world axes
+    R = quat_to_matrix(quat_from_rotvec(pose[ks, 3:6])) @ R0  # every flight sample's orientation at once
+    rel = points @ np.swapaxes(R, 1, 2)  # (nk, p, 3) envelope points from the CoM, world axes
     low = pose[ks, 2][:, None] + rel[:, :, 2] < top + timing.flip_clearance
     reach = np.where(low, rel @ normal, np.inf).min(axis=1)
     keep = np.isfinite(reach)
@@ -762,12 +755,12 @@ def build_plan(
         z_to, z_land = ground0 + z_nom, ground0 + h + z_nom
         z_apex = max(z_to, z_land) + timing.jump_clearance
         T_s = timing.jump_stance
-        if timing.hop_profile == "ballistic" and terrain is _FLAT:  # no terrain to clear: the hop asked for
-            hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, 0.0, dt)
-        if timing.hop_profile == "ballistic" and terrain is not _FLAT:
-            hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_s, z_to, z_land,
-                               z_apex, w)  # fmt: skip
         if timing.hop_profile == "ballistic":
+            if terrain is _FLAT:  # no terrain to clear: the hop asked for
+                hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, 0.0, dt)
+            else:
+                hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_s, z_to, z_land,
+                                   z_apex, w)  # fmt: skip
             t_fl, T_s = hop.flight, hop.takeoff
             fwd, z_knots = hop.along, [(0.0, z0), *hop.z[1:]]
         else:
@@ -816,10 +809,11 @@ def build_plan(
         if timing.flip_schedule != "fixed":  # on control steps (above)
             T_s = math.ceil(T_s / dt - 1e-9) * dt
         v_up, D = flip_v, flip_D
+        push = flip_push(timing, v_up)
         if timing.flip_schedule == "fixed":
             reach = D
         else:  # the push travels too
-            reach = D + 0.5 * (D / t_fl) * flip_push(timing, v_up).time
+            reach = D + 0.5 * (D / t_fl) * push.time
         ground_land = _height(terrain, float(com0[0]) + reach * direction[0], float(com0[1]) + reach * direction[1])
         start_surface = ground_land + fall  # the platform top
         if z0 - (start_surface + z_nom) > timing.airborne_clearance:
@@ -841,7 +835,6 @@ def build_plan(
             # spun up at its end), the ballistic arc itself (so that Ξ_li flies it too), and the landing
             # (touchdown at the take-off extension, the fall stopped at a constant rate over the landing
             # stroke, then back up to standing)
-            push = flip_push(timing, v_up)
             T_p, e = push.time, push.extension
             v_h = D / t_fl
             s_h = 0.5 * v_h * T_p  # travel along the direction in the push

@@ -5,34 +5,20 @@ from __future__ import annotations
 
 import warnings
 
-import numpy as np
 import pytest
 
-from ogmp.envs.replay import replay_reference
-from ogmp.oracles import OracleWarning, Track, make_oracle, select_mode
+from ogmp.envs.replay import replay_track_queries
+from ogmp.oracles import OracleWarning, make_oracle
 from ogmp.oracles.plan import ModeTiming
-from ogmp.tasks import get_task
 
 
 def chained_contacts(oracle, tracks: int, seed: int = 0) -> tuple[int, int, int, int]:
-    """(samples with a non-foot body in contact, samples, flight samples in contact, flight samples)."""
-    rng = np.random.default_rng(seed)
-    totals = np.zeros(4, dtype=int)
-    com_x = float(oracle.robot.com_offset_base[0])
+    """(samples with a non-foot body in contact, samples, flight samples in contact, flight samples) over
+    every mode of :func:`replay_track_queries`."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OracleWarning)
-        for _ in range(tracks):
-            track = Track.random(rng, 3.0)
-            state = get_task("parkour").start_state(oracle.robot, "pace", {})
-            for _ in range(12):
-                mode, params = select_mode(track, state[0] + com_x)
-                ref = oracle.query(state, mode, params, terrain=track)
-                report = replay_reference(ref, "parkour", track)
-                totals += [report.contacts, len(report.contact), report.flight_contacts, report.flight_samples]
-                state = ref.states()[-1]
-                if state[0] > track.edges[-1]:
-                    break
-    return tuple(int(v) for v in totals)
+        rows = replay_track_queries(oracle, tracks, seed=seed)
+    return tuple(int(sum(row[i] for row in rows.values())) for i in range(4))
 
 
 @pytest.mark.parametrize("name", ["li", "prev"])
