@@ -9,26 +9,25 @@ import math
 __all__ = ["non_negative_float", "non_negative_int", "positive_float", "positive_int"]
 
 
-def positive_int(text: str) -> int:
-    """An argparse type: an integer ≥ 1."""
+def _integer(text: str, least: int, kind: str) -> int:
+    """``text`` as an integer ≥ ``least``, else an argparse error naming ``kind`` ("positive", ...)."""
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a {kind} integer, got {text!r}") from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"must be a {kind} integer, got {text!r}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer ≥ 1."""
+    return _integer(text, 1, "positive")
 
 
 def non_negative_int(text: str) -> int:
     """An argparse type: an integer ≥ 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return value
+    return _integer(text, 0, "non-negative")
 
 
 def non_negative_float(text: str) -> float:
