@@ -8,10 +8,13 @@
   actuator force ranges through their gears; URDF effort limits), and the vertical force each foot can
   press on the ground at a configuration before some joint of its leg saturates, through the foot's
   Jacobian (``τ = Jᵀ f``).
+* :func:`force_profile` and :func:`landing_limit`: that bound over the legs' extension, and the fastest
+  vertical touchdown (the highest drop) the legs can stop within their stroke without saturating.
 """
 
 from __future__ import annotations
 
+import math
 import pathlib
 from dataclasses import dataclass
 from typing import Any
@@ -31,6 +34,7 @@ __all__ = [
     "foot_force_bounds",
     "force_profile",
     "joint_torque_limits",
+    "landing_limit",
     "leg_configuration",
 ]
 
@@ -264,3 +268,34 @@ def force_profile(robot: RobotModel, lowest: float = -0.2, step: float = 0.01, r
     profile = ForceProfile(np.array(offsets)[order], np.array(bounds)[order], np.array(configurations)[order])
     _PROFILES[key] = profile
     return profile
+
+
+@dataclass(frozen=True)
+class LandingLimit:
+    """What the legs' stroke can stop: ``speed`` [m/s] the fastest vertical touchdown stopped between
+    ``touchdown`` and ``lowest`` [m] (base offsets above the nominal standing height), ``drop`` [m] the
+    height of a fall from rest that arrives at that speed (``speed² / 2 g``)."""
+
+    speed: float
+    drop: float
+    touchdown: float
+    lowest: float
+
+
+def landing_limit(robot: RobotModel, lowest: float = -0.2, touchdown: float | None = None,
+                  gravity: float = 9.81) -> LandingLimit:  # fmt: skip
+    """The fastest vertical touchdown the legs can stop, by energy: ``½ m v² = ∫ (Σ_feet F(s) − m g) ds``
+    from the touchdown extension down to ``lowest`` [m] below standing (default −0.2: the paper's test
+    env calls a base 0.3 m over the terrain a fall, 0.2 m under the packaged biped's standing height), with
+    ``F`` the :func:`force_profile` bound (the trunk level, both feet pressing). ``touchdown`` defaults to
+    the straightest leg of the profile. An upper bound: any pitch or spin left at touchdown, or a force
+    that does not stay at its bound through the stroke, stops less."""
+    profile = force_profile(robot, lowest=min(lowest, -0.2))
+    top = float(profile.offsets.max()) if touchdown is None else float(touchdown)
+    if not (math.isfinite(lowest) and math.isfinite(top) and lowest < top):
+        raise ValueError(f"lowest: must lie below the touchdown extension {top:.3f} m, got {lowest!r}")
+    s = np.linspace(lowest, top, 401)
+    net = profile.at(s).sum(axis=-1) - robot.mass * gravity
+    energy = float(np.sum((net[1:] + net[:-1]) * np.diff(s)) / 2)  # trapezoidal ∫ (F − m g) ds [J]
+    speed = math.sqrt(max(2.0 * energy / robot.mass, 0.0))
+    return LandingLimit(speed=speed, drop=speed**2 / (2 * gravity), touchdown=top, lowest=float(lowest))

@@ -126,3 +126,22 @@ def test_a_urdf_robot_gets_its_envelope_and_effort_limits(tmp_path: pathlib.Path
     np.testing.assert_array_equal(joint_torque_limits(robot), [7.0])
     # a vertical push at a sole 0.2 m ahead of the knee axis: 7 N·m / 0.2 m
     assert foot_force_bounds(robot)[0] == pytest.approx(35.0)
+
+
+def test_the_landing_limit_is_the_stroke_energy_of_the_force_profile(robot):
+    """½ m v² equals the work the legs' bound does against gravity over the stroke, summed here over the
+    profile's own tabulated points; a deeper stroke stops a faster touchdown; the packaged biped stops a
+    drop of about 1.37 m down to the test env's fall height, less than the dive's 1.75 m platform."""
+    from ogmp.models.limits import landing_limit
+
+    profile = force_profile(robot)
+    limit = landing_limit(robot)
+    s = profile.offsets
+    net = profile.bounds.sum(axis=1) - robot.mass * 9.81
+    work = float(np.sum((net[1:] + net[:-1]) / 2 * np.diff(s)))
+    assert 0.5 * robot.mass * limit.speed**2 == pytest.approx(work, rel=1e-3)
+    assert limit.drop == pytest.approx(limit.speed**2 / (2 * 9.81))
+    assert landing_limit(robot, lowest=-0.3).speed > limit.speed
+    assert 1.3 < limit.drop < 1.45
+    with pytest.raises(ValueError, match="lowest"):
+        landing_limit(robot, lowest=0.5)
