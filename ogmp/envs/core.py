@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import pathlib
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -21,13 +22,15 @@ from numpy.typing import NDArray
 from ogmp.envs import kernels
 from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
+from ogmp.models import RobotModel
+from ogmp.models.limits import force_profile
 from ogmp.oracles import MODES, Reference, make_oracle
-from ogmp.rotations import rotation_about
+from ogmp.rotations import quat_to_matrix, rotation_about
 from ogmp.tasks import get_task, task_names
 
 Array = NDArray[np.float64]
 
-__all__ = ["OBSERVATION_PARTS", "TaskConfig", "TaskCore", "observation_layout"]
+__all__ = ["OBSERVATION_PARTS", "TaskConfig", "TaskCore", "observation_layout", "proprioception_size"]
 
 #: observation parts: proprioception is always there; the rest can be chosen (paper Table II)
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
@@ -36,11 +39,18 @@ OBSERVATION_PARTS = ("clock", "mode", "heightmap")
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent")
 
 
+def proprioception_size(n_joints: int) -> int:
+    """The proprioceptive part's size: base height, quaternion, joints, base velocities, joint velocities."""
+    return 1 + 4 + n_joints + 3 + 3 + n_joints
+
+
 def observation_layout(config: TaskConfig, n_joints: int, mode_size: int) -> list[tuple[str, slice]]:
     """The observation vector's parts in order, as ``(name, slice)``: proprioception (base height above the
     terrain 1, orientation quaternion 4, joint positions ``n_joints``, base linear and angular velocity in
     the body frame 3 + 3, joint velocities ``n_joints``), then the configured ``clock`` (2), ``mode``
-    (``mode_size``) and ``heightmap`` (``heightmap_samples``) parts."""
+    (``mode_size``) and ``heightmap`` (``heightmap_samples``) parts, then, with ``config.history`` = H > 0,
+    ``history``: the proprioception and the joint targets (``n_joints``) of each of the H previous control
+    steps, newest first (``H · (proprioception + n_joints)``)."""
     sizes = [
         ("base_height", 1),
         ("orientation", 4),
@@ -51,6 +61,8 @@ def observation_layout(config: TaskConfig, n_joints: int, mode_size: int) -> lis
     ]
     optional = {"clock": 2, "mode": mode_size, "heightmap": config.heightmap_samples}
     sizes += [(name, optional[name]) for name in OBSERVATION_PARTS if name in config.observations]
+    if config.history:
+        sizes.append(("history", config.history * (proprioception_size(n_joints) + n_joints)))
     layout, start = [], 0
     for name, size in sizes:
         layout.append((name, slice(start, start + size)))
@@ -70,7 +82,16 @@ class TaskConfig:
     ``fall_height``, or the time limit ends an episode). ``track_options`` are passed to
     :meth:`Track.random` (element length, height and depth ranges); ``encoder`` is the path of a
     :func:`~ogmp.encoder.save_encoder` file whose latent becomes the mode command (else the documented
-    one-hot + parameters encoding).
+    one-hot + parameters encoding). ``robot_file`` is the robot's MJCF for the simulation and the
+    oracle's model (default: the packaged biped; another file must have its joints, actuators, feet and
+    ``nominal`` keyframe, as a symmetrised variant does).
+
+    ``history`` H appends the proprioception and joint targets of the H previous control steps to the
+    observation (0: none, the paper's). Reference state initialisation (training env only; the test env
+    always starts at the task's true start): ``rsi_fraction`` of the episodes start at a sample of the
+    task's oracle reference drawn uniformly over its first ``rsi_steps`` control steps (``None``: over the
+    first reference, a dive's whole flip), the reference chain continuing from there (see
+    :meth:`TaskCore.reset_world`). 0 is the paper's.
     """
 
     task: str = "dive"
@@ -111,6 +132,10 @@ class TaskConfig:
     landed_tilt: float = 30.0
     # a landed dive is a flip when the base turned 2π ± this [rad] about the commanded axis over the episode
     flip_turn_tolerance: float = math.pi / 4
+    robot_file: str | None = None
+    history: int = 0
+    rsi_fraction: float = 0.0
+    rsi_steps: int | None = None
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -138,6 +163,16 @@ class TaskConfig:
         ):  # fmt: skip
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {getattr(self, name)!r}")
+        if not (isinstance(self.history, int) and not isinstance(self.history, bool) and self.history >= 0):
+            raise ValueError(f"history: must be a non-negative integer of control steps, got {self.history!r}")
+        if not (isinstance(self.rsi_fraction, int | float) and 0.0 <= self.rsi_fraction <= 1.0):
+            raise ValueError(f"rsi_fraction: must lie in [0, 1], got {self.rsi_fraction!r}")
+        if self.rsi_steps is not None and not (
+            isinstance(self.rsi_steps, int) and not isinstance(self.rsi_steps, bool) and self.rsi_steps >= 1
+        ):
+            raise ValueError(f"rsi_steps: must be a positive integer of control steps or None, got {self.rsi_steps!r}")
+        if self.robot_file is not None and not pathlib.Path(self.robot_file).is_file():
+            raise ValueError(f"robot_file: no MJCF file at {self.robot_file!r}")
         if not math.isfinite(self.min_reward):
             raise ValueError(f"min_reward: must be finite, got {self.min_reward!r}")
 
@@ -187,14 +222,17 @@ class TaskCore:
     def __init__(self, config: TaskConfig, n_worlds: int = 1, *, nthread: int | None = None) -> None:
         self.config = config
         self.task = get_task(config.task)
-        scene = Scene(max_boxes=self.task.max_boxes, timestep=config.timestep)
+        scene = Scene(max_boxes=self.task.max_boxes, timestep=config.timestep, robot_file=config.robot_file)
         model = scene.template
         model.actuator_gainprm[:, 0] = config.kp
         model.actuator_biasprm[:, 1] = -config.kp
         model.actuator_biasprm[:, 2] = -config.kv
         self.sim = BatchedSim(n_worlds, scene, control_dt=config.control_dt, nthread=nthread)
         self.n_worlds = n_worlds
-        self.oracle = make_oracle(config.oracle, dt=config.control_dt, horizon=config.horizon, **config.oracle_options)
+        robot = None if config.robot_file is None else RobotModel.from_file(config.robot_file)
+        self.oracle = make_oracle(
+            config.oracle, robot, dt=config.control_dt, horizon=config.horizon, **config.oracle_options
+        )
         self.robot = self.oracle.robot
         self.modes = self.task.modes
         self.worlds = [_World(np.random.default_rng()) for _ in range(n_worlds)]
@@ -229,6 +267,11 @@ class TaskCore:
         self._heightmap_ahead = np.linspace(0.0, config.heightmap_length, config.heightmap_samples)
         self._rows = np.arange(N)
         self._last_ref: tuple[Array, Array] = (np.zeros((N, 3)), np.zeros((N, 4)))
+        # the observation history: (N, H, proprioception + nu), newest first; the last proprioception seen
+        n_prop = proprioception_size(self.sim.nu)
+        self._history = np.zeros((N, config.history, n_prop + self.sim.nu), dtype=np.float32)
+        self._last_proprio = np.zeros((N, n_prop), dtype=np.float32)
+        self._stance_pose = None  # joint positions over the legs' extension, for RSI in stance (lazy)
 
     def _mode_size(self) -> int:
         return self.encoder.model.latent if self.encoder is not None else len(self.modes) + 2
@@ -270,6 +313,66 @@ class TaskCore:
                 )
             world.latent = latent
         self._replan(i)
+        cfg = self.config
+        if not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options and world.rng.random() < cfg.rsi_fraction:
+            self._start_on_reference(i)
+        if cfg.history:  # the past before the episode: its first state, held with its joint targets
+            self._last_proprio[i] = self._proprioception(np.array([i]))[0]
+            self._history[i] = np.concatenate([self._last_proprio[i], self.sim.ctrl[i]])[None, :]
+
+    def _start_on_reference(self, i: int) -> None:
+        """Reference state initialisation of world ``i`` (just reset at its true start, its first reference
+        queried): draw a step ``j`` uniformly over the first ``rsi_steps`` of the task's reference chain
+        (the next reference queried from the end of the one before, as the env would re-plan on it), put the
+        base at that sample's pose and velocity, the joints at the nominal pose in flight or, with a foot in
+        planned contact, at the leg pose that holds the base at its height over the terrain
+        (:func:`~ogmp.models.limits.force_profile`'s inverse kinematics; the robot then lowered until its
+        lowest sole is on the terrain, which a tilted trunk lifts by up to about 2 cm), raise the robot out of
+        any penetration, and continue the reference from sample ``j``."""
+        world = self.worlds[i]
+        ref = world.ref
+        assert ref is not None
+        span = ref.horizon if self.config.rsi_steps is None else self.config.rsi_steps
+        j = int(world.rng.integers(0, span))
+        while j >= ref.horizon:  # further along the chain: query from the reference's end, as a re-plan would
+            j -= ref.horizon
+            self._replan(i, state=ref.states()[-1])
+            ref = world.ref
+        pos, quat = ref.position[j], ref.quaternion[j]
+        qpos = self.nominal_q.copy()
+        qpos[:3], qpos[3:7] = pos, quat
+        if ref.contact[j].any():
+            ground = self.terrain_height(pos[None, :1], pos[None, 1:2], np.array([i]))[0, 0]
+            qpos[7:] = self._stance_joints(pos[2] - ground - self.robot.nominal_base_height)
+        qvel = np.zeros(self.sim.nv)
+        qvel[:3] = ref.linear_velocity[j]
+        qvel[3:6] = quat_to_matrix(quat).T @ ref.angular_velocity[j]  # MuJoCo's free joint: body-frame ω
+        self.sim.reset(i, qpos=qpos, qvel=qvel)
+        data = self.sim.data(i)
+        if ref.contact[j].any():  # a tilted trunk lifts the soles: lower the robot onto the terrain
+            soles = np.array([data.site_xpos[data.model.site(name).id] for name in self.robot.foot_names])
+            gap = float(np.min(soles[:, 2] - self.terrain_height(soles[None, :, 0], soles[None, :, 1], np.array([i]))[0]))
+            if gap > 0:
+                qpos[2] -= gap
+                self.sim.reset(i, qpos=qpos, qvel=qvel)
+                data = self.sim.data(i)
+        depth = max((-data.contact[k].dist for k in range(data.ncon)), default=0.0)
+        if depth > 0:  # the sample's pose puts a geom into the terrain: lift the robot clear of it
+            qpos[2] += depth + 1e-3
+            self.sim.reset(i, qpos=qpos, qvel=qvel)
+        self.ref_starts[i] = -j  # sample j is compared with the state now: steps - ref_starts = j
+        axis = self._turn_axis[i]
+        self._turned[i] = float(np.sum(rotation_about(ref.quaternion[:j], ref.quaternion[1 : j + 1], axis)))
+        self._last_quaternion[i] = self.sim.state[i, self.sim.qpos_columns][3:7]
+
+    def _stance_joints(self, offset: float) -> Array:
+        """Joint positions ``(nu,)`` that hold the base ``offset`` [m] above its nominal standing height with
+        the feet under their nominal points (interpolated over the legs' tabulated extensions)."""
+        if self._stance_pose is None:
+            profile = force_profile(self.robot)
+            self._stance_pose = (profile.offsets, profile.configurations[:, 7:])  # Pinocchio order = MuJoCo's
+        offsets, joints = self._stance_pose
+        return np.array([np.interp(offset, offsets, joints[:, k]) for k in range(joints.shape[1])])
 
     def _check_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
         """``options`` as a dict of known keys with values of the right kind; ``ValueError`` naming the key."""
@@ -300,9 +403,10 @@ class TaskCore:
         idx = self._rows if worlds is None else np.asarray(worlds, dtype=np.int64)
         return self.terrain.height(x, y, idx)
 
-    def _replan(self, i: int) -> None:
+    def _replan(self, i: int, state: Array | None = None) -> None:
+        """Query world ``i``'s next reference from its base state (or ``state (13,)``)."""
         world = self.worlds[i]
-        state = self.sim.base_state(i)
+        state = self.sim.base_state(i) if state is None else state
         terrain = self.task.oracle_terrain(world.variant, self.config)
         if world.command is not None:
             mode, params = world.command
@@ -373,6 +477,10 @@ class TaskCore:
         used_up = (self.steps - self.ref_starts >= self._ref_horizon) & ~(terminated | truncated)
         for i in np.flatnonzero(used_up):
             self._replan(int(i))
+        if self.config.history:  # the step just taken becomes the newest past step
+            self._history[:, 1:] = self._history[:, :-1]
+            self._history[:, 0, : self._last_proprio.shape[1]] = self._last_proprio
+            self._history[:, 0, self._last_proprio.shape[1] :] = actions
         return self.observations(), rewards, terminated, truncated, info
 
     def _ref_sample(self, i: int) -> int:
@@ -432,21 +540,18 @@ class TaskCore:
         the base)."""
         cfg = self.config
         idx = self._rows if worlds is None else np.asarray(worlds, dtype=np.int64)
-        state = self.sim.state[idx]
-        qpos, qvel = state[:, self.sim.qpos_columns], state[:, self.sim.qvel_columns]
-        _, v_body = kernels.base_readout(self.sim.state, idx, self.sim.nq)
+        qpos = self.sim.state[idx][:, self.sim.qpos_columns]
         use_map = "heightmap" in cfg.observations
         ahead = self._heightmap_ahead if use_map else self._heightmap_ahead[:0]
         x = qpos[:, :1] + np.concatenate([[0.0], ahead])[None, :]  # under the base, then ahead
         h = self.terrain_height(x, np.broadcast_to(qpos[:, 1:2], x.shape), idx)
         out = np.empty((len(idx), self.obs_size), dtype=np.float32)
         part = dict(self.layout)
-        out[:, part["base_height"]] = (qpos[:, 2] - h[:, 0])[:, None]
-        out[:, part["orientation"]] = qpos[:, 3:7]
-        out[:, part["joint_positions"]] = qpos[:, 7:]
-        out[:, part["base_linear_velocity"]] = v_body  # Rᵀ v: world to body
-        out[:, part["base_angular_velocity"]] = qvel[:, 3:6]  # MuJoCo's free-joint ω is already in the body frame
-        out[:, part["joint_velocities"]] = qvel[:, 6:]
+        proprio = self._proprioception(idx, h[:, 0])
+        out[:, : proprio.shape[1]] = proprio
+        if cfg.history:
+            self._last_proprio[idx] = proprio
+            out[:, part["history"]] = self._history[idx].reshape(len(idx), -1)
         if "clock" in cfg.observations:
             phase = self._ref_phase[idx, self._ref_samples(idx)]
             out[:, part["clock"]] = np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], axis=1)
@@ -454,6 +559,24 @@ class TaskCore:
             out[:, part["mode"]] = self._mode_codes[idx]
         if use_map:
             out[:, part["heightmap"]] = h[:, 1:] - h[:, :1]
+        return out
+
+    def _proprioception(self, idx: NDArray[np.int64], ground: Array | None = None) -> NDArray[np.float32]:
+        """``(n, proprioception)`` of ``worlds``: base height above the terrain ``ground (n,)`` under it
+        (default: looked up), quaternion, joint positions, body-frame base velocities, joint velocities."""
+        state = self.sim.state[idx]
+        qpos, qvel = state[:, self.sim.qpos_columns], state[:, self.sim.qvel_columns]
+        if ground is None:
+            ground = self.terrain_height(qpos[:, :1], qpos[:, 1:2], idx)[:, 0]
+        _, v_body = kernels.base_readout(self.sim.state, idx, self.sim.nq)
+        nj = qpos.shape[1] - 7
+        out = np.empty((len(idx), proprioception_size(nj)), dtype=np.float32)
+        out[:, 0] = qpos[:, 2] - ground
+        out[:, 1:5] = qpos[:, 3:7]
+        out[:, 5 : 5 + nj] = qpos[:, 7:]
+        out[:, 5 + nj : 8 + nj] = v_body  # Rᵀ v: world to body
+        out[:, 8 + nj : 11 + nj] = qvel[:, 3:6]  # MuJoCo's free-joint ω is already in the body frame
+        out[:, 11 + nj :] = qvel[:, 6:]
         return out
 
     def mode_encoding(self, ref: Reference) -> Array:

@@ -17,6 +17,8 @@ The terrain's surface equals :meth:`Track.height_at` (checked by ray casts in th
 from __future__ import annotations
 
 import copy
+import os
+import pathlib
 
 import mujoco
 import numpy as np
@@ -45,16 +47,26 @@ class Scene:
     foot_geoms : tuple of str
         The robot's foot geoms; every other robot body gets a contact sensor for the terrain
         (``touch_<body>``, :attr:`touch_sensor_slice` of the sensor data).
+    robot_file : str or path, optional
+        The robot's MJCF (default: the packaged biped); it must have the packaged biped's actuators,
+        ``nominal`` keyframe and foot geoms.
     """
 
     def __init__(
-        self, max_boxes: int = 48, timestep: float = 0.002, foot_geoms: tuple[str, ...] = ("L_foot", "R_foot")
+        self,
+        max_boxes: int = 48,
+        timestep: float = 0.002,
+        foot_geoms: tuple[str, ...] = ("L_foot", "R_foot"),
+        robot_file: str | os.PathLike | None = None,
     ) -> None:
         if not (isinstance(max_boxes, int) and max_boxes >= 1):
             raise ValueError(f"max_boxes: must be a positive integer, got {max_boxes!r}")
         if not (np.isfinite(timestep) and timestep > 0):
             raise ValueError(f"timestep: must be a positive number of seconds, got {timestep!r}")
-        spec = mujoco.MjSpec.from_file(str(biped_mjcf_path()))
+        path = biped_mjcf_path() if robot_file is None else pathlib.Path(robot_file)
+        if not path.is_file():
+            raise ValueError(f"robot_file: no MJCF file at {str(path)!r}")
+        spec = mujoco.MjSpec.from_file(str(path))
         spec.option.timestep = timestep
         # the terrain boxes move after compilation, so the world body's precomputed bounding-volume
         # hierarchy would cull their contacts: collide with broad phase and narrow phase only

@@ -378,3 +378,44 @@ def scaled_variant(src_path: str | pathlib.Path, dst_path: str | pathlib.Path, m
     dst.parent.mkdir(parents=True, exist_ok=True)
     tree.write(dst, encoding="utf-8", xml_declaration=False)
     return dst
+
+
+def _mirrored(elem: ET.Element, attr: str) -> str | None:
+    """``elem``'s position or quaternion attribute mirrored in the xz-plane: (x, −y, z) or (w, −x, y, −z)."""
+    value = elem.get(attr)
+    if value is None:
+        return None
+    v = [float(s) for s in value.split()]
+    v = [v[0], -v[1], v[2]] if attr == "pos" else [v[0], -v[1], v[2], -v[3]]
+    return " ".join(repr(x + 0.0) for x in v)
+
+
+def symmetrised_variant(src_path: str | pathlib.Path, dst_path: str | pathlib.Path) -> pathlib.Path:
+    """Write a copy of a biped MJCF whose right leg is the exact mirror (in the base's xz-plane) of its left.
+
+    Every ``R_*`` body takes the placement, inertial, geometry and sites of its ``L_*`` partner with
+    positions ``(x, y, z) → (x, −y, z)`` and quaternions ``(w, x, y, z) → (w, −x, y, −z)``; the right leg's
+    joints (names, axes and ranges, which are already the mirrors of the left's in the packaged biped) are
+    kept. The packaged biped's legs differ slightly in their hips' masses and inertias; the variant's
+    rollouts mirror exactly. ``ValueError`` if the two legs' element trees differ in shape."""
+    tree = ET.parse(src_path)
+    bodies = {b.get("name"): b for b in tree.getroot().iter("body")}
+    for name, right in bodies.items():
+        if not (name and name.startswith("R_")) or "L_" + name[2:] not in bodies:
+            continue
+        left = bodies["L_" + name[2:]]
+        for tag in ("inertial", "geom", "site"):
+            l_elems, r_elems = left.findall(tag), right.findall(tag)
+            if len(l_elems) != len(r_elems):
+                raise ValueError(f"src_path: body {name!r} has {len(r_elems)} <{tag}>, its partner {len(l_elems)}")
+            for l_elem, r_elem in zip(l_elems, r_elems, strict=True):
+                for attr, value in l_elem.attrib.items():
+                    if attr != "name":
+                        r_elem.set(attr, _mirrored(l_elem, attr) if attr in ("pos", "quat") else value)
+        for attr in ("pos", "quat"):
+            if left.get(attr) is not None:
+                right.set(attr, _mirrored(left, attr))
+    dst = pathlib.Path(dst_path)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tree.write(dst, encoding="utf-8", xml_declaration=False)
+    return dst

@@ -80,7 +80,9 @@ class ModeTiming:
     flip_push_stroke: float = 0.15  # m
     flip_extension: float = 0.15  # m
     flip_spinup: float = 0.1  # s
-    flip_landing_stroke: float = 0.45  # m
+    # m: the bottom of the landing base 0.35 m over the ground, 5 cm above the paper's test-env fall
+    # line of 0.3 m and within the legs' inverse kinematics (0.45 went to 0.20 m, a "fall" if tracked)
+    flip_landing_stroke: float = 0.27
     # s, from the bottom of the landing back up to standing (a cosine: 0.3 m in 0.6 s asks 0.4 g at most;
     # it may run on past the flip's natural length, where the next query takes over)
     flip_recovery: float = 0.6

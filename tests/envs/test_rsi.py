@@ -1,0 +1,100 @@
+"""Reference state initialisation and the observation history of the task core."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ogmp.envs.core import TaskConfig, TaskCore, proprioception_size
+from ogmp.rotations import quat_to_matrix
+
+
+@pytest.fixture(scope="module")
+def rsi_core():
+    return TaskCore(TaskConfig.dive(rsi_fraction=1.0), 1)
+
+
+def test_rsi_starts_on_a_reference_sample_and_continues_the_reference_from_it(rsi_core):
+    core = rsi_core
+    seen_air = seen_stance = 0
+    for seed in range(12):
+        core.reset_world(0, seed=seed)
+        ref = core.worlds[0].ref
+        j = int(-core.ref_starts[0])
+        assert 0 <= j < ref.horizon
+        qpos = core.sim.state[0, core.sim.qpos_columns]
+        qvel = core.sim.state[0, core.sim.qvel_columns]
+        np.testing.assert_allclose(qpos[:2], ref.position[j, :2], atol=1e-12)
+        assert abs(qpos[2] - ref.position[j, 2]) < 0.03  # moved onto (not into) the terrain by centimetres at most
+        np.testing.assert_allclose(qpos[3:7], ref.quaternion[j], atol=1e-12)
+        np.testing.assert_allclose(qvel[:3], ref.linear_velocity[j], atol=1e-12)
+        np.testing.assert_allclose(quat_to_matrix(qpos[3:7]) @ qvel[3:6], ref.angular_velocity[j], atol=1e-9)
+        data = core.sim.data(0)
+        assert all(data.contact[k].dist > -1e-6 for k in range(data.ncon))  # nothing starts inside the terrain
+        if ref.contact[j].any():
+            seen_stance += 1  # the legs hold the base at its height: a foot sole on the terrain
+            corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+            lowest = np.inf
+            for name in ("L_foot", "R_foot"):
+                g = data.model.geom(name).id
+                points = data.geom_xpos[g] + (corners * data.model.geom_size[g]) @ data.geom_xmat[g].reshape(3, 3).T
+                lowest = min(lowest, points[:, 2].min())
+            ground = core.terrain_height(qpos[None, :1], qpos[None, 1:2])[0, 0]
+            assert 0.0 <= lowest - ground < 2e-3
+        else:
+            seen_air += 1
+            np.testing.assert_allclose(qpos[7:], core.nominal_q[7:])
+        # the state after the next step is compared with the reference's next sample
+        core.step(np.zeros((1, core.sim.nu)))
+        np.testing.assert_allclose(core._last_ref[0][0], ref.position[min(j + 1, ref.horizon)])
+    assert seen_air and seen_stance
+
+
+def test_the_test_env_and_explicit_starts_ignore_rsi():
+    core = TaskCore(TaskConfig.dive(rsi_fraction=1.0).as_test(), 1)
+    for seed in range(3):
+        core.reset_world(0, seed=seed)
+        assert core.ref_starts[0] == 0
+    train = TaskCore(TaskConfig.dive(rsi_fraction=1.0), 1)
+    train.reset_world(0, seed=0, options={"qpos": train.task.start_qpos(train.nominal_q, train.task.draw_variant(
+        np.random.default_rng(0), train.config, {"height": 1.2}))})  # fmt: skip
+    assert train.ref_starts[0] == 0
+
+
+def test_rsi_along_a_parkour_chain_queries_the_next_references():
+    core = TaskCore(TaskConfig.parkour(oracle="li", rsi_fraction=1.0, rsi_steps=90), 1)
+    later = 0
+    for seed in range(8):
+        core.reset_world(0, seed=seed)
+        later += core.worlds[0].ref.mode.mode != "pace" or core.sim.state[0, 1] > 0.5  # moved on along the track
+        assert 0 <= -core.ref_starts[0] < core.worlds[0].ref.horizon
+    assert later
+
+
+def test_the_history_holds_the_previous_proprioception_and_joint_targets():
+    core = TaskCore(TaskConfig.dive(history=2), 2)
+    for i in range(2):
+        core.reset_world(i, seed=i)
+    n_prop, nu = proprioception_size(core.sim.nu), core.sim.nu
+    hist = dict(core.layout)["history"]
+    obs0 = core.observations()
+    first = obs0[:, hist].reshape(2, 2, n_prop + nu)
+    for k in range(2):  # before the episode: its first state, held at its joint positions
+        np.testing.assert_array_equal(first[:, k, :n_prop], obs0[:, :n_prop])
+        np.testing.assert_allclose(first[:, k, n_prop:], core.sim.ctrl, rtol=1e-6)
+    a1 = np.full((2, nu), 0.05)
+    obs1, *_ = core.step(a1)
+    a2 = np.full((2, nu), -0.05)
+    obs2, *_ = core.step(a2)
+    h2 = obs2[:, hist].reshape(2, 2, n_prop + nu)
+    np.testing.assert_array_equal(h2[:, 0, :n_prop], obs1[:, :n_prop])
+    np.testing.assert_allclose(h2[:, 0, n_prop:], a2, rtol=1e-6)
+    np.testing.assert_array_equal(h2[:, 1, :n_prop], obs0[:, :n_prop])
+    np.testing.assert_allclose(h2[:, 1, n_prop:], a1, rtol=1e-6)
+
+
+@pytest.mark.parametrize(("field", "value"), [("rsi_fraction", 1.5), ("history", -1), ("rsi_steps", 0),
+                                              ("robot_file", "/no/such.xml")])  # fmt: skip
+def test_bad_rsi_and_history_settings_are_named(field, value):
+    with pytest.raises(ValueError, match=field):
+        TaskConfig.dive(**{field: value})

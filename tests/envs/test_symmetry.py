@@ -1,0 +1,75 @@
+"""The left-right mirror of observations and actions (ogmp.envs.symmetry), checked against the simulation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ogmp.envs.core import TaskConfig, TaskCore
+from ogmp.envs.symmetry import mirror_map
+from ogmp.models import biped_mjcf_path, symmetrised_variant
+
+
+@pytest.fixture(scope="module")
+def symmetric_file(tmp_path_factory):
+    return str(symmetrised_variant(biped_mjcf_path(), tmp_path_factory.mktemp("robot") / "symmetric.xml"))
+
+
+def _mirrored_pair(robot_file, steps, seed=0):
+    """A left flip driven by random joint targets and a right flip driven by their mirrors: the mirror of
+    the first world's observations and the second's, per step."""
+    core = TaskCore(TaskConfig.dive(oracle="prev", history=2, robot_file=robot_file).as_test(), 2)
+    mirror = mirror_map(core)
+    core.reset_world(0, seed=3, options={"height": 1.2, "direction": "left"})
+    core.reset_world(1, seed=3, options={"height": 1.2, "direction": "right"})
+    rng = np.random.default_rng(seed)
+    pairs = [(mirror.observations(core.observations()[:1]), core.observations()[1:])]
+    for _ in range(steps):
+        a = rng.normal(0.0, 0.05, (1, core.sim.nu))
+        obs, *_ = core.step(np.vstack([a, mirror.actions(a)]))
+        pairs.append((mirror.observations(obs[:1]), obs[1:]))
+    return pairs
+
+
+def test_mirroring_twice_is_the_identity_and_swaps_left_and_right_flips():
+    core = TaskCore(TaskConfig.dive(history=3), 1)
+    mirror = mirror_map(core)
+    rng = np.random.default_rng(1)
+    for direction in ("front", "back", "left", "right"):
+        core.reset_world(0, seed=2, options={"direction": direction})
+        obs = core.observations() + rng.normal(0, 1, (1, core.obs_size)).astype(np.float32) * (
+            np.arange(core.obs_size) < dict(core.layout)["clock"].start
+        )  # proprioception perturbed, the mode command kept a valid code
+        np.testing.assert_array_equal(mirror.observations(mirror.observations(obs)), obs)
+        tensor = torch.as_tensor(obs)
+        torch.testing.assert_close(mirror.observations(tensor), torch.as_tensor(mirror.observations(obs)))
+    a = rng.normal(size=(5, core.sim.nu))
+    np.testing.assert_array_equal(mirror.actions(mirror.actions(a)), a)
+    # the left flip's command mirrors into the right flip's, front and back into themselves
+    codes = {}
+    for direction in ("front", "back", "left", "right"):
+        core.reset_world(0, seed=2, options={"direction": direction, "height": 1.3})
+        codes[direction] = core.observations()[0, dict(core.layout)["mode"]]
+    swap = {"front": "front", "back": "back", "left": "right", "right": "left"}
+    mode = dict(core.layout)["mode"]
+    for d, m in swap.items():
+        full = np.zeros((1, core.obs_size), dtype=np.float32)
+        full[0, mode] = codes[d]
+        np.testing.assert_allclose(mirror.observations(full)[0, mode], codes[m], atol=1e-6)
+    # hip yaw and roll change sign, pitch, knee and ankle do not; left and right swap
+    assert mirror.action_sign.tolist() == [-1, -1, 1, 1, 1] * 2
+    assert mirror.action_index.tolist() == [5, 6, 7, 8, 9, 0, 1, 2, 3, 4]
+
+
+def test_a_mirrored_action_sequence_mirrors_the_rollout_exactly_on_the_symmetrised_biped(symmetric_file):
+    for mirrored, other in _mirrored_pair(symmetric_file, steps=20):
+        np.testing.assert_allclose(mirrored, other, rtol=0, atol=1e-9)
+
+
+def test_on_the_packaged_biped_the_mirror_holds_within_its_legs_asymmetry():
+    """Its right hip bodies are 1-8 % off the left's inertia: over the first 10 steps (the stance on the
+    platform) the mirrored rollout stays within 0.05 of the other (measured: 0.011)."""
+    errors = [np.abs(m - o).max() for m, o in _mirrored_pair(None, steps=10)]
+    assert max(errors) < 0.05
+    assert max(errors) > 1e-6  # the asymmetry is real: not the symmetrised variant by accident
