@@ -10,7 +10,9 @@ Python, is the env's overhead, so the ratio env rate / ceiling is the share of t
 spends in physics. (An independent rollout of the same worlds would not see the env's resets, whose
 fresh impacts cost the constraint solver more than robots at rest, and would flatter the ratio or
 not depending on where its robots come to lie.) It prints the ratio, then the extra cost of each
-oracle backend in the loop (the same batched env with li, lqr, prev and mpc, 16 worlds), and the
+oracle backend in the loop (the same batched env with li, lqr, prev and mpc, 16 worlds), the training
+env with reference state initialisation on (``rsi_fraction`` 0.5, 64 worlds, prev; its episodes start
+mid-reference and end sooner, so its resets and their oracle queries come more often), and the
 speed-up over the paper's code, which stepped its parkour env at about 53 and its dive env at about
 66 control steps per second on this machine (``shared/reference``; not re-measured here).
 
@@ -74,23 +76,28 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=4.0, help="timing per configuration")
     parser.add_argument("--worlds", type=int, nargs="+", default=list(WORLDS), help="world counts (preview oracle)")
     parser.add_argument("--oracles", nargs="+", default=["prev", "li", "lqr", "mpc"], help="oracles in the loop")
+    parser.add_argument("--rsi", type=float, default=0.5, help="rsi_fraction of the RSI rows (0: no RSI rows)")
     args = parser.parse_args()
     print(f"{os.cpu_count()} CPUs; fixed action = nominal joint targets; episodes reset as they end")
     header = f"{'env':<18} {'oracle':<6} {'worlds':>6} {'env steps/s':>12} {'bare physics':>13} {'ratio':>6}"
     print(f"{header} {'vs paper':>9}")
-    for env_id in PAPER_RATE:
-        for oracle in args.oracles:
-            for n in args.worlds if oracle == "prev" else (16,):
-                env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", oracle=oracle)
-                env.reset(seed=0)
-                action = np.repeat(env.unwrapped.core.nominal_q[7:][None], n, axis=0)
-                for _ in range(5):  # warm-up
-                    env.step(action)
-                rate, ceiling = rates(env, action, n, args.seconds)
-                print(
-                    f"{env_id:<18} {oracle:<6} {n:>6} {rate:>12,.0f} {ceiling:>13,.0f} {rate / ceiling:>6.2f}"
-                    f" {rate / PAPER_RATE[env_id]:>8.1f}×"
-                )
+    rows = [(env_id, oracle, n, 0.0) for env_id in PAPER_RATE for oracle in args.oracles
+            for n in (args.worlds if oracle == "prev" else (16,))]  # fmt: skip
+    if args.rsi > 0:
+        rows += [(env_id, "prev", 64, args.rsi) for env_id in PAPER_RATE]
+    for env_id, oracle, n, rsi in rows:
+        options = {"oracle": oracle, **({"rsi_fraction": rsi} if rsi else {})}
+        env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **options)
+        env.reset(seed=0)
+        action = np.repeat(env.unwrapped.core.nominal_q[7:][None], n, axis=0)
+        for _ in range(5 if not rsi else 200):  # warm-up (RSI: its first resets fill the oracle's caches)
+            env.step(action)
+        rate, ceiling = rates(env, action, n, args.seconds)
+        label = oracle if not rsi else f"{oracle}+rsi"
+        print(
+            f"{env_id:<18} {label:<6} {n:>6} {rate:>12,.0f} {ceiling:>13,.0f} {rate / ceiling:>6.2f}"
+            f" {rate / PAPER_RATE[env_id]:>8.1f}×"
+        )
 
 
 if __name__ == "__main__":

@@ -17,9 +17,15 @@ __all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``ogmp-eval --run-dir DIR [--episodes 100]``: the policy in the paper's test environment."""
+    """``ogmp-eval --run-dir DIR | --policy NAME [--episodes 100]``: a policy in the paper's test environment."""
     parser = argparse.ArgumentParser(prog="ogmp-eval", description="Evaluate a trained policy.")
-    parser.add_argument("--run-dir", type=pathlib.Path, required=True)
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--run-dir", type=pathlib.Path, help="a training run's directory")
+    source.add_argument("--policy", help="a shipped policy by name (ogmp/policies: e.g. dive)")
+    parser.add_argument(
+        "--ship", metavar="NAME", default=None,
+        help="evaluate --run-dir's checkpoint and package it as the shipped policy NAME, with its model card",
+    )  # fmt: skip
     parser.add_argument("--checkpoint", default="last.pt")
     parser.add_argument("--episodes", type=positive_int, default=100)
     parser.add_argument("--num-envs", type=positive_int, default=10)
@@ -36,6 +42,25 @@ def main(argv: list[str] | None = None) -> None:
     from ogmp.train import evaluate
     from ogmp.train.trainer import RunSetupError
 
+    if args.policy is not None:
+        from ogmp.policies import policy_dir
+
+        if args.ship or args.curve:
+            parser.error("--ship and --curve take a --run-dir")
+        try:
+            args.run_dir = policy_dir(args.policy)
+        except ValueError as err:
+            parser.error(str(err))
+    if args.ship is not None:
+        from ogmp.train.shipping import ship_policy
+
+        try:
+            folder = ship_policy(args.run_dir, args.ship, checkpoint=args.checkpoint, episodes=args.episodes,
+                                 seed=args.seed)  # fmt: skip
+        except (RunSetupError, ValueError) as err:
+            parser.error(str(err))
+        print(f"wrote {folder} ({(folder / 'MODEL_CARD.md').read_text().splitlines()[0]})")
+        return
     try:
         if args.curve:
             _curve(args)
@@ -48,7 +73,8 @@ def main(argv: list[str] | None = None) -> None:
     summary = result.summary()
     for key, value in summary.items():
         print(f"{key:>18}: {value:.3f}" if isinstance(value, float) else f"{key:>18}: {value}")
-    write_json(args.run_dir / f"eval_{pathlib.Path(args.checkpoint).stem}.json", summary)
+    if args.policy is None:  # a shipped policy's folder is the package's: its eval.json is the card's
+        write_json(args.run_dir / f"eval_{pathlib.Path(args.checkpoint).stem}.json", summary)
     if args.video is not None:
         _video(args.run_dir, args.checkpoint, args.video, 0 if args.seed is None else args.seed)
 

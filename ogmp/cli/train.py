@@ -10,7 +10,7 @@ import argparse
 import math
 import pathlib
 
-from ogmp.cli.argtypes import non_negative_float, non_negative_int, positive_int
+from ogmp.cli.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
 from ogmp.envs.core import OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
@@ -89,6 +89,9 @@ def main(argv: list[str] | None = None) -> None:
         help="PPO mini-batches per epoch (must divide --num-envs: each holds whole worlds)",
     )
     parser.add_argument("--epochs", type=positive_int, default=defaults.epochs, help="PPO epochs per iteration")
+    parser.add_argument(
+        "--learning-rate", type=positive_float, default=defaults.learning_rate, help="PPO's (fixed) learning rate"
+    )
     parser.add_argument("--iterations", type=positive_int, default=100)
     parser.add_argument("--save-interval", type=positive_int, default=10)
     parser.add_argument(
@@ -117,6 +120,22 @@ def main(argv: list[str] | None = None) -> None:
         help="the learner: the paper's recurrent LSTM, or a feed-forward MLP with observation normalisation",
     )  # fmt: skip
     parser.add_argument("--mlp-hidden", type=positive_int, nargs="+", default=[256, 256], help="MLP layer sizes")
+    parser.add_argument(
+        "--history", type=non_negative_int, default=defaults.history,
+        help="past control steps of proprioception and joint targets in the observation (0: none)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--rsi", type=non_negative_float, default=defaults.rsi_fraction,
+        help="fraction of training episodes started at a random sample of the oracle's reference (0: none)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--rsi-steps", type=positive_int, default=None,
+        help="RSI draws its start over this many control steps of the reference chain (default: the first reference)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--symmetry", choices=("none", "augment", "loss", "both"), default=defaults.symmetry,
+        help="use the left-right mirror: mirrored samples in the PPO update, a mirror loss, or both (--policy mlp)",
+    )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -143,11 +162,16 @@ def main(argv: list[str] | None = None) -> None:
         save_interval=args.save_interval,
         eval_episodes=args.eval_episodes,
         entropy_coef=args.entropy_coef,
+        learning_rate=args.learning_rate,
         min_std=args.min_std,
         device=args.device,
         seed=args.seed,
         policy=args.policy,
         mlp_hidden=tuple(args.mlp_hidden),
+        history=args.history,
+        rsi_fraction=args.rsi,
+        rsi_steps=args.rsi_steps,
+        symmetry=args.symmetry,
     )
     if not args.paper:
         fields.update(
@@ -158,10 +182,14 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as err:
         parser.error(str(err))
     run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{safe_name(args.oracle)}"
+    import shlex
+    import sys
+
     from ogmp.train.trainer import RunSetupError
 
+    command = "ogmp-train " + shlex.join(sys.argv[1:] if argv is None else argv)  # for the run's model card
     try:
-        last = train(cfg, run_dir, resume=args.resume)
+        last = train(cfg, run_dir, resume=args.resume, command=command)
     except RunSetupError as err:  # an unreadable run directory or checkpoint, named; nothing was written
         parser.error(str(err))
     print(f"wrote {last}")

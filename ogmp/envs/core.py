@@ -351,7 +351,8 @@ class TaskCore:
         data = self.sim.data(i)
         if ref.contact[j].any():  # a tilted trunk lifts the soles: lower the robot onto the terrain
             soles = np.array([data.site_xpos[data.model.site(name).id] for name in self.robot.foot_names])
-            gap = float(np.min(soles[:, 2] - self.terrain_height(soles[None, :, 0], soles[None, :, 1], np.array([i]))[0]))
+            under = self.terrain_height(soles[None, :, 0], soles[None, :, 1], np.array([i]))[0]
+            gap = float(np.min(soles[:, 2] - under))
             if gap > 0:
                 qpos[2] -= gap
                 self.sim.reset(i, qpos=qpos, qvel=qvel)

@@ -82,7 +82,8 @@ class MirrorMap:
     @staticmethod
     def _signed(x: Any, index: NDArray[np.int64], sign: NDArray[np.float64]) -> Any:
         if isinstance(x, torch.Tensor):
-            return x[..., torch.as_tensor(index, device=x.device)] * torch.as_tensor(sign, dtype=x.dtype, device=x.device)
+            signs = torch.as_tensor(sign, dtype=x.dtype, device=x.device)
+            return x[..., torch.as_tensor(index, device=x.device)] * signs
         x = np.asarray(x)
         return (x[..., index] * sign).astype(x.dtype, copy=False)
 

@@ -16,9 +16,14 @@ from __future__ import annotations
 
 import pathlib
 
-__all__ = ["available_policies", "policy_dir"]
+__all__ = ["available_policies", "policies_root", "policy_dir"]
 
 _HERE = pathlib.Path(__file__).resolve().parent
+
+
+def policies_root() -> pathlib.Path:
+    """The folder the shipped policies live in (``ogmp/policies``)."""
+    return _HERE
 
 
 def available_policies() -> list[str]:

@@ -66,6 +66,15 @@ class InferencePipeline:
             config = TaskConfig(**{**config.__dict__, **overrides})
         return cls(policy, config, num_envs, render=render)
 
+    @classmethod
+    def from_policy(
+        cls, name: str, *, num_envs: int = 1, test: bool = True, render: bool = False, **overrides: Any
+    ) -> InferencePipeline:
+        """A shipped policy (:mod:`ogmp.policies`, e.g. ``"dive"``) in its task, as :meth:`from_run`."""
+        from ogmp.policies import policy_dir
+
+        return cls.from_run(policy_dir(name), num_envs=num_envs, test=test, render=render, **overrides)
+
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> NDArray[np.float32]:
         """Reset every world (world ``i`` seeded ``seed + i``) and the policy's memory; returns observations."""
         for i in range(self.num_envs):

@@ -9,6 +9,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from ogmp.envs.symmetry import MirrorMap, mirror_map
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 
 __all__ = ["RslVecEnv"]
@@ -34,6 +35,13 @@ class RslVecEnv(VecEnv):
         obs, _ = env.reset(seed=seed)
         self._obs = self._tensor(obs)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
+
+    @property
+    def mirror(self) -> MirrorMap:
+        """The left-right mirror of this env's observations and actions (rsl_rl's symmetry function uses it)."""
+        if getattr(self, "_mirror", None) is None:
+            self._mirror = mirror_map(self.env.core)
+        return self._mirror
 
     def reset(self, seed: int | None = None) -> TensorDict:
         """Reset every world (``seed`` restarts the seed sequence; ``None`` continues it)."""

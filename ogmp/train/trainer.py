@@ -2,7 +2,8 @@
 resume, and evaluation in the test environment.
 
 A run directory holds ``config.json`` (the environment and PPO configuration), TensorBoard event
-files, ``model_<iteration>.pt`` checkpoints and ``last.pt`` (always the newest, replaced atomically:
+files, ``progress.json`` (the last checkpoint's iteration, samples and wall clock in seconds, summed over
+resumes), ``model_<iteration>.pt`` checkpoints and ``last.pt`` (always the newest, replaced atomically:
 a checkpoint is written to a temporary file and renamed, so a trainer killed while writing never
 leaves a corrupt one).
 """
@@ -14,6 +15,7 @@ import json
 import os
 import pathlib
 import shutil
+import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -49,6 +51,8 @@ class RunSetupError(ValueError):
 
 #: the learners ``TrainConfig.policy`` chooses from
 POLICIES: tuple[str, ...] = ("lstm", "mlp")
+#: how ``TrainConfig.symmetry`` uses the left-right mirror (rsl_rl's symmetry extension; feed-forward only)
+SYMMETRY: tuple[str, ...] = ("none", "augment", "loss", "both")
 
 
 @dataclass
@@ -68,6 +72,13 @@ class TrainConfig:
     ``packed_update`` runs the PPO update's LSTM passes over packed episodes
     (:class:`~ogmp.train.packed_rnn.PackedRNNModel`: the same result as rsl_rl's padded pass without
     the compute on padding); ``False`` gives rsl_rl's own ``RNNModel``.
+
+    ``history`` (observation history, control steps), ``rsi_fraction`` and ``rsi_steps`` (reference state
+    initialisation in the training env) are the :class:`~ogmp.envs.TaskConfig` fields of those names.
+    ``symmetry`` uses the biped's left-right mirror (:mod:`ogmp.envs.symmetry`) through rsl_rl's symmetry
+    extension: ``"augment"`` appends every sample's mirror to the PPO mini-batches, ``"loss"`` adds the
+    mirror loss (weight ``mirror_loss_coef``), ``"both"`` does both; ``"none"`` (the paper's) neither. rsl_rl
+    takes it for feed-forward learners only (``policy="mlp"``).
 
     ``device`` is where the policy, the critic and the PPO update live (a torch device, e.g. ``"cuda"``;
     the MuJoCo worlds always step on the CPU). Evaluation and :func:`load_policy` run on the CPU."""
@@ -96,6 +107,11 @@ class TrainConfig:
     policy: str = "lstm"
     mlp_hidden: tuple[int, ...] = (256, 256)
     obs_normalization: bool = True
+    history: int = 0
+    rsi_fraction: float = 0.0
+    rsi_steps: int | None = None
+    symmetry: str = "none"
+    mirror_loss_coef: float = 1.0
     device: str = "cpu"
     save_interval: int = 10
     eval_episodes: int = 10
@@ -120,6 +136,13 @@ class TrainConfig:
         if not hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden):
             raise ValueError(f"mlp_hidden: expected positive integer layer sizes, got {self.mlp_hidden!r}")
         object.__setattr__(self, "mlp_hidden", hidden)
+        if self.symmetry not in SYMMETRY:
+            raise ValueError(f"symmetry: expected one of {list(SYMMETRY)}, got {self.symmetry!r}")
+        if self.symmetry != "none" and self.policy != "mlp":
+            raise ValueError(f"symmetry: {self.symmetry!r} needs policy='mlp' (rsl_rl refuses it for recurrent models)")
+        if not (isinstance(self.mirror_loss_coef, int | float) and np.isfinite(self.mirror_loss_coef)
+                and self.mirror_loss_coef >= 0):  # fmt: skip
+            raise ValueError(f"mirror_loss_coef: must be a finite non-negative number, got {self.mirror_loss_coef!r}")
         if not isinstance(self.obs_normalization, bool):
             raise ValueError(f"obs_normalization: expected True or False, got {self.obs_normalization!r}")
         for name in ("learning_rate", "init_std"):
@@ -158,12 +181,35 @@ class TrainConfig:
 
     def task_config(self) -> TaskConfig:
         base = TaskConfig.for_task(self.task)
-        overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, **self.env_overrides}
+        overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, "history": self.history,
+                                     "rsi_fraction": self.rsi_fraction, "rsi_steps": self.rsi_steps,
+                                     **self.env_overrides}  # fmt: skip
         if self.rho is not None:
             overrides["rho"] = self.rho
         if self.observations is not None:
             overrides["observations"] = tuple(self.observations)
         return TaskConfig(**{**base.__dict__, **overrides})
+
+
+def _mirror_batch(env: RslVecEnv, obs: Any = None, actions: Any = None) -> tuple[Any, Any]:
+    """rsl_rl's symmetry function: ``obs`` (a TensorDict) and ``actions`` with their mirrors appended."""
+    mirror = env.mirror
+    if obs is not None:
+        obs = torch.cat([obs, obs.apply(mirror.observations)], dim=0)
+    if actions is not None:
+        actions = torch.cat([actions, mirror.actions(actions)], dim=0)
+    return obs, actions
+
+
+def _symmetry_cfg(cfg: TrainConfig) -> dict[str, Any] | None:
+    if cfg.symmetry == "none":
+        return None
+    return {
+        "data_augmentation_func": _mirror_batch,
+        "use_data_augmentation": cfg.symmetry in ("augment", "both"),
+        "use_mirror_loss": cfg.symmetry in ("loss", "both"),
+        "mirror_loss_coeff": float(cfg.mirror_loss_coef),
+    }
 
 
 def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
@@ -202,6 +248,7 @@ def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
             "value_loss_coef": 1.0,
             "max_grad_norm": 1.0,
             "desired_kl": 0.01,
+            "symmetry_cfg": _symmetry_cfg(cfg),
         },
         "actor": {
             **rnn,
@@ -226,11 +273,19 @@ class _Runner(OnPolicyRunner):
     ogmp_cfg: TrainConfig | None = None
     _eval_env: TaskCore | None = None
     _last_eval: int = -1
+    _started: float | None = None  # time.monotonic() when this process began training
+    _wall_before: float = 0.0  # wall clock [s] of the run's earlier sessions (resumes)
 
     def save(self, path: str, infos: dict | None = None) -> None:
         self._save_atomic(path, infos)
         cfg = self.ogmp_cfg
         it = self.current_learning_iteration
+        if cfg is not None and self._started is not None:
+            write_json(pathlib.Path(path).parent / "progress.json", {
+                "iteration": it,
+                "samples": (it + 1) * cfg.num_envs * cfg.steps_per_env,
+                "wall_clock_s": round(self._wall_before + time.monotonic() - self._started, 1),
+            })  # fmt: skip
         if cfg is not None and cfg.eval_episodes > 0 and self.logger.writer is not None and it != self._last_eval:
             self._last_eval = it
             self._evaluate_now(pathlib.Path(path).parent, it)
@@ -294,6 +349,9 @@ def _read_config(run_dir: pathlib.Path, **overrides: Any) -> TrainConfig:
         if not isinstance(saved, dict):
             raise ValueError(f"expected a JSON object, got {type(saved).__name__}")
         saved = {**saved, **overrides}
+        encoder = (saved.get("env_overrides") or {}).get("encoder")
+        if isinstance(encoder, str) and not pathlib.Path(encoder).is_absolute() and (run_dir / encoder).is_file():
+            saved["env_overrides"] = {**saved["env_overrides"], "encoder": str(run_dir / encoder)}  # a shipped one
         if saved.get("observations"):
             saved["observations"] = tuple(saved["observations"])  # JSON gave a list
         return TrainConfig(**saved)
@@ -311,13 +369,18 @@ def _load_checkpoint(runner: OnPolicyRunner, path: pathlib.Path, **kwargs: Any) 
         ) from None
 
 
-def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False) -> pathlib.Path:
-    """Train (or, with ``resume``, continue) a policy in ``run_dir``; returns the path of ``last.pt``."""
+def train(
+    cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False, command: str | None = None
+) -> pathlib.Path:
+    """Train (or, with ``resume``, continue) a policy in ``run_dir``; returns the path of ``last.pt``.
+    ``command`` (the command line that started it) goes to ``command.txt`` for the model card; a resume
+    appends its own."""
     run_dir = pathlib.Path(run_dir)
     if resume:
         if not (run_dir / "last.pt").is_file():
             raise RunSetupError(f"resume: no checkpoint last.pt in {str(run_dir)!r}")
         cfg = _read_config(run_dir, iterations=cfg.iterations)
+    started = time.monotonic()
     torch.manual_seed(cfg.seed)  # the environments are seeded through RslVecEnv
     try:
         env = RslVecEnv(_make_env(cfg), seed=cfg.seed, device=cfg.device)  # before anything is written
@@ -326,10 +389,17 @@ def train(cfg: TrainConfig, run_dir: str | os.PathLike, *, resume: bool = False)
     run_dir.mkdir(parents=True, exist_ok=True)
     if not resume:
         write_json(run_dir / "config.json", asdict(cfg))
+    if command:
+        before = (run_dir / "command.txt").read_text() if resume and (run_dir / "command.txt").is_file() else ""
+        write_text(run_dir / "command.txt", before + command + "\n")
     runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device=cfg.device)
     runner.ogmp_cfg = cfg
+    runner._started = started
     if resume:
         runner.resume(run_dir / "last.pt")
+        progress = run_dir / "progress.json"
+        if progress.is_file():
+            runner._wall_before = float(json.loads(progress.read_text()).get("wall_clock_s", 0.0))
     runner.learn(cfg.iterations)
     return run_dir / "last.pt"
 
@@ -343,7 +413,8 @@ def load_policy(run_dir: str | os.PathLike, checkpoint: str = "last.pt", num_env
     cfg = _read_config(run_dir, device="cpu")  # a run trained on a GPU is evaluated here on the CPU
     env = RslVecEnv(_make_env(cfg, test=True, num_envs=num_envs), seed=cfg.seed + 1)
     runner = _Runner(env, ppo_config(cfg), log_dir=None, device="cpu")
-    _load_checkpoint(runner, path, map_location="cpu")
+    # inference needs the networks only (a shipped policy has no optimiser state)
+    _load_checkpoint(runner, path, map_location="cpu", load_cfg={"actor": True, "critic": True, "iteration": True})
     return runner.get_inference_policy(), env, cfg
 
 

@@ -1,0 +1,77 @@
+"""The skills setup in the trainer: history, RSI and mirror symmetry reach the run; progress, the command
+and the shipped policy (its model card, loading by name) are written."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from ogmp.cli import eval_main, train_main
+
+TINY = [
+    *("--task", "dive", "--oracle", "prev", "--num-envs", "2", "--mini-batches", "1"),
+    *("--steps-per-env", "8", "--save-interval", "1", "--eval-episodes", "0"),
+]
+SKILLS = ["--policy", "mlp", "--mlp-hidden", "32", "--history", "2", "--rsi", "0.5", "--symmetry", "both"]
+
+
+def test_symmetry_appends_mirrored_samples_and_needs_a_feed_forward_learner():
+    from ogmp.train import TrainConfig, ppo_config
+    from ogmp.train.rsl_env import RslVecEnv
+    from ogmp.train.trainer import _make_env, _mirror_batch
+
+    cfg = TrainConfig(policy="mlp", history=1, symmetry="augment", num_envs=2, mini_batches=1)
+    algorithm = ppo_config(cfg)["algorithm"]["symmetry_cfg"]
+    assert algorithm["use_data_augmentation"] and not algorithm["use_mirror_loss"]
+    assert ppo_config(TrainConfig(policy="mlp"))["algorithm"]["symmetry_cfg"] is None
+    env = RslVecEnv(_make_env(cfg), seed=0)
+    obs = env.get_observations()
+    actions = torch.randn(2, env.num_actions)
+    both_obs, both_actions = _mirror_batch(env, obs, actions)
+    assert both_obs.batch_size[0] == 4 and both_actions.shape == (4, env.num_actions)
+    torch.testing.assert_close(both_obs["policy"][2:], env.mirror.observations(obs["policy"]))
+    torch.testing.assert_close(env.mirror.actions(both_actions[2:]), actions)  # mirroring back
+    with pytest.raises(ValueError, match="symmetry: 'loss' needs policy='mlp'"):
+        TrainConfig(symmetry="loss")
+    with pytest.raises(ValueError, match="symmetry: expected one of"):
+        TrainConfig(policy="mlp", symmetry="mirror")
+
+
+def test_a_skills_run_trains_records_its_progress_and_ships_with_a_model_card(tmp_path, capsys):
+    from ogmp.policies import policy_dir
+    from ogmp.train.pipeline import InferencePipeline
+    from ogmp.train.shipping import ship_policy
+
+    run = tmp_path / "run"
+    train_main([*TINY, *SKILLS, "--iterations", "2", "--run-dir", str(run)])
+    config = json.loads((run / "config.json").read_text())
+    assert (config["history"], config["rsi_fraction"], config["symmetry"]) == (2, 0.5, "both")
+    progress = json.loads((run / "progress.json").read_text())
+    assert progress["iteration"] == 1 and progress["samples"] == 2 * 2 * 8 and progress["wall_clock_s"] > 0
+    assert (run / "command.txt").read_text().startswith("ogmp-train --task dive")
+    first_wall = progress["wall_clock_s"]
+    train_main([*TINY, "--iterations", "1", "--run-dir", str(run), "--resume"])
+    progress = json.loads((run / "progress.json").read_text())
+    assert progress["iteration"] == 2 and progress["wall_clock_s"] > first_wall  # summed over the resume
+    assert len((run / "command.txt").read_text().splitlines()) == 2
+
+    folder = ship_policy(run, "tiny_dive", episodes=4, seed=3, root=tmp_path / "policies")
+    card = (folder / "MODEL_CARD.md").read_text()
+    assert "oracle: prev" in card and "samples: 48" in card and "ogmp-train --task dive" in card
+    assert "flips_landed" in card
+    shipped = torch.load(folder / "last.pt", weights_only=False)
+    assert "optimizer_state_dict" not in shipped and "actor_state_dict" in shipped
+    assert json.loads((folder / "eval.json").read_text())["episodes"] == 4
+    # the shipped folder evaluates as a run directory, to the numbers on its card
+    eval_main(["--run-dir", str(folder), "--episodes", "4", "--seed", "3"])
+    assert json.loads((folder / "eval_last.json").read_text()) == json.loads((folder / "eval.json").read_text())
+    pipe = InferencePipeline.from_run(folder, num_envs=1)
+    out = pipe.rollout(5, seed=0)
+    assert out.base_position.shape == (6, 1, 3)
+    with pytest.raises(ValueError, match="no shipped policy 'tiny_dive'"):
+        policy_dir("tiny_dive")  # it was written elsewhere, not into the package
+    with pytest.raises(SystemExit):
+        eval_main(["--policy", "nope"])
+    assert "no shipped policy 'nope'" in capsys.readouterr().err
