@@ -9,11 +9,12 @@ critic, 8 epochs) for a few iterations at each world count and, in the same run,
 * the PPO update; the rest of the loop is the collection phase (env + policy inference + rsl_rl's
   storage and logging).
 
-Each size runs three times: with rsl_rl's own recurrent model, whose update pass steps the LSTM over
-episodes padded to the rollout length (the baseline), with ogmp's packed update
+Each size runs with rsl_rl's own recurrent model, whose update pass steps the LSTM over episodes padded
+to the rollout length (the baseline), with ogmp's packed update
 (:class:`ogmp.train.packed_rnn.PackedRNNModel`, the default), and with the feed-forward learner
-(``policy="mlp"``: MLP 256×256 actor and critic, observation normalisation); the last column is each
-run's training rate over the padded one's.
+(``policy="mlp"``: MLP 256×256 actor and critic, observation normalisation); ``--skills`` adds the
+skills setup's rows (MLP with a 2-step history, RSI 0.5 and symmetry augmentation, at 5 and 3 epochs, at
+128×128, and without the symmetry); the last column is each run's training rate over the padded one's.
 
 It prints samples per second of the whole training loop and of the collection phase, each as a ratio
 to the env's own rate at the same number of worlds (goal: the whole loop at ≥ 60 %), and the update's
@@ -64,19 +65,30 @@ class Clock:
         setattr(self.owner, self.name, self.original)
 
 
-def measure(
-    worlds: int, steps_per_env: int, iterations: int, packed: bool = True, policy: str = "lstm"
-) -> dict[str, float]:
+SKILLS = {"policy": "mlp", "history": 2, "rsi_fraction": 0.5, "symmetry": "augment"}
+ROWS = [("padded", {"packed_update": False}), ("packed", {}), ("mlp", {"policy": "mlp"})]
+SKILL_ROWS = [
+    ("skills e5", {**SKILLS, "epochs": 5}),
+    ("skills e3", {**SKILLS, "epochs": 3}),
+    ("skills e5 128", {**SKILLS, "epochs": 5, "mlp_hidden": (128, 128)}),
+    ("skills e3 128", {**SKILLS, "epochs": 3, "mlp_hidden": (128, 128)}),
+    ("no-sym e5", {**SKILLS, "epochs": 5, "symmetry": "none"}),
+]
+
+
+def measure(worlds: int, steps_per_env: int, iterations: int, **overrides) -> dict[str, float]:
+    """Time ``iterations`` of dive training (preview oracle) with ``TrainConfig`` ``overrides``."""
     cfg = TrainConfig(
-        packed_update=packed,
-        policy=policy,
-        task="dive",
-        oracle="prev",
-        num_envs=worlds,
-        steps_per_env=steps_per_env,
-        iterations=iterations,
-        eval_episodes=0,
-        save_interval=10**6,
+        **{
+            "task": "dive",
+            "oracle": "prev",
+            "num_envs": worlds,
+            "steps_per_env": steps_per_env,
+            "iterations": iterations,
+            "eval_episodes": 0,
+            "save_interval": 10**6,
+            **overrides,
+        }
     )
     with tempfile.TemporaryDirectory() as run_dir:
         train(TrainConfig(**{**cfg.__dict__, "iterations": 1}), run_dir)  # warm-up: compile, caches
@@ -101,20 +113,21 @@ def main() -> None:
     parser.add_argument("--worlds", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--steps-per-env", type=int, nargs="+", default=[24, 64])
     parser.add_argument("--iterations", type=int, default=4)
+    parser.add_argument("--skills", action="store_true", help="add the skills setup's rows (history, RSI, symmetry)")
     args = parser.parse_args()
     print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches; LSTM 2×128 or MLP 256×256")
     print(
-        f"{'worlds':>6} {'steps/env':>9} {'update':>7} {'env rate':>9} {'training':>9} {'ratio':>6} "
+        f"{'worlds':>6} {'steps/env':>9} {'update':>13} {'env rate':>9} {'training':>9} {'ratio':>6} "
         f"{'collection':>10} {'ratio':>6} {'update share':>12} {'vs padded':>9}"
     )
     for worlds in args.worlds:
         for steps in args.steps_per_env:
             baseline = None
-            for label, packed, policy in (("padded", False, "lstm"), ("packed", True, "lstm"), ("mlp", True, "mlp")):
-                r = measure(worlds, steps, args.iterations, packed, policy)
+            for label, overrides in ROWS + (SKILL_ROWS if args.skills else []):
+                r = measure(worlds, steps, args.iterations, **overrides)
                 baseline = baseline or r["train_rate"]
                 print(
-                    f"{worlds:>6} {steps:>9} {label:>7} {r['env_rate']:>9,.0f} "
+                    f"{worlds:>6} {steps:>9} {label:>13} {r['env_rate']:>9,.0f} "
                     f"{r['train_rate']:>9,.0f} {r['train_rate'] / r['env_rate']:>6.2f} {r['collection_rate']:>10,.0f} "
                     f"{r['collection_rate'] / r['env_rate']:>6.2f} {r['update_share']:>12.0%} "
                     f"{r['train_rate'] / baseline:>8.2f}×"

@@ -133,6 +133,11 @@ def main(argv: list[str] | None = None) -> None:
         help="RSI draws its start over this many control steps of the reference chain (default: the first reference)",
     )  # fmt: skip
     parser.add_argument(
+        "--transition-grace", type=non_negative_int, nargs=2, default=list(defaults.transition_grace),
+        metavar=("BEFORE", "AFTER"),
+        help="control steps before and after a planned take-off or touchdown in which only a fall ends an episode",
+    )  # fmt: skip
+    parser.add_argument(
         "--symmetry", choices=("none", "augment", "loss", "both"), default=defaults.symmetry,
         help="use the left-right mirror: mirrored samples in the PPO update, a mirror loss, or both (--policy mlp)",
     )  # fmt: skip
@@ -172,6 +177,7 @@ def main(argv: list[str] | None = None) -> None:
         rsi_fraction=args.rsi,
         rsi_steps=args.rsi_steps,
         symmetry=args.symmetry,
+        transition_grace=tuple(args.transition_grace),
     )
     if not args.paper:
         fields.update(

@@ -92,6 +92,13 @@ class TaskConfig:
     task's oracle reference drawn uniformly over its first ``rsi_steps`` control steps (``None``: over the
     first reference, a dive's whole flip), the reference chain continuing from there (see
     :meth:`TaskCore.reset_world`). 0 is the paper's.
+
+    ``transition_grace`` ``(before, after)`` [control steps]: within that window around every planned
+    contact change of the reference (a take-off, a touchdown), Eq. 12's reward and ρ rules do not end a
+    training episode; only a fall (terrain-relative base height below ``fall_height``) does. ``(0, 0)`` is
+    the paper's. (A flip's reference spins up in the last 0.1 s of its stance and stops a 9 rad/s spin
+    within one control step of touchdown, faster than the legs can: with the paper's rule every training
+    episode ends there, within 1-3 steps, and nothing learns to land.)
     """
 
     task: str = "dive"
@@ -136,6 +143,7 @@ class TaskConfig:
     history: int = 0
     rsi_fraction: float = 0.0
     rsi_steps: int | None = None
+    transition_grace: tuple[int, int] = (0, 0)
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -171,6 +179,12 @@ class TaskConfig:
             isinstance(self.rsi_steps, int) and not isinstance(self.rsi_steps, bool) and self.rsi_steps >= 1
         ):
             raise ValueError(f"rsi_steps: must be a positive integer of control steps or None, got {self.rsi_steps!r}")
+        grace = tuple(self.transition_grace) if isinstance(self.transition_grace, list | tuple) else ()
+        if len(grace) != 2 or not all(isinstance(g, int) and not isinstance(g, bool) and g >= 0 for g in grace):
+            raise ValueError(
+                f"transition_grace: expected (before, after) non-negative control steps, got {self.transition_grace!r}"
+            )
+        object.__setattr__(self, "transition_grace", grace)
         if self.robot_file is not None and not pathlib.Path(self.robot_file).is_file():
             raise ValueError(f"robot_file: no MJCF file at {self.robot_file!r}")
         if not math.isfinite(self.min_reward):
@@ -255,6 +269,7 @@ class TaskCore:
         self._ref_position = np.zeros((N, 1, 3))
         self._ref_quaternion = np.zeros((N, 1, 4))
         self._ref_phase = np.zeros((N, 1))
+        self._ref_grace = np.zeros((N, 1), dtype=bool)  # samples within transition_grace of a contact change
         self._mode_codes = np.zeros((N, self._mode_size()))
         self._start_x = np.zeros(N)
         # the rotation about each world's commanded axis since its episode began [rad] (sum of the
@@ -422,10 +437,17 @@ class TaskCore:
             self._ref_position = np.pad(self._ref_position, (*grow, (0, 0)))
             self._ref_quaternion = np.pad(self._ref_quaternion, (*grow, (0, 0)))
             self._ref_phase = np.pad(self._ref_phase, grow)
+            self._ref_grace = np.pad(self._ref_grace, grow)
         self._ref_horizon[i] = ref.horizon
         self._ref_position[i, :n1] = ref.position
         self._ref_quaternion[i, :n1] = ref.quaternion
         self._ref_phase[i, :n1] = ref.phase
+        self._ref_grace[i] = False
+        before, after = self.config.transition_grace
+        if before or after:
+            contact = ref.contact.any(axis=1)
+            for k in np.flatnonzero(contact[1:] != contact[:-1]) + 1:  # sample k is the first after a change
+                self._ref_grace[i, max(k - before, 0) : min(k + after, n1 - 1) + 1] = True
         if world.latent is not None:
             self._mode_codes[i] = world.latent
         else:
@@ -522,10 +544,16 @@ class TaskCore:
         return reward, terms
 
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:
-        """Eq. 12 in training: reward < ``min_reward`` or ‖x − x_ref‖_W > ρ; in the test environment a fall only."""
+        """Eq. 12 in training: reward < ``min_reward`` or ‖x − x_ref‖_W > ρ (within ``transition_grace`` of a
+        planned contact change, a fall only); in the test environment a fall only."""
+        fall = terms["base_height"] < self.config.fall_height
         if self.config.test:
-            return terms["base_height"] < self.config.fall_height
-        return (rewards < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
+            return fall
+        eq12 = (rewards < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
+        if self.config.transition_grace == (0, 0):
+            return eq12
+        grace = self._ref_grace[self._rows, self._ref_samples(self._rows)]
+        return np.where(grace, fall, eq12)
 
     def base_height(self) -> Array:
         """Base height above the terrain under it ``(N,)`` [m]."""

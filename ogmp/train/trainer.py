@@ -74,7 +74,8 @@ class TrainConfig:
     the compute on padding); ``False`` gives rsl_rl's own ``RNNModel``.
 
     ``history`` (observation history, control steps), ``rsi_fraction`` and ``rsi_steps`` (reference state
-    initialisation in the training env) are the :class:`~ogmp.envs.TaskConfig` fields of those names.
+    initialisation in the training env) and ``transition_grace`` (no Eq. 12 episode end around a planned
+    contact change) are the :class:`~ogmp.envs.TaskConfig` fields of those names.
     ``symmetry`` uses the biped's left-right mirror (:mod:`ogmp.envs.symmetry`) through rsl_rl's symmetry
     extension: ``"augment"`` appends every sample's mirror to the PPO mini-batches, ``"loss"`` adds the
     mirror loss (weight ``mirror_loss_coef``), ``"both"`` does both; ``"none"`` (the paper's) neither. rsl_rl
@@ -112,6 +113,7 @@ class TrainConfig:
     rsi_steps: int | None = None
     symmetry: str = "none"
     mirror_loss_coef: float = 1.0
+    transition_grace: tuple[int, int] = (0, 0)
     device: str = "cpu"
     save_interval: int = 10
     eval_episodes: int = 10
@@ -183,6 +185,7 @@ class TrainConfig:
         base = TaskConfig.for_task(self.task)
         overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, "history": self.history,
                                      "rsi_fraction": self.rsi_fraction, "rsi_steps": self.rsi_steps,
+                                     "transition_grace": tuple(self.transition_grace),
                                      **self.env_overrides}  # fmt: skip
         if self.rho is not None:
             overrides["rho"] = self.rho

@@ -93,8 +93,46 @@ def test_the_history_holds_the_previous_proprioception_and_joint_targets():
     np.testing.assert_allclose(h2[:, 1, n_prop:], a1, rtol=1e-6)
 
 
-@pytest.mark.parametrize(("field", "value"), [("rsi_fraction", 1.5), ("history", -1), ("rsi_steps", 0),
-                                              ("robot_file", "/no/such.xml")])  # fmt: skip
+BAD_SETTINGS = [
+    ("rsi_fraction", 1.5),
+    ("history", -1),
+    ("rsi_steps", 0),
+    ("robot_file", "/no/such.xml"),
+    ("transition_grace", (1, -1)),
+]
+
+
+@pytest.mark.parametrize(("field", "value"), BAD_SETTINGS)
 def test_bad_rsi_and_history_settings_are_named(field, value):
     with pytest.raises(ValueError, match=field):
         TaskConfig.dive(**{field: value})
+
+
+def test_transition_grace_suspends_eq12_around_contact_changes_but_not_a_fall():
+    """Holding still from the dive's start: the paper's rule ends every episode at the take-off (the reference
+    rises and spins away); with a grace of 3 steps before and 10 after each planned contact change the
+    episode runs on through the window and ends after it; a fall ends a graced episode at once."""
+    lengths = {}
+    for grace in ((0, 0), (3, 10)):
+        core = TaskCore(TaskConfig.dive(transition_grace=grace), 4)
+        for i in range(4):
+            core.reset_world(i, seed=200 + i)
+        takeoff = [int(np.flatnonzero(~w.ref.contact.any(axis=1))[0]) for w in core.worlds]
+        steps = np.zeros(4, dtype=int)
+        alive = np.ones(4, dtype=bool)
+        for _ in range(60):
+            *_, terminated, truncated, _info = core.step(np.zeros((4, core.sim.nu)))
+            steps[alive] += 1
+            alive &= ~(terminated | truncated)
+        lengths[grace] = (steps, np.array(takeoff))
+    paper, takeoff = lengths[(0, 0)]
+    graced, _ = lengths[(3, 10)]
+    assert np.all(paper <= takeoff)  # ended by Eq. 12 before the flight
+    assert np.all(graced >= takeoff + 10)  # the window after the take-off ran out first
+    core = TaskCore(TaskConfig.dive(transition_grace=(100, 100)), 1)
+    core.reset_world(0, seed=0)
+    qpos = core.sim.state[0, core.sim.qpos_columns].copy()
+    qpos[2] = core.terrain.heights[0] + 0.2  # the base 0.2 m over the platform: under the fall line
+    core.sim.reset(0, qpos=qpos)
+    *_, terminated, _truncated, _info = core.step(np.zeros((1, core.sim.nu)))
+    assert terminated[0]
