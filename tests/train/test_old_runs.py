@@ -3,8 +3,8 @@
 ``tests/data/run_dive_before_layout`` was written by ``ogmp.train.train`` at commit c30b70b (a 2-iteration
 dive run with a small LSTM); ``eval_baseline.json`` is what ``evaluate(run, episodes=4, num_envs=2)``
 gave there, re-recorded when the references changed on purpose (the flip clearance schedule, the
-linear backends' law over the contact schedule, the plans' push-offs, ballistic hops and landings) and
-when evaluation began to stratify its dive episodes by direction and to count every episode it starts.
+linear backends' law over the contact schedule, the plans' push-offs, ballistic hops and landings, the
+flip landing's shorter stroke) and when evaluation began to stratify its dive episodes by direction and to count every episode it starts.
 """
 
 from __future__ import annotations
