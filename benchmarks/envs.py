@@ -79,7 +79,7 @@ def main() -> None:
     parser.add_argument("--rsi", type=float, default=0.5, help="rsi_fraction of the RSI rows (0: no RSI rows)")
     args = parser.parse_args()
     print(f"{os.cpu_count()} CPUs; fixed action = nominal joint targets; episodes reset as they end")
-    header = f"{'env':<18} {'oracle':<6} {'worlds':>6} {'env steps/s':>12} {'bare physics':>13} {'ratio':>6}"
+    header = f"{'env':<18} {'oracle':<8} {'worlds':>6} {'env steps/s':>12} {'bare physics':>13} {'ratio':>6}"
     print(f"{header} {'vs paper':>9}")
     rows = [(env_id, oracle, n, 0.0) for env_id in PAPER_RATE for oracle in args.oracles
             for n in (args.worlds if oracle == "prev" else (16,))]  # fmt: skip
@@ -95,7 +95,7 @@ def main() -> None:
         rate, ceiling = rates(env, action, n, args.seconds)
         label = oracle if not rsi else f"{oracle}+rsi"
         print(
-            f"{env_id:<18} {label:<6} {n:>6} {rate:>12,.0f} {ceiling:>13,.0f} {rate / ceiling:>6.2f}"
+            f"{env_id:<18} {label:<8} {n:>6} {rate:>12,.0f} {ceiling:>13,.0f} {rate / ceiling:>6.2f}"
             f" {rate / PAPER_RATE[env_id]:>8.1f}×"
         )
 

@@ -30,13 +30,26 @@ from ogmp.tasks import get_task, task_names
 
 Array = NDArray[np.float64]
 
-__all__ = ["OBSERVATION_PARTS", "TaskConfig", "TaskCore", "observation_layout", "proprioception_size"]
+__all__ = [
+    "OBSERVATION_PARTS",
+    "TaskConfig",
+    "TaskCore",
+    "discrete_code",
+    "observation_layout",
+    "proprioception_size",
+]
 
 #: observation parts: proprioception is always there; the rest can be chosen (paper Table II)
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent")
+
+
+def discrete_code(index: int, n_choices: int) -> float:
+    """The mode command's code of a discrete parameter's ``index``-th of ``n_choices`` choices: spread
+    evenly over [−1, 1]."""
+    return index / max(n_choices - 1, 1) * 2 - 1
 
 
 def proprioception_size(n_joints: int) -> int:
@@ -618,7 +631,7 @@ class TaskCore:
         for k, spec in enumerate(MODES[ref.mode.mode].params[:2]):
             value = ref.mode.params[spec.name]
             if spec.is_discrete:
-                out[len(self.modes) + k] = spec.choices.index(value) / max(len(spec.choices) - 1, 1) * 2 - 1
+                out[len(self.modes) + k] = discrete_code(spec.choices.index(value), len(spec.choices))
             else:
                 out[len(self.modes) + k] = (2 * (float(value) - spec.low) / (spec.high - spec.low)) - 1
         return out

@@ -35,7 +35,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from ogmp.oracles import FLIP_DIRECTIONS, MODES
+from ogmp.envs.core import discrete_code
+from ogmp.oracles import MODES
 
 __all__ = ["MirrorMap", "mirror_map"]
 
@@ -115,23 +116,24 @@ def mirror_map(core: Any) -> MirrorMap:
     ``ValueError`` where a part has no mirror (a latent mode command of a task with lateral mode parameters)."""
     j_index, j_sign = _joint_mirror(core.sim.models[0])
     nj = len(j_index)
-    prop_index = [0, 1, 2, 3, 4]
-    prop_sign = [1.0, 1.0, -1.0, 1.0, -1.0]  # height; quaternion (w, −x, y, −z)
-    start = 5
-    for block in ("positions", "linear", "angular", "velocities"):
-        if block in ("positions", "velocities"):
-            prop_index += list(start + j_index)
-            prop_sign += list(j_sign)
-            start += nj
-        else:
-            prop_index += [start, start + 1, start + 2]
-            prop_sign += [1.0, -1.0, 1.0] if block == "linear" else [-1.0, 1.0, -1.0]
-            start += 3
-    n_prop = start
+    parts = dict(core.layout)
+    # each proprioceptive part's signed permutation within the part (the layout's own names and slices)
+    within = {
+        "base_height": ([0], [1.0]),
+        "orientation": ([0, 1, 2, 3], [1.0, -1.0, 1.0, -1.0]),  # (w, −x, y, −z)
+        "joint_positions": (j_index, j_sign),
+        "base_linear_velocity": ([0, 1, 2], [1.0, -1.0, 1.0]),
+        "base_angular_velocity": ([0, 1, 2], [-1.0, 1.0, -1.0]),  # a pseudovector
+        "joint_velocities": (j_index, j_sign),
+    }
+    prop_index, prop_sign = [], []
+    for name, (local, signs) in within.items():
+        prop_index += list(parts[name].start + np.asarray(local))
+        prop_sign += list(signs)
+    n_prop = len(prop_index)
     index = np.arange(core.obs_size)
     sign = np.ones(core.obs_size)
     index[:n_prop], sign[:n_prop] = prop_index, prop_sign
-    parts = dict(core.layout)
     direction_column = flip_column = codes = None
     if "mode" in parts:
         if core.encoder is not None:
@@ -143,10 +145,8 @@ def mirror_map(core: Any) -> MirrorMap:
             k = next((i for i, s in enumerate(specs) if s.name == "direction"), None)
             if k is not None:
                 choices = list(specs[k].choices)
-                scale = max(len(choices) - 1, 1)
-                value = np.array([i / scale * 2 - 1 for i in range(len(choices))])
-                target = np.array([choices.index(_MIRRORED_DIRECTION[c]) / scale * 2 - 1 for c in choices])
-                assert tuple(choices) == FLIP_DIRECTIONS
+                value = np.array([discrete_code(i, len(choices)) for i in range(len(choices))])
+                target = np.array([discrete_code(choices.index(_MIRRORED_DIRECTION[c]), len(choices)) for c in choices])
                 direction_column = parts["mode"].start + len(core.modes) + k
                 flip_column = parts["mode"].start + core.modes.index("flip")
                 codes = (value, target)

@@ -35,11 +35,12 @@ class RslVecEnv(VecEnv):
         obs, _ = env.reset(seed=seed)
         self._obs = self._tensor(obs)
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=device)
+        self._mirror: MirrorMap | None = None
 
     @property
     def mirror(self) -> MirrorMap:
         """The left-right mirror of this env's observations and actions (rsl_rl's symmetry function uses it)."""
-        if getattr(self, "_mirror", None) is None:
+        if self._mirror is None:
             self._mirror = mirror_map(self.env.core)
         return self._mirror
 

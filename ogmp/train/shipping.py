@@ -73,8 +73,12 @@ def ship_policy(
 def _card(name: str, cfg: Any, summary: dict[str, Any], progress: dict[str, Any], command: str | None,
           checkpoint: str, saved: dict[str, Any], notes: str) -> str:  # fmt: skip
     iteration = int(saved.get("iter", progress.get("iteration", -1)))
-    samples = (iteration + 1) * cfg.num_envs * cfg.steps_per_env
+    samples = cfg.samples(iteration)
     wall = progress.get("wall_clock_s")
+    if wall is None:
+        wall_line = "- wall clock of training: not recorded"
+    else:  # progress.json is the newest checkpoint's, which may come after the shipped one
+        wall_line = f"- wall clock of training, to iteration {progress.get('iteration')}: {wall / 60:.1f} min"
     lines = [
         f"# Shipped policy `{name}`",
         "",
@@ -84,7 +88,7 @@ def _card(name: str, cfg: Any, summary: dict[str, Any], progress: dict[str, Any]
         f" action std floor {cfg.min_std}",
         f"- seed: {cfg.seed}; checkpoint: {checkpoint} (iteration {iteration})",
         f"- samples: {samples:,} ({cfg.num_envs} worlds × {cfg.steps_per_env} steps per iteration)",
-        f"- wall clock of training: {wall / 60:.1f} min" if wall is not None else "- wall clock: not recorded",
+        wall_line,
         f"- command: `{command}`" if command else "- command: not recorded",
         "",
         f"## Measured ({summary['episodes']} test episodes, `ogmp-eval --policy {name}`)",

@@ -181,6 +181,10 @@ class TrainConfig:
         cores)."""
         return cls(**{"num_envs": 128, "steps_per_env": 400, "mini_batches": 2, **overrides})
 
+    def samples(self, iteration: int) -> int:
+        """Training samples collected up to and including ``iteration`` (counted from 0)."""
+        return (iteration + 1) * self.num_envs * self.steps_per_env
+
     def task_config(self) -> TaskConfig:
         base = TaskConfig.for_task(self.task)
         overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, "history": self.history,
@@ -286,7 +290,7 @@ class _Runner(OnPolicyRunner):
         if cfg is not None and self._started is not None:
             write_json(pathlib.Path(path).parent / "progress.json", {
                 "iteration": it,
-                "samples": (it + 1) * cfg.num_envs * cfg.steps_per_env,
+                "samples": cfg.samples(it),
                 "wall_clock_s": round(self._wall_before + time.monotonic() - self._started, 1),
             })  # fmt: skip
         if cfg is not None and cfg.eval_episodes > 0 and self.logger.writer is not None and it != self._last_eval:

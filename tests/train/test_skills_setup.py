@@ -60,7 +60,7 @@ def test_a_skills_run_trains_records_its_progress_and_ships_with_a_model_card(tm
     folder = ship_policy(run, "tiny_dive", episodes=4, seed=3, root=tmp_path / "policies")
     card = (folder / "MODEL_CARD.md").read_text()
     assert "oracle: prev" in card and "samples: 48" in card and "ogmp-train --task dive" in card
-    assert "flips_landed" in card
+    assert "flips_landed" in card and "wall clock of training, to iteration 2:" in card
     shipped = torch.load(folder / "last.pt", weights_only=False)
     assert "optimizer_state_dict" not in shipped and "actor_state_dict" in shipped
     assert json.loads((folder / "eval.json").read_text())["episodes"] == 4
