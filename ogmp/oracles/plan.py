@@ -80,6 +80,13 @@ class ModeTiming:
     flip_push_stroke: float = 0.15  # m
     flip_extension: float = 0.15  # m
     flip_spinup: float = 0.1  # s
+    # s: the landing stance stops the flip's spin at a constant rate over this time, so the feet touch
+    # down under-rotated by ½ ω T (about 0.39 rad at 8.8 rad/s) and the spin is ended by the ground force
+    # acting ahead of the CoM in the turn's sense. An upright touchdown (0, the earlier plan) leaves the
+    # vertical force no lever: the spin (I_yy ω ≈ 2.9 N·m·s on the packaged biped) then needs about
+    # 100 N·m within one control step, and a robot holding its legs pivots over its feet and falls (8.1 of
+    # 8.8 rad/s kept, measured at zero action from an RSI start at touchdown)
+    flip_spin_stop: float = 0.09
     # m: the bottom of the landing base 0.35 m over the ground, 5 cm above the paper's test-env fall
     # line of 0.3 m and within the legs' inverse kinematics (0.45 went to 0.20 m, a "fall" if tracked)
     flip_landing_stroke: float = 0.27
@@ -303,6 +310,13 @@ def flip_push(timing: ModeTiming, takeoff_speed: float) -> FlipPush:
     return FlipPush(T, stroke, extension, min(timing.flip_spinup, T))
 
 
+def flip_rate(timing: ModeTiming, push: FlipPush, flight_time: float) -> float:
+    """The clearance schedule's flip rate [rad/s] in flight: spun up from rest over ``push.spinup`` before
+    take-off, held through the ``flight_time`` [s], stopped over ``timing.flip_spin_stop`` after touchdown,
+    2π in all."""
+    return 2.0 * math.pi / (flight_time + 0.5 * push.spinup + 0.5 * max(timing.flip_spin_stop, 0.0))
+
+
 _FORCES: dict[tuple, float] = {}
 
 
@@ -352,7 +366,7 @@ def flip_flight(
         deliverable = robot.mass * (g + v / push.time) <= force
         t_fl = (v + math.sqrt(v * v + 2.0 * g * fall)) / g
         t = tau * t_fl
-        omega = 2.0 * math.pi / (t_fl + 0.5 * push.spinup)
+        omega = flip_rate(timing, push, t_fl)
         theta = 0.5 * omega * push.spinup + omega * t
         # Rodrigues about the axis, per sample: (nt, 3, 3)
         R = np.eye(3) + np.sin(theta)[:, None, None] * K + (1 - np.cos(theta))[:, None, None] * (K @ K)
@@ -860,10 +874,12 @@ def build_plan(
             along += _eased(t_td, t_td + T_d, s_h + D, s_h + D + 0.5 * v_h * T_d, "decelerate")
             fwd += [(t, dx * a) for t, a in along]
             lat += [(t, dy * a) for t, a in along]
-            omega = 2.0 * math.pi / (t_fl + 0.5 * push.spinup)
-            T_r = push.spinup
+            omega = flip_rate(timing, push, t_fl)
+            T_r, T_c = push.spinup, max(timing.flip_spin_stop, 0.0)
             phi += [(T_s - T_r, 0.0), *_eased(T_s - T_r, T_s, 0.0, 0.5 * omega * T_r, "accelerate"),
-                    (T_s + t_fl, 2.0 * math.pi)]  # fmt: skip
+                    (t_td, 2.0 * math.pi - 0.5 * omega * T_c)]  # fmt: skip
+            if T_c > 0:  # the landing stance stops the spin
+                phi += _eased(t_td, t_td + T_c, 2.0 * math.pi - 0.5 * omega * T_c, 2.0 * math.pi, "decelerate")
         phase_start = [0.0, T_s, T_s + t_fl]
         phase_contact = [True, False, True]
         phase_height = [start_surface, start_surface, ground_land]

@@ -131,4 +131,6 @@ def test_the_landing_spin_bound_is_the_cone_and_line_feet_under_the_com(oracles,
     assert spin.alpha_max == pytest.approx(hand, rel=0.05)  # (the feet within 2 cm of the CoM's x: ±4 %)
     assert spin.omega == pytest.approx(np.linalg.norm(ref.angular_velocity[k - 1]))
     assert spin.omega_max == pytest.approx(np.sqrt(2 * spin.alpha_max * np.radians(10.0)))
-    assert spin.stoppable and spin.tilt < np.radians(1.0)
+    # the plan touches down under-rotated by ½ ω T (the spin stopped over flip_spin_stop after touchdown)
+    assert spin.stoppable
+    assert spin.tilt == pytest.approx(0.5 * spin.omega * oracles["li"].timing.flip_spin_stop, abs=0.01)

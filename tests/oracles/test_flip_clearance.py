@@ -19,7 +19,8 @@ def test_flips_clear_the_platform_in_every_direction(name, height):
     and Ξ_mpc keeps to the plan's clearance half-spaces: replayed in the dive scene (MuJoCo's contact
     sensors), no non-foot body touches the platform or the ground in flight (with the paper's schedule and
     laws, 177, 261, 239 and 221 of 348 flight samples did over the 4 directions × 4 heights), and the robot
-    lands beyond the edge, upright, its base between standing and the straightest leg."""
+    lands beyond the edge, upright but for the planned under-rotation, its base between standing and the
+    straightest leg."""
     oracle = make_oracle(name)
     task = get_task("dive")
     straight = oracle.robot.nominal_base_height + force_profile(oracle.robot).offsets.max()
@@ -34,8 +35,12 @@ def test_flips_clear_the_platform_in_every_direction(name, height):
         assert np.all(ref.foot_positions[landed, :, 2] == 0.0)  # on the ground below the platform
         assert terrain.along(*ref.position[landed, :2]) > terrain.edge
         assert oracle.robot.nominal_base_height - 0.06 < ref.position[landed, 2] < straight + 0.01
+        # upright but for the planned under-rotation ½ ω T (the landing stance stops the spin over
+        # flip_spin_stop): within 8° of it (Ξ_lqr lags it by up to 7°)
         _, x, y, _ = ref.quaternion[landed]
-        assert np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0))) < 10.0
+        tilt = np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0)))
+        planned = np.degrees(0.5 * np.linalg.norm(ref.angular_velocity[landed - 1]) * oracle.timing.flip_spin_stop)
+        assert abs(tilt - planned) < 8.0, (direction, tilt, planned)
 
 
 def test_the_fixed_schedule_is_the_papers_and_the_clearance_one_flies_further():
