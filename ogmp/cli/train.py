@@ -141,6 +141,14 @@ def main(argv: list[str] | None = None) -> None:
         "--symmetry", choices=("none", "augment", "loss", "both"), default=defaults.symmetry,
         help="use the left-right mirror: mirrored samples in the PPO update, a mirror loss, or both (--policy mlp)",
     )  # fmt: skip
+    parser.add_argument(
+        "--action-offset", choices=("none", "reference"), default=defaults.action_offset,
+        help="actions are the joint targets (none, the paper's) or offsets from the reference's leg pose",
+    )  # fmt: skip
+    parser.add_argument(
+        "--platform-heights", type=positive_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+        help="dive: the training env's platform heights [m] (the test env keeps the paper's 1.0-1.75)",
+    )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -178,6 +186,8 @@ def main(argv: list[str] | None = None) -> None:
         rsi_steps=args.rsi_steps,
         symmetry=args.symmetry,
         transition_grace=tuple(args.transition_grace),
+        action_offset=args.action_offset,
+        platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
     )
     if not args.paper:
         fields.update(

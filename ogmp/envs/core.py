@@ -25,7 +25,15 @@ from ogmp.envs.sim import BatchedSim
 from ogmp.models import RobotModel
 from ogmp.models.limits import force_profile
 from ogmp.oracles import MODES, Reference, make_oracle
-from ogmp.rotations import quat_to_matrix, rotation_about
+from ogmp.rotations import (
+    heading_yaw,
+    quat_conjugate,
+    quat_from_yaw,
+    quat_multiply,
+    quat_to_matrix,
+    rotation_about,
+    rotvec_from_quat,
+)
 from ogmp.tasks import get_task, task_names
 
 Array = NDArray[np.float64]
@@ -43,6 +51,8 @@ __all__ = [
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
+#: how an action becomes the joint targets (see :class:`TaskConfig`): as they are, or added to the reference's leg pose
+ACTION_OFFSETS = ("none", "reference")
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent")
 
 
@@ -109,9 +119,15 @@ class TaskConfig:
     ``transition_grace`` ``(before, after)`` [control steps]: within that window around every planned
     contact change of the reference (a take-off, a touchdown), Eq. 12's reward and ρ rules do not end a
     training episode; only a fall (terrain-relative base height below ``fall_height``) does. ``(0, 0)`` is
-    the paper's. (A flip's reference spins up in the last 0.1 s of its stance and stops a 9 rad/s spin
-    within one control step of touchdown, faster than the legs can: with the paper's rule every training
-    episode ends there, within 1-3 steps, and nothing learns to land.)
+    the paper's. (A flip's reference spins up to about 9 rad/s in the last 0.1 s of its stance and stops
+    the spin within 0.09 s of touchdown: with the paper's rule a policy that lags either ends its training
+    episode there, within 1-3 steps.)
+
+    ``action_offset``: ``"none"`` (the paper's) applies the action as the joint targets; ``"reference"``
+    adds it to the reference's leg pose (:meth:`TaskCore.reference_joints`: where the reference plans a foot
+    in contact, the legs' inverse-kinematics pose for its base height, the hips turned against its trunk
+    tilt so the legs stay vertical; the nominal pose in flight), so a zero action tracks the plan's stance
+    height and trunk rotation and the policy learns the correction.
     """
 
     task: str = "dive"
@@ -157,6 +173,7 @@ class TaskConfig:
     rsi_fraction: float = 0.0
     rsi_steps: int | None = None
     transition_grace: tuple[int, int] = (0, 0)
+    action_offset: str = "none"
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -202,6 +219,15 @@ class TaskConfig:
             raise ValueError(f"robot_file: no MJCF file at {self.robot_file!r}")
         if not math.isfinite(self.min_reward):
             raise ValueError(f"min_reward: must be finite, got {self.min_reward!r}")
+        heights = tuple(self.platform_heights) if isinstance(self.platform_heights, list | tuple) else ()
+        valid = all(isinstance(h, int | float) and math.isfinite(h) and h > 0 for h in heights)
+        if len(heights) != 2 or not valid or heights[0] > heights[1]:
+            raise ValueError(
+                f"platform_heights: expected (low, high) [m] with 0 < low <= high, got {self.platform_heights!r}"
+            )
+        object.__setattr__(self, "platform_heights", (float(heights[0]), float(heights[1])))
+        if self.action_offset not in ACTION_OFFSETS:
+            raise ValueError(f"action_offset: expected one of {ACTION_OFFSETS}, got {self.action_offset!r}")
 
     @classmethod
     def for_task(cls, task: str, **overrides: Any) -> TaskConfig:
@@ -283,6 +309,7 @@ class TaskCore:
         self._ref_quaternion = np.zeros((N, 1, 4))
         self._ref_phase = np.zeros((N, 1))
         self._ref_grace = np.zeros((N, 1), dtype=bool)  # samples within transition_grace of a contact change
+        self._ref_joints = np.zeros((N, 1, self.sim.nu))  # the reference's leg pose (action_offset "reference")
         self._mode_codes = np.zeros((N, self._mode_size()))
         self._start_x = np.zeros(N)
         # the rotation about each world's commanded axis since its episode began [rad] (sum of the
@@ -300,6 +327,7 @@ class TaskCore:
         self._history = np.zeros((N, config.history, n_prop + self.sim.nu), dtype=np.float32)
         self._last_proprio = np.zeros((N, n_prop), dtype=np.float32)
         self._stance_pose = None  # joint positions over the legs' extension, for RSI in stance (lazy)
+        self._leg_axes = None  # the hips' pitch and roll actuators, the control ranges (lazy)
 
     def _mode_size(self) -> int:
         return self.encoder.model.latent if self.encoder is not None else len(self.modes) + 2
@@ -370,8 +398,7 @@ class TaskCore:
         qpos = self.nominal_q.copy()
         qpos[:3], qpos[3:7] = pos, quat
         if ref.contact[j].any():
-            ground = self.terrain_height(pos[None, :1], pos[None, 1:2], np.array([i]))[0, 0]
-            qpos[7:] = self._stance_joints(pos[2] - ground - self.robot.nominal_base_height)
+            qpos[7:] = self._ref_joints[i, j]
         qvel = np.zeros(self.sim.nv)
         qvel[:3] = ref.linear_velocity[j]
         qvel[3:6] = quat_to_matrix(quat).T @ ref.angular_velocity[j]  # MuJoCo's free joint: body-frame ω
@@ -394,14 +421,52 @@ class TaskCore:
         self._turned[i] = float(np.sum(rotation_about(ref.quaternion[:j], ref.quaternion[1 : j + 1], axis)))
         self._last_quaternion[i] = self.sim.state[i, self.sim.qpos_columns][3:7]
 
-    def _stance_joints(self, offset: float) -> Array:
-        """Joint positions ``(nu,)`` that hold the base ``offset`` [m] above its nominal standing height with
-        the feet under their nominal points (interpolated over the legs' tabulated extensions)."""
+    def reference_joints(self, ref: Reference, i: int) -> Array:
+        """The leg pose ``(n+1, nu)`` [rad] of world ``i``'s reference ``ref`` at each sample: where a foot
+        is in planned contact, the joints that hold the base at the sample's height over the terrain under it
+        (the force profile's inverse kinematics, upright) with both hips' pitch and roll turned by minus the
+        trunk's tilt from its heading frame (so the legs stay as they would under an upright trunk; clipped
+        to the joints' ranges); in flight the nominal pose (zeros)."""
+        n1 = len(ref.t)
+        out = np.zeros((n1, self.sim.nu))
+        stance = np.flatnonzero(ref.contact.any(axis=1))
+        if len(stance) == 0:
+            return out
+        if self._leg_axes is None:
+            self._leg_axes = self._hip_joints()
+        pos = ref.position[stance]
+        ground = self.terrain_height(pos[None, :, 0], pos[None, :, 1], np.array([i]))[0]
+        out[stance] = self._stance_joints(pos[:, 2] - ground - self.robot.nominal_base_height)
+        q = ref.quaternion[stance]
+        tilt = rotvec_from_quat(quat_multiply(quat_conjugate(quat_from_yaw(heading_yaw(q))), q))  # (k, 3) heading frame
+        pitch, roll, low, high = self._leg_axes
+        out[np.ix_(stance, pitch)] -= tilt[:, 1:2]
+        out[np.ix_(stance, roll)] -= tilt[:, 0:1]
+        out[stance] = np.clip(out[stance], low, high)
+        return out
+
+    def _hip_joints(self) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array]:
+        """The actuators of the hips' pitch and roll joints (by their MJCF names ``*_hip_pitch``,
+        ``*_hip_roll``) and every actuator's control range."""
+        m = self.sim.models[0]
+        names = [m.joint(int(m.actuator_trnid[k, 0])).name for k in range(m.nu)]
+        pitch = np.array([k for k, n in enumerate(names) if n.endswith("hip_pitch")], dtype=np.int64)
+        roll = np.array([k for k, n in enumerate(names) if n.endswith("hip_roll")], dtype=np.int64)
+        if len(pitch) == 0 or len(roll) == 0:
+            raise ValueError(
+                f"action_offset / rsi: the robot's actuated joints {names} have no '*_hip_pitch' and '*_hip_roll'"
+            )
+        return pitch, roll, m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
+
+    def _stance_joints(self, offset: float | Array) -> Array:
+        """Joint positions ``(nu,)`` (``(k, nu)`` for ``k`` offsets) that hold the base ``offset`` [m] above its
+        nominal standing height with the feet under their nominal points (interpolated over the legs'
+        tabulated extensions)."""
         if self._stance_pose is None:
             profile = force_profile(self.robot)
             self._stance_pose = (profile.offsets, profile.configurations[:, 7:])  # Pinocchio order = MuJoCo's
         offsets, joints = self._stance_pose
-        return np.array([np.interp(offset, offsets, joints[:, k]) for k in range(joints.shape[1])])
+        return np.stack([np.interp(offset, offsets, joints[:, k]) for k in range(joints.shape[1])], axis=-1)
 
     def _check_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
         """``options`` as a dict of known keys with values of the right kind; ``ValueError`` naming the key."""
@@ -451,11 +516,14 @@ class TaskCore:
             self._ref_quaternion = np.pad(self._ref_quaternion, (*grow, (0, 0)))
             self._ref_phase = np.pad(self._ref_phase, grow)
             self._ref_grace = np.pad(self._ref_grace, grow)
+            self._ref_joints = np.pad(self._ref_joints, (*grow, (0, 0)))
         self._ref_horizon[i] = ref.horizon
         self._ref_position[i, :n1] = ref.position
         self._ref_quaternion[i, :n1] = ref.quaternion
         self._ref_phase[i, :n1] = ref.phase
         self._ref_grace[i] = False
+        if self.config.action_offset == "reference" or self.config.rsi_fraction > 0:
+            self._ref_joints[i, :n1] = self.reference_joints(ref, i)
         before, after = self.config.transition_grace
         if before or after:
             contact = ref.contact.any(axis=1)
@@ -484,7 +552,11 @@ class TaskCore:
             )
         if not np.all(np.isfinite(actions)):
             raise ValueError("action: joint targets must be finite")
-        self.sim.step(actions)
+        if self.config.action_offset == "reference":  # the pose of the sample this step heads for
+            j = np.minimum(self.steps + 1 - self.ref_starts, self._ref_horizon)
+            self.sim.step(actions + self._ref_joints[self._rows, j])
+        else:
+            self.sim.step(actions)
         self.steps += 1
         rewards, terms = self.reward(actions)
         terminated = self.terminated(rewards, terms)

@@ -64,6 +64,10 @@ class DiveTask(Task):
     max_boxes: ClassVar[int] = 2
     reset_options: ClassVar[tuple[str, ...]] = ("height", "direction")
 
+    def test_overrides(self) -> dict[str, Any]:
+        """The test env's platforms are the paper's, U[1.0, 1.75] m, whatever the training range."""
+        return {**super().test_overrides(), "platform_heights": (1.0, 1.75)}
+
     def check_options(self, options: Mapping[str, Any]) -> None:
         if "height" in options:
             height = options["height"]

@@ -114,6 +114,10 @@ class TrainConfig:
     symmetry: str = "none"
     mirror_loss_coef: float = 1.0
     transition_grace: tuple[int, int] = (0, 0)
+    # how actions become joint targets (TaskConfig.action_offset: "none" the paper's, "reference")
+    action_offset: str = "none"
+    # dive: the training env's platform heights [m] (None: the task's); the test env keeps the paper's
+    platform_heights: tuple[float, float] | None = None
     device: str = "cpu"
     save_interval: int = 10
     eval_episodes: int = 10
@@ -190,7 +194,9 @@ class TrainConfig:
         overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, "history": self.history,
                                      "rsi_fraction": self.rsi_fraction, "rsi_steps": self.rsi_steps,
                                      "transition_grace": tuple(self.transition_grace),
-                                     **self.env_overrides}  # fmt: skip
+                                     "action_offset": self.action_offset, **self.env_overrides}  # fmt: skip
+        if self.platform_heights is not None:
+            overrides["platform_heights"] = tuple(self.platform_heights)
         if self.rho is not None:
             overrides["rho"] = self.rho
         if self.observations is not None:
