@@ -16,6 +16,7 @@ import pathlib
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -124,10 +125,10 @@ class TaskConfig:
     episode there, within 1-3 steps.)
 
     ``action_offset``: ``"none"`` (the paper's) applies the action as the joint targets; ``"reference"``
-    adds it to the reference's leg pose (:meth:`TaskCore.reference_joints`: where the reference plans a foot
-    in contact, the legs' inverse-kinematics pose for its base height, the hips turned against its trunk
-    tilt so the legs stay vertical; the nominal pose in flight), so a zero action tracks the plan's stance
-    height and trunk rotation and the policy learns the correction.
+    adds it to the reference's leg pose (:meth:`TaskCore.reference_joints`: in planned contact, each leg
+    reaching from its hip at the sample's base pose to its planned foot point, soles level; in flight the
+    nominal pose, the legs reaching for the touchdown in its last 4 samples), so a zero action already
+    pushes along the plan's path and turns the trunk on the hips, and the policy learns the correction.
     """
 
     task: str = "dive"
@@ -327,7 +328,7 @@ class TaskCore:
         self._history = np.zeros((N, config.history, n_prop + self.sim.nu), dtype=np.float32)
         self._last_proprio = np.zeros((N, n_prop), dtype=np.float32)
         self._stance_pose = None  # joint positions over the legs' extension, for RSI in stance (lazy)
-        self._leg_axes = None  # the hips' pitch and roll actuators, the control ranges (lazy)
+        self._legs = None  # each leg's actuators and geometry at the nominal pose, the control ranges (lazy)
 
     def _mode_size(self) -> int:
         return self.encoder.model.latent if self.encoder is not None else len(self.modes) + 2
@@ -422,41 +423,75 @@ class TaskCore:
         self._last_quaternion[i] = self.sim.state[i, self.sim.qpos_columns][3:7]
 
     def reference_joints(self, ref: Reference, i: int) -> Array:
-        """The leg pose ``(n+1, nu)`` [rad] of world ``i``'s reference ``ref`` at each sample: where a foot
-        is in planned contact, the joints that hold the base at the sample's height over the terrain under it
-        (the force profile's inverse kinematics, upright) with both hips' pitch and roll turned by minus the
-        trunk's tilt from its heading frame (so the legs stay as they would under an upright trunk; clipped
-        to the joints' ranges); in flight the nominal pose (zeros)."""
+        """The leg pose ``(n+1, nu)`` [rad] of world ``i``'s reference ``ref`` at each sample.
+
+        Where the reference plans the feet in contact, each leg reaches from its hip (the hip-pitch joint,
+        placed by the sample's base pose) to its planned foot point: the force profile's upright leg pose
+        (:func:`~ogmp.models.limits.force_profile`, feet under their nominal points) of the length that
+        reaches it, swung by the hip's pitch and roll towards the point, the ankle turned back by the swing's
+        pitch so the sole stays level, and both hips turned against the trunk's tilt from its heading frame
+        (the legs then point as they would under an upright trunk). In flight the nominal pose (zeros), but
+        for the last ``reach_steps`` = 4 samples before a touchdown, which take the touchdown's pose (the legs
+        reach for the ground). Clipped to the joints' control ranges."""
         n1 = len(ref.t)
         out = np.zeros((n1, self.sim.nu))
         stance = np.flatnonzero(ref.contact.any(axis=1))
         if len(stance) == 0:
             return out
-        if self._leg_axes is None:
-            self._leg_axes = self._hip_joints()
-        pos = ref.position[stance]
-        ground = self.terrain_height(pos[None, :, 0], pos[None, :, 1], np.array([i]))[0]
-        out[stance] = self._stance_joints(pos[:, 2] - ground - self.robot.nominal_base_height)
+        if self._legs is None:
+            self._legs = self._leg_geometry()
+        legs, low, high = self._legs
         q = ref.quaternion[stance]
-        tilt = rotvec_from_quat(quat_multiply(quat_conjugate(quat_from_yaw(heading_yaw(q))), q))  # (k, 3) heading frame
-        pitch, roll, low, high = self._leg_axes
-        out[np.ix_(stance, pitch)] -= tilt[:, 1:2]
-        out[np.ix_(stance, roll)] -= tilt[:, 0:1]
+        yaw = heading_yaw(q)
+        tilt = rotvec_from_quat(quat_multiply(quat_conjugate(quat_from_yaw(yaw)), q))  # (k, 3) heading frame
+        R = quat_to_matrix(q)  # (k, 3, 3)
+        c, s_ = np.cos(yaw), np.sin(yaw)
+        for foot, (joints, pitch, roll, ankle, hip_body, v_nom) in enumerate(legs):
+            hip = ref.position[stance] + np.einsum("kij,j->ki", R, hip_body)
+            d = ref.foot_positions[stance, foot] - hip  # world
+            t = np.stack([c * d[:, 0] + s_ * d[:, 1], -s_ * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)  # heading frame
+            reach = np.sqrt(np.maximum(np.einsum("ki,ki->k", t, t) - v_nom[0] ** 2 - v_nom[1] ** 2, 1e-6))
+            offset = v_nom[2] + reach  # the upright pose whose leg is as long as the reach
+            pose = self._stance_joints(offset)  # (k, nu)
+            v_o = np.broadcast_to(v_nom, t.shape).copy()
+            v_o[:, 2] -= offset
+            swing_pitch = np.arctan2(v_o[:, 0], -v_o[:, 2]) - np.arctan2(t[:, 0], -t[:, 2])
+            swing_roll = np.arctan2(t[:, 1], -t[:, 2]) - np.arctan2(v_o[:, 1], -v_o[:, 2])
+            pose[:, pitch] += swing_pitch - tilt[:, 1]
+            pose[:, ankle] -= swing_pitch
+            pose[:, roll] += swing_roll - tilt[:, 0]
+            out[np.ix_(stance, joints)] = pose[:, joints]
         out[stance] = np.clip(out[stance], low, high)
+        contact = ref.contact.any(axis=1)
+        for k in np.flatnonzero(contact[1:] & ~contact[:-1]) + 1:  # touchdowns: the flight's last samples reach
+            out[max(k - 4, 0) : k] = np.where(contact[max(k - 4, 0) : k, None], out[max(k - 4, 0) : k], out[k])
         return out
 
-    def _hip_joints(self) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array]:
-        """The actuators of the hips' pitch and roll joints (by their MJCF names ``*_hip_pitch``,
-        ``*_hip_roll``) and every actuator's control range."""
+    def _leg_geometry(self) -> tuple[list[tuple[Any, ...]], Array, Array]:
+        """Per foot (``robot.foot_names`` order): its leg's actuators, the actuators of its hip pitch, hip
+        roll and ankle (MJCF joint names ``<side>hip_pitch``, ``<side>hip_roll``, ``<side>ankle``, the side
+        the foot name's prefix up to its first ``_``), the hip-pitch joint's position in the trunk frame
+        and the vector from it to the foot site at the nominal pose [m]; and every actuator's control range."""
         m = self.sim.models[0]
+        data = mujoco.MjData(m)
+        data.qpos[:] = self.nominal_q
+        data.qpos[:7] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+        mujoco.mj_kinematics(m, data)
         names = [m.joint(int(m.actuator_trnid[k, 0])).name for k in range(m.nu)]
-        pitch = np.array([k for k, n in enumerate(names) if n.endswith("hip_pitch")], dtype=np.int64)
-        roll = np.array([k for k, n in enumerate(names) if n.endswith("hip_roll")], dtype=np.int64)
-        if len(pitch) == 0 or len(roll) == 0:
-            raise ValueError(
-                f"action_offset / rsi: the robot's actuated joints {names} have no '*_hip_pitch' and '*_hip_roll'"
-            )
-        return pitch, roll, m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
+        legs = []
+        for foot in self.robot.foot_names:
+            side = foot.split("_")[0] + "_"
+            joints = np.array([k for k, n in enumerate(names) if n.startswith(side)], dtype=np.int64)
+            found = {key: [k for k in joints if names[k] == side + key] for key in ("hip_pitch", "hip_roll", "ankle")}
+            if not all(len(v) == 1 for v in found.values()):
+                raise ValueError(
+                    f"action_offset / rsi: foot {foot!r} needs actuated joints {side}hip_pitch, {side}hip_roll and "
+                    f"{side}ankle; the robot has {names}"
+                )
+            hip_body = data.xanchor[m.joint(side + "hip_pitch").id].copy()
+            v_nom = data.site_xpos[m.site(foot).id] - hip_body
+            legs.append((joints, found["hip_pitch"][0], found["hip_roll"][0], found["ankle"][0], hip_body, v_nom))
+        return legs, m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
 
     def _stance_joints(self, offset: float | Array) -> Array:
         """Joint positions ``(nu,)`` (``(k, nu)`` for ``k`` offsets) that hold the base ``offset`` [m] above its

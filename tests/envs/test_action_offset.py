@@ -16,45 +16,49 @@ def offset_core():
     return core
 
 
-def _sole_axes(core: TaskCore, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World z axis of each foot geom and each foot's position relative to the trunk origin, by MuJoCo's
-    forward kinematics of ``qpos``."""
+def _feet(core: TaskCore, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The foot sites' world positions and the soles' tilt from level [deg], by MuJoCo's forward
+    kinematics of ``qpos``."""
     model = core.sim.models[0]
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
-    ids = [model.geom(name).id for name in ("L_foot", "R_foot")]
-    z_axes = np.array([data.geom_xmat[g].reshape(3, 3)[:, 2] for g in ids])
-    rel = np.array([data.geom_xpos[g] for g in ids]) - qpos[:3]
-    return z_axes, rel
+    sites = np.array([data.site_xpos[model.site(name).id] for name in core.robot.foot_names])
+    z = np.array([data.geom_xmat[model.geom(name).id].reshape(3, 3)[:, 2] for name in ("L_foot", "R_foot")])
+    return sites, np.degrees(np.arccos(np.clip(z[:, 2], -1.0, 1.0)))
 
 
-def test_the_leg_pose_keeps_the_feet_flat_and_under_the_hips_while_the_trunk_pitches(offset_core):
-    """At the spin-up's and the landing's stance samples (the trunk pitched by up to ~20°), the reference's leg
-    pose keeps the soles level and the feet where the upright leg pose for the same height puts them
-    (forward kinematics in MuJoCo, independent of the hip-angle rule)."""
-    core = offset_core
+@pytest.mark.parametrize("direction", ["back", "front", "left"])
+def test_the_leg_pose_puts_the_feet_on_the_planned_foot_points(direction):
+    """At every stance sample of a flip (the take-off stance with its spin-up, the landing), the reference's
+    leg pose with the sample's base pose puts the foot sites on the reference's planned foot points (MuJoCo's
+    forward kinematics, independent of the pose's construction): within 1.5 cm for front and back flips,
+    with the soles level; a side flip's trunk roll exceeds the hip roll's range at one landing sample (about
+    8 cm there) and the biped has no ankle roll to level its soles."""
+    core = TaskCore(TaskConfig.dive(action_offset="reference", platform_heights=(1.2, 1.2)), 1)
+    core.reset_world(0, seed=3, options={"direction": direction})
     ref = core.worlds[0].ref
     joints = core.reference_joints(ref, 0)
-    stance = np.flatnonzero(ref.contact.any(axis=1))
-    flight = np.flatnonzero(~ref.contact.any(axis=1))
+    contact = ref.contact.any(axis=1)
+    flight = np.flatnonzero(~contact)
     assert len(flight) > 10
-    np.testing.assert_array_equal(joints[flight], 0.0)  # the nominal pose in flight
-    checked = [*stance[stance < flight[0]][-4:], *stance[stance > flight[-1]][:3]]  # the spin-up, the landing
-    tilts = []
-    for k in checked:
+    np.testing.assert_array_equal(joints[flight[:-4]], 0.0)  # the nominal pose in flight
+    touchdown = np.tile(joints[flight[-1] + 1], (4, 1))
+    np.testing.assert_array_equal(joints[flight[-4:]], touchdown)  # the legs reach for the ground
+    errors, tilts, trunk = [], [], []
+    for k in np.flatnonzero(contact):
         qpos = core.nominal_q.copy()
         qpos[:3], qpos[3:7], qpos[7:] = ref.position[k], ref.quaternion[k], joints[k]
-        z_axes, rel = _sole_axes(core, qpos)
-        upright = qpos.copy()
-        upright[3:7] = [1.0, 0.0, 0.0, 0.0]
-        _, rel_upright = _sole_axes(core, upright)
+        feet, sole_tilt = _feet(core, qpos)
+        errors.append(np.linalg.norm(feet - ref.foot_positions[k], axis=1).max())
+        tilts.append(sole_tilt.max())
         _, x, y, _ = ref.quaternion[k]
-        tilts.append(np.degrees(np.arccos(1 - 2 * (x * x + y * y))))
-        assert np.degrees(np.arccos(np.clip(z_axes[:, 2], -1, 1))).max() < 1.0  # soles level
-        # the feet stay where they are under the upright trunk, but for the hips' offset from the trunk origin
-        assert np.abs(rel[:, 2] - rel_upright[:, 2]).max() < 0.03
-    assert max(tilts) > 15.0  # the samples checked are tilted
+        trunk.append(np.degrees(np.arccos(1 - 2 * (x * x + y * y))))
+    assert max(trunk) > 15.0  # the stance samples include a tilted trunk
+    if direction in ("back", "front"):
+        assert max(errors) < 0.015 and max(tilts) < 1.0
+    else:
+        assert np.median(errors) < 0.01 and max(errors) < 0.1
 
 
 def test_a_zero_action_applies_the_reference_leg_pose_of_the_next_sample(offset_core):
