@@ -23,7 +23,8 @@ Parkour default: all parts (51; 48 with a 2-D encoder latent as the paper). Dive
 
 Action (``Box(-π, π, (nu,))``, one per actuator: 10 for the packaged biped): joint PD set points [rad]
 (position actuators inside MuJoCo, torque limits ±30 N·m, ±50 at the knees; targets are clipped to the
-joint ranges by the actuators).
+joint ranges by the actuators). With ``action_offset="reference"`` the action is an offset [rad] from the
+reference's leg pose (:meth:`~ogmp.envs.core.TaskCore.reference_joints`) instead.
 
 Reward (paper Eq. 11)
 =====================
