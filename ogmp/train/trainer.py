@@ -28,7 +28,7 @@ from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.io import write_atomic, write_json, write_text
 from ogmp.oracles import FLIP_DIRECTIONS, oracle_class
 from ogmp.tasks import get_task
-from ogmp.train.rollout import Episode, collect_episodes, policy_controller
+from ogmp.train.rollout import Controller, Episode, collect_episodes, policy_controller
 from ogmp.train.rsl_env import RslVecEnv
 
 __all__ = [
@@ -527,11 +527,18 @@ def evaluate_policy(
     :func:`ogmp.train.rollout.collect_episodes` of exactly the episodes it starts (every one run to its
     end, long ones included). Dive episodes are stratified: the k-th started flips in direction
     ``FLIP_DIRECTIONS[k % 4]`` (25 each of 100), its platform height drawn by its world."""
+    return evaluate_controller(policy_controller(policy), env, episodes, task, seed=seed)
+
+
+def evaluate_controller(
+    controller: Controller, env: TaskCore | BipedTaskVectorEnv | RslVecEnv, episodes: int, task: str, *,
+    seed: int | None = None,
+) -> EvalResult:  # fmt: skip
+    """:func:`evaluate_policy` for any :class:`~ogmp.train.rollout.Controller` (observations in, actions out),
+    e.g. a scripted baseline."""
     core = env if isinstance(env, TaskCore) else env.core if isinstance(env, BipedTaskVectorEnv) else env.env.core
     stratify = (lambda k: {"direction": FLIP_DIRECTIONS[k % len(FLIP_DIRECTIONS)]}) if task == "dive" else None
-    done = collect_episodes(
-        core, policy_controller(policy), episodes, seed=seed, episode_options=stratify, every_started=True
-    )
+    done = collect_episodes(core, controller, episodes, seed=seed, episode_options=stratify, every_started=True)
     landed, by_direction, by_height = flips_landed(done) if task == "dive" else (float("nan"), {}, {})
     return EvalResult(
         returns=[e.total_reward for e in done],

@@ -75,3 +75,27 @@ def test_a_skills_run_trains_records_its_progress_and_ships_with_a_model_card(tm
     with pytest.raises(SystemExit):
         eval_main(["--policy", "nope"])
     assert "no shipped policy 'nope'" in capsys.readouterr().err
+
+
+def test_standing_still_outscores_the_jumping_prior_on_return_but_lands_no_flip():
+    """The dive's test return is not a flip measure (examples/untrained_baselines.py): the nominal pose held
+    on the platform survives the episode and, once the settle is planned from where it stands, tracks it;
+    the untrained leg-pose prior jumps and falls. Neither lands a flip; ``evaluate_controller`` runs the
+    same stratified episodes as ``evaluate_policy``."""
+    import numpy as np
+
+    from ogmp.envs.core import TaskConfig, TaskCore
+    from ogmp.train.trainer import evaluate_controller
+
+    def zero(observations):
+        return np.zeros((len(observations), 10))
+
+    results = {}
+    for offset in ("none", "reference"):
+        core = TaskCore(TaskConfig.dive(action_offset=offset).as_test(), 4)
+        results[offset] = evaluate_controller(zero, core, 4, "dive", seed=1).summary()
+    stand, prior = results["none"], results["reference"]
+    assert stand["episodes"] == prior["episodes"] == 4
+    assert stand["flips_landed"] == prior["flips_landed"] == 0.0
+    assert stand["length_mean"] > 2 * prior["length_mean"] and stand["return_mean"] > 3 * prior["return_mean"]
+    assert abs(stand["displacement_mean"]) < 0.3  # it stayed near its start
