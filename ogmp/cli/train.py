@@ -146,6 +146,10 @@ def main(argv: list[str] | None = None) -> None:
         help="actions are the joint targets (none, the paper's) or offsets from the reference's leg pose",
     )  # fmt: skip
     parser.add_argument(
+        "--action-lead", type=non_negative_int, default=defaults.action_lead,
+        help="--action-offset reference: take the leg pose this many samples ahead (the PD joints lag)",
+    )  # fmt: skip
+    parser.add_argument(
         "--platform-heights", type=positive_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
         help="dive: the training env's platform heights [m] (the test env keeps the paper's 1.0-1.75)",
     )  # fmt: skip
@@ -187,6 +191,7 @@ def main(argv: list[str] | None = None) -> None:
         symmetry=args.symmetry,
         transition_grace=tuple(args.transition_grace),
         action_offset=args.action_offset,
+        action_lead=args.action_lead,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
     )
     if not args.paper:

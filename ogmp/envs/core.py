@@ -129,6 +129,9 @@ class TaskConfig:
     reaching from its hip at the sample's base pose to its planned foot point, soles level; in flight the
     nominal pose, the legs reaching for the touchdown in its last 4 samples), so a zero action already
     pushes along the plan's path and turns the trunk on the hips, and the policy learns the correction.
+    ``action_lead`` takes that pose ``action_lead`` samples further along the reference (the PD joints lag
+    their targets: with 2, the zero action's take-off lags the reference's trunk by 0.08-0.32 rad instead
+    of 0.2-0.5).
     """
 
     task: str = "dive"
@@ -175,6 +178,7 @@ class TaskConfig:
     rsi_steps: int | None = None
     transition_grace: tuple[int, int] = (0, 0)
     action_offset: str = "none"
+    action_lead: int = 0
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -227,6 +231,8 @@ class TaskConfig:
                 f"platform_heights: expected (low, high) [m] with 0 < low <= high, got {self.platform_heights!r}"
             )
         object.__setattr__(self, "platform_heights", (float(heights[0]), float(heights[1])))
+        if not (isinstance(self.action_lead, int) and not isinstance(self.action_lead, bool) and self.action_lead >= 0):
+            raise ValueError(f"action_lead: must be a non-negative integer of samples, got {self.action_lead!r}")
         if self.action_offset not in ACTION_OFFSETS:
             raise ValueError(f"action_offset: expected one of {ACTION_OFFSETS}, got {self.action_offset!r}")
 
@@ -588,7 +594,7 @@ class TaskCore:
         if not np.all(np.isfinite(actions)):
             raise ValueError("action: joint targets must be finite")
         if self.config.action_offset == "reference":  # the pose of the sample this step heads for
-            j = np.minimum(self.steps + 1 - self.ref_starts, self._ref_horizon)
+            j = np.minimum(self.steps + 1 + self.config.action_lead - self.ref_starts, self._ref_horizon)
             self.sim.step(actions + self._ref_joints[self._rows, j])
         else:
             self.sim.step(actions)

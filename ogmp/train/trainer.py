@@ -116,6 +116,7 @@ class TrainConfig:
     transition_grace: tuple[int, int] = (0, 0)
     # how actions become joint targets (TaskConfig.action_offset: "none" the paper's, "reference")
     action_offset: str = "none"
+    action_lead: int = 0  # samples ahead of the reference for the action offset's leg pose
     # dive: the training env's platform heights [m] (None: the task's); the test env keeps the paper's
     platform_heights: tuple[float, float] | None = None
     device: str = "cpu"
@@ -194,7 +195,8 @@ class TrainConfig:
         overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, "history": self.history,
                                      "rsi_fraction": self.rsi_fraction, "rsi_steps": self.rsi_steps,
                                      "transition_grace": tuple(self.transition_grace),
-                                     "action_offset": self.action_offset, **self.env_overrides}  # fmt: skip
+                                     "action_offset": self.action_offset,
+                                     "action_lead": self.action_lead, **self.env_overrides}  # fmt: skip
         if self.platform_heights is not None:
             overrides["platform_heights"] = tuple(self.platform_heights)
         if self.rho is not None:

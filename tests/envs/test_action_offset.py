@@ -100,3 +100,15 @@ def test_the_test_env_keeps_the_papers_platforms_whatever_the_training_range():
 def test_bad_offset_and_heights_are_named(field, value):
     with pytest.raises(ValueError, match=field):
         TaskConfig.dive(**{field: value})
+
+
+def test_the_lead_takes_the_pose_further_along_the_reference():
+    core = TaskCore(TaskConfig.dive(action_offset="reference", action_lead=2, platform_heights=(1.2, 1.2)), 1)
+    core.reset_world(0, seed=3, options={"direction": "back"})
+    ref = core.worlds[0].ref
+    joints = core.reference_joints(ref, 0)
+    for k in range(1, 4):
+        core.step(np.zeros((1, core.sim.nu)))
+        np.testing.assert_allclose(core.sim.ctrl[0], joints[k + 2])
+    with pytest.raises(ValueError, match="action_lead"):
+        TaskConfig.dive(action_lead=-1)
