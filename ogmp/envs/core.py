@@ -583,7 +583,8 @@ class TaskCore:
         reward terms and errors, ``displacement``, ``landed``, ``flip_turn`` [rad] (the base's rotation about
         the commanded axis since the episode began), ``flipped`` (landed having turned 2π ± the config's
         ``flip_turn_tolerance``), ``mode`` and ``params`` per world, and the
-        reference sample compared with: ``ref_position (N, 3)``, ``ref_quaternion (N, 4)``); finished
+        reference sample compared with: ``ref_position (N, 3)``, ``ref_quaternion (N, 4)``; ``heading_speed``
+        [m/s], the base's velocity along its heading); finished
         worlds are *not* reset here (the caller decides).
         """
         actions = np.asarray(actions, dtype=float)
@@ -605,6 +606,10 @@ class TaskCore:
         info: dict[str, Any] = dict(terms)
         qpos = self.sim.state[:, self.sim.qpos_columns]
         info["displacement"] = qpos[:, 0] - self._start_x
+        # the base's speed along its heading (its x axis projected on the ground) [m/s]
+        yaw = heading_yaw(qpos[:, 3:7])
+        velocity = self.sim.state[:, self.sim.qvel_columns][:, 0:2]  # world frame (MuJoCo's free joint)
+        info["heading_speed"] = velocity[:, 0] * np.cos(yaw) + velocity[:, 1] * np.sin(yaw)
         info["mode"] = [w.ref.mode.mode for w in self.worlds]
         info["params"] = [dict(w.ref.mode.params) for w in self.worlds]
         # a flip has landed when the robot stands upright (tilt < landed_tilt) on the ground below the platform

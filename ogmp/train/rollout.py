@@ -169,8 +169,9 @@ class Episode:
     """One episode of :func:`collect_episodes`: the world it ran in, per step ``rewards``,
     ``weighted_errors`` (``‖x − x_ref‖_W`` [m]) and commanded ``modes``, and how it ended: ``terminated``
     or ``truncated`` (the time limit), ``landed``, ``flipped`` (landed having turned a flip about the
-    commanded axis), ``flip_turn`` [rad] (that turn) and ``displacement`` [m] at its final step; ``variant``
-    the task variant it ran (a track, a platform)."""
+    commanded axis), ``flip_turn`` [rad] (that turn) and ``displacement`` [m] at its final step,
+    ``max_heading_speed`` [m/s] the largest speed along the base's heading over its steps; ``variant`` the
+    task variant it ran (a track, a platform)."""
 
     world: int
     rewards: list[float]
@@ -183,6 +184,7 @@ class Episode:
     flipped: bool = False
     flip_turn: float = 0.0
     variant: Any = None
+    max_heading_speed: float = 0.0
 
     @property
     def length(self) -> int:
@@ -236,6 +238,7 @@ def collect_episodes(
     rewards: list[list[float]] = [[] for _ in range(n)]
     errors: list[list[float]] = [[] for _ in range(n)]
     modes: list[list[str]] = [[] for _ in range(n)]
+    fastest = np.full(n, -np.inf)
     finished: list[tuple[int, Episode]] = []
     while (len(finished) < episodes) if not every_started else active.any():
         obs, reward, terminated, truncated, info = core.step(controller(obs))
@@ -243,6 +246,7 @@ def collect_episodes(
             rewards[i].append(float(reward[i]))
             errors[i].append(float(info["weighted_error"][i]))
             modes[i].append(str(info["mode"][i]))
+        fastest = np.where(active, np.maximum(fastest, info["heading_speed"]), fastest)
         done = (terminated | truncated) & active
         ended = np.flatnonzero(done)
         for i in ended:
@@ -261,10 +265,12 @@ def collect_episodes(
                         flipped=bool(info["flipped"][i]),
                         flip_turn=float(info["flip_turn"][i]),
                         variant=core.worlds[int(i)].variant,
+                        max_heading_speed=float(fastest[i]),
                     ),
                 )
             )
             rewards[i], errors[i], modes[i] = [], [], []
+            fastest[i] = -np.inf
             if every_started and started >= episodes:
                 active[i] = False  # nothing left to start: the world idles (its steps are not counted)
                 continue

@@ -443,7 +443,10 @@ class EvalResult:
     of flips landed: episodes that reached the time limit standing upright (trunk tilt below 30°) on the
     ground below the platform, having turned 2π ± π/4 about the commanded axis (stepping off the edge and
     landing upright is not a flip); ``landed_by_direction`` and ``landed_by_height`` break it down (the
-    fraction of the episodes of each direction, and of each platform-height bin of :data:`HEIGHT_BINS`)."""
+    fraction of the episodes of each direction, and of each platform-height bin of :data:`HEIGHT_BINS`);
+    ``max_heading_speeds`` each episode's largest speed along the base's heading [m/s] (their mean is the
+    paper's M.H.S.) and (parkour) ``completed`` the fraction of episodes whose base travelled the track's
+    length."""
 
     returns: list[float]
     lengths: list[int]
@@ -451,6 +454,8 @@ class EvalResult:
     landed: float
     landed_by_direction: dict[str, float] = field(default_factory=dict)
     landed_by_height: dict[str, float] = field(default_factory=dict)
+    max_heading_speeds: list[float] = field(default_factory=list)
+    completed: float = float("nan")
 
     def summary(self) -> dict[str, float]:
         out = {
@@ -461,6 +466,10 @@ class EvalResult:
             "displacement_mean": float(np.mean(self.displacements)),
             "flips_landed": self.landed,
         }
+        if self.max_heading_speeds:  # M.H.S. (paper Table II): each episode's largest heading speed, averaged
+            out["max_heading_speed_mean"] = float(np.mean(self.max_heading_speeds))
+        if not np.isnan(self.completed):
+            out["tracks_completed"] = self.completed
         out.update({f"flips_landed_{k}": v for k, v in self.landed_by_direction.items()})
         out.update({f"flips_landed_h{k}": v for k, v in self.landed_by_height.items()})
         return out
@@ -542,6 +551,9 @@ def evaluate_controller(
     stratify = (lambda k: {"direction": FLIP_DIRECTIONS[k % len(FLIP_DIRECTIONS)]}) if task == "dive" else None
     done = collect_episodes(core, controller, episodes, seed=seed, episode_options=stratify, every_started=True)
     landed, by_direction, by_height = flips_landed(done) if task == "dive" else (float("nan"), {}, {})
+    # parkour: a track is completed when the base has travelled its length (the test env's 10 m)
+    length = core.config.track_length
+    completed = float(np.mean([e.displacement >= length - 0.05 for e in done])) if task == "parkour" else float("nan")
     return EvalResult(
         returns=[e.total_reward for e in done],
         lengths=[e.length for e in done],
@@ -549,4 +561,6 @@ def evaluate_controller(
         landed=landed,
         landed_by_direction=by_direction,
         landed_by_height=by_height,
+        max_heading_speeds=[e.max_heading_speed for e in done],
+        completed=completed,
     )

@@ -101,3 +101,31 @@ def test_every_started_episode_is_counted_and_dive_evaluations_are_stratified():
     assert len(episodes) == 10
     assert [e.variant.direction for e in episodes] == [FLIP_DIRECTIONS[k % 4] for k in range(10)]
     assert all(e.terminated or e.truncated for e in episodes)
+
+
+def test_heading_speed_and_the_parkour_summary():
+    """``info["heading_speed"]`` is the base velocity along its x axis projected on the ground (computed here
+    from the rotation matrix); the parkour evaluation reports each episode's largest one (M.H.S.) and the
+    fraction of tracks completed."""
+    import numpy as np
+    import pytest
+
+    from ogmp.envs.core import TaskConfig, TaskCore
+    from ogmp.rotations import quat_to_matrix
+    from ogmp.train.trainer import evaluate_controller
+
+    core = TaskCore(TaskConfig.parkour().as_test(), 2)
+    qvel = np.zeros(core.sim.nv)
+    qvel[:2] = [1.2, -0.4]
+    for i in range(2):
+        core.reset_world(i, seed=i, options={"qvel": qvel})
+    _, _, _, _, info = core.step(np.zeros((2, core.sim.nu)))
+    for i in range(2):
+        state = core.sim.state[i]
+        x_axis = quat_to_matrix(state[core.sim.qpos_columns][3:7])[:, 0]
+        heading = x_axis[:2] / np.linalg.norm(x_axis[:2])
+        assert info["heading_speed"][i] == pytest.approx(state[core.sim.qvel_columns][:2] @ heading, abs=1e-9)
+        assert info["heading_speed"][i] > 0.5  # still moving forward after one step
+    summary = evaluate_controller(lambda obs: np.zeros((len(obs), 10)), core, 2, "parkour", seed=0).summary()
+    assert summary["tracks_completed"] == 0.0  # standing still completes no track
+    assert 0.0 <= summary["max_heading_speed_mean"] < 0.5
