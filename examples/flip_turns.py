@@ -1,0 +1,64 @@
+"""Where a dive policy's flips go: per direction and platform height, one test episode each, its length, the
+turn about the commanded axis at its end (2π is a flip), the trunk's tilt then, and the reference's
+touchdown step.
+
+    python examples/flip_turns.py RUN_DIR [--checkpoint last.pt] [--heights 1.0 1.2 1.4] [--zero]
+
+``--zero`` runs the action 0 instead of the policy (with the run's action offset: the untrained prior).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import pathlib
+
+import numpy as np
+
+from ogmp.envs import TaskCore
+from ogmp.oracles import FLIP_DIRECTIONS
+from ogmp.train import load_policy
+from ogmp.train.policy import policy_actions, reset_policy
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dir", type=pathlib.Path)
+    parser.add_argument("--checkpoint", default="last.pt")
+    parser.add_argument("--heights", type=float, nargs="+", default=[1.0, 1.2, 1.4])
+    parser.add_argument("--zero", action="store_true", help="the action 0 instead of the policy")
+    parser.add_argument("--seed", type=int, default=100)
+    args = parser.parse_args()
+    policy, _, cfg = load_policy(args.run_dir, args.checkpoint, num_envs=1)
+    cases = [(d, h) for d in FLIP_DIRECTIONS for h in args.heights]
+    core = TaskCore(cfg.task_config().as_test(), len(cases))
+    for i, (direction, height) in enumerate(cases):
+        core.reset_world(i, seed=args.seed + i, options={"direction": direction, "height": height})
+    reset_policy(policy)
+    touchdown = [int(np.flatnonzero(~w.ref.contact.any(axis=1))[-1]) + 1 for w in core.worlds]
+    alive = np.ones(len(cases), dtype=bool)
+    length = np.zeros(len(cases), dtype=int)
+    turn, tilt, flipped = np.zeros(len(cases)), np.zeros(len(cases)), np.zeros(len(cases), dtype=bool)
+    obs = core.observations()
+    for k in range(core.config.episode_steps):
+        actions = np.zeros((len(cases), core.sim.nu)) if args.zero else policy_actions(policy, obs)
+        obs, _, terminated, truncated, info = core.step(actions)
+        quat = core.sim.state[:, core.sim.qpos_columns][:, 3:7]
+        now = np.degrees(np.arccos(np.clip(1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2), -1.0, 1.0)))
+        length[alive] = k + 1
+        turn[alive], tilt[alive], flipped[alive] = info["flip_turn"][alive], now[alive], info["flipped"][alive]
+        alive &= ~(terminated | truncated)
+        if not alive.any():
+            break
+    print(f"{'direction':<9} {'height':>6} {'length':>6} {'touchdown':>9} {'turn':>6} {'tilt':>6}  flip")
+    for i, (direction, height) in enumerate(cases):
+        print(f"{direction:<9} {height:>6.2f} {length[i]:>6d} {touchdown[i]:>9d} {turn[i]:>6.2f} {tilt[i]:>6.1f}  "
+              f"{'yes' if flipped[i] else 'no'}")  # fmt: skip
+    print(f"mean |turn - 2π| {np.mean(np.abs(turn - 2 * np.pi)):.2f} rad")
+
+
+if __name__ == "__main__":
+    main()
