@@ -150,6 +150,10 @@ def main(argv: list[str] | None = None) -> None:
         help="--action-offset reference: take the leg pose this many samples ahead (the PD joints lag)",
     )  # fmt: skip
     parser.add_argument(
+        "--zero-init-actor", action="store_true",
+        help="zero the actor's last layer: the untrained mean action is 0 (with --action-offset reference: the prior)",
+    )  # fmt: skip
+    parser.add_argument(
         "--platform-heights", type=positive_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
         help="dive: the training env's platform heights [m] (the test env keeps the paper's 1.0-1.75)",
     )  # fmt: skip
@@ -192,6 +196,7 @@ def main(argv: list[str] | None = None) -> None:
         transition_grace=tuple(args.transition_grace),
         action_offset=args.action_offset,
         action_lead=args.action_lead,
+        zero_init_actor=args.zero_init_actor,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
     )
     if not args.paper:

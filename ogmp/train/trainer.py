@@ -117,6 +117,9 @@ class TrainConfig:
     # how actions become joint targets (TaskConfig.action_offset: "none" the paper's, "reference")
     action_offset: str = "none"
     action_lead: int = 0  # samples ahead of the reference for the action offset's leg pose
+    # start the actor's mean action at exactly 0 (its last layer zeroed): with action_offset "reference"
+    # the untrained policy is then the prior itself
+    zero_init_actor: bool = False
     # dive: the training env's platform heights [m] (None: the task's); the test env keeps the paper's
     platform_heights: tuple[float, float] | None = None
     device: str = "cpu"
@@ -410,6 +413,11 @@ def train(
     runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device=cfg.device)
     runner.ogmp_cfg = cfg
     runner._started = started
+    if cfg.zero_init_actor and not resume:
+        last = [m for m in runner.alg.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.zero_()
     if resume:
         runner.resume(run_dir / "last.pt")
         progress = run_dir / "progress.json"

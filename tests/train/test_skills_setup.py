@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -99,3 +100,19 @@ def test_standing_still_outscores_the_jumping_prior_on_return_but_lands_no_flip(
     assert stand["flips_landed"] == prior["flips_landed"] == 0.0
     assert stand["length_mean"] > 2 * prior["length_mean"] and stand["return_mean"] > 3 * prior["return_mean"]
     assert abs(stand["displacement_mean"]) < 0.3  # it stayed near its start
+
+
+def test_zero_init_actor_starts_the_residual_policy_at_the_prior(tmp_path):
+    """With ``--zero-init-actor`` the actor's last layer starts at 0: the mean action is 0 for any observation
+    (with ``--action-offset reference`` the untrained policy is the leg-pose prior); without it, it is not."""
+    from ogmp.train import load_policy
+    from ogmp.train.policy import policy_actions
+
+    means = {}
+    for flag in ([], ["--zero-init-actor"]):
+        run = tmp_path / ("zero" if flag else "plain")
+        train_main([*TINY, "--policy", "mlp", "--mlp-hidden", "8", "8", "--action-offset", "reference",
+                    "--learning-rate", "1e-12", "--iterations", "1", "--run-dir", str(run), *flag])  # fmt: skip
+        policy, env, _ = load_policy(run, num_envs=2)
+        means[bool(flag)] = np.abs(policy_actions(policy, env.env.core.observations())).max()
+    assert means[True] < 1e-6 < means[False]
