@@ -11,7 +11,7 @@ import math
 import pathlib
 
 from ogmp.cli.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
-from ogmp.envs.core import OBSERVATION_PARTS
+from ogmp.envs.core import ACTION_OFFSETS, OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
 
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> None:
         help="use the left-right mirror: mirrored samples in the PPO update, a mirror loss, or both (--policy mlp)",
     )  # fmt: skip
     parser.add_argument(
-        "--action-offset", choices=("none", "reference"), default=defaults.action_offset,
+        "--action-offset", choices=ACTION_OFFSETS, default=defaults.action_offset,
         help="actions are the joint targets (none, the paper's) or offsets from the reference's leg pose",
     )  # fmt: skip
     parser.add_argument(

@@ -40,6 +40,7 @@ from ogmp.tasks import get_task, task_names
 Array = NDArray[np.float64]
 
 __all__ = [
+    "ACTION_OFFSETS",
     "OBSERVATION_PARTS",
     "TaskConfig",
     "TaskCore",
@@ -50,10 +51,10 @@ __all__ = [
 
 #: observation parts: proprioception is always there; the rest can be chosen (paper Table II)
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
-#: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
-#: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
 #: how an action becomes the joint targets (see :class:`TaskConfig`): as they are, or added to the reference's leg pose
 ACTION_OFFSETS = ("none", "reference")
+#: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
+#: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent")
 
 
@@ -404,8 +405,9 @@ class TaskCore:
         pos, quat = ref.position[j], ref.quaternion[j]
         qpos = self.nominal_q.copy()
         qpos[:3], qpos[3:7] = pos, quat
-        if ref.contact[j].any():
-            qpos[7:] = self._ref_joints[i, j]
+        if ref.contact[j].any():  # the leg pose is kept per query only when actions are offsets from it
+            offset = self.config.action_offset == "reference"
+            qpos[7:] = self._ref_joints[i, j] if offset else self.reference_joints(ref, i)[j]
         qvel = np.zeros(self.sim.nv)
         qvel[:3] = ref.linear_velocity[j]
         qvel[3:6] = quat_to_matrix(quat).T @ ref.angular_velocity[j]  # MuJoCo's free joint: body-frame ω
@@ -563,7 +565,7 @@ class TaskCore:
         self._ref_quaternion[i, :n1] = ref.quaternion
         self._ref_phase[i, :n1] = ref.phase
         self._ref_grace[i] = False
-        if self.config.action_offset == "reference" or self.config.rsi_fraction > 0:
+        if self.config.action_offset == "reference":
             self._ref_joints[i, :n1] = self.reference_joints(ref, i)
         before, after = self.config.transition_grace
         if before or after:

@@ -84,8 +84,9 @@ class ModeTiming:
     # down under-rotated by ½ ω T (about 0.39 rad at 8.8 rad/s) and the spin is ended by the ground force
     # acting ahead of the CoM in the turn's sense. An upright touchdown (0, the earlier plan) leaves the
     # vertical force no lever: the spin (I_yy ω ≈ 2.9 N·m·s on the packaged biped) then needs about
-    # 100 N·m within one control step, and a robot holding its legs pivots over its feet and falls (8.1 of
-    # 8.8 rad/s kept, measured at zero action from an RSI start at touchdown)
+    # 100 N·m within one control step, and a robot holding its legs pivots over its feet and falls (back
+    # flip from 1.0 m, zero action from an RSI start at the touchdown sample: it turned on to 9.55 rad,
+    # 3.3 rad past upright, and fell within 13 steps)
     flip_spin_stop: float = 0.09
     # m: the bottom of the landing base 0.35 m over the ground, 5 cm above the paper's test-env fall
     # line of 0.3 m and within the legs' inverse kinematics (0.45 went to 0.20 m, a "fall" if tracked)
