@@ -11,7 +11,7 @@ import math
 import pathlib
 
 from ogmp.cli.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
-from ogmp.envs.core import ACTION_OFFSETS, OBSERVATION_PARTS
+from ogmp.envs.core import ACTION_OFFSETS, LANDING_POSES, OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
 
@@ -133,6 +133,10 @@ def main(argv: list[str] | None = None) -> None:
         help="RSI draws its start over this many control steps of the reference chain (default: the first reference)",
     )  # fmt: skip
     parser.add_argument(
+        "--rsi-window", type=float, nargs=2, default=list(defaults.rsi_window), metavar=("LOW", "HIGH"),
+        help="RSI draws its start over this part of its span (fractions; 0.7 1.0: a dive's landing)",
+    )  # fmt: skip
+    parser.add_argument(
         "--transition-grace", type=non_negative_int, nargs=2, default=list(defaults.transition_grace),
         metavar=("BEFORE", "AFTER"),
         help="control steps before and after a planned take-off or touchdown in which only a fall ends an episode",
@@ -148,6 +152,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--action-lead", type=non_negative_int, default=defaults.action_lead,
         help="--action-offset reference: take the leg pose this many samples ahead (the PD joints lag)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--landing-pose", choices=LANDING_POSES, default=defaults.landing_pose,
+        help="--action-offset reference: the legs' pose at a touchdown (the stance crouch, or straight legs held)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--landing-hold", type=non_negative_int, default=defaults.landing_hold,
+        help="--landing-pose straight: samples the straight legs are held after the touchdown",
     )  # fmt: skip
     parser.add_argument(
         "--zero-init-actor", action="store_true",
@@ -192,10 +204,13 @@ def main(argv: list[str] | None = None) -> None:
         history=args.history,
         rsi_fraction=args.rsi,
         rsi_steps=args.rsi_steps,
+        rsi_window=tuple(args.rsi_window),
         symmetry=args.symmetry,
         transition_grace=tuple(args.transition_grace),
         action_offset=args.action_offset,
         action_lead=args.action_lead,
+        landing_pose=args.landing_pose,
+        landing_hold=args.landing_hold,
         zero_init_actor=args.zero_init_actor,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
     )

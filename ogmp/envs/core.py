@@ -41,6 +41,7 @@ Array = NDArray[np.float64]
 
 __all__ = [
     "ACTION_OFFSETS",
+    "LANDING_POSES",
     "OBSERVATION_PARTS",
     "TaskConfig",
     "TaskCore",
@@ -53,6 +54,10 @@ __all__ = [
 OBSERVATION_PARTS = ("clock", "mode", "heightmap")
 #: how an action becomes the joint targets (see :class:`TaskConfig`): as they are, or added to the reference's leg pose
 ACTION_OFFSETS = ("none", "reference")
+#: the leg pose of the action offset's landings (TaskConfig.landing_pose)
+LANDING_POSES = ("stance", "straight")
+#: samples over which a straight landing pose eases into the stance pose after its hold
+LANDING_BLEND = 10
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent")
@@ -116,7 +121,10 @@ class TaskConfig:
     always starts at the task's true start): ``rsi_fraction`` of the episodes start at a sample of the
     task's oracle reference drawn uniformly over its first ``rsi_steps`` control steps (``None``: over the
     first reference, a dive's whole flip), the reference chain continuing from there (see
-    :meth:`TaskCore.reset_world`). 0 is the paper's.
+    :meth:`TaskCore.reset_world`). 0 is the paper's. ``rsi_window`` ``(low, high)`` narrows the draw to
+    that part of the span (fractions of it; ``(0, 1)`` the whole): ``(0.7, 1.0)`` starts a dive's
+    episodes in the last flight samples and the landing, where a flip is lost, so that the landing is
+    learnt before the take-off that leads to it.
 
     ``transition_grace`` ``(before, after)`` [control steps]: within that window around every planned
     contact change of the reference (a take-off, a touchdown), Eq. 12's reward and ρ rules do not end a
@@ -133,6 +141,15 @@ class TaskConfig:
     ``action_lead`` takes that pose ``action_lead`` samples further along the reference (the PD joints lag
     their targets: with 2, the zero action's take-off lags the reference's trunk by 0.08-0.32 rad instead
     of 0.2-0.5).
+
+    ``landing_pose``: the leg pose of that offset around a touchdown. ``"stance"`` reaches for the
+    touchdown's stance pose (a crouch that follows the planned landing stroke); ``"straight"`` aims
+    straight legs (the force profile's straightest) at the touchdown points from 4 samples before the
+    touchdown, holds them ``landing_hold`` samples into the landing and eases into the stance pose over
+    the next :data:`LANDING_BLEND`. Dropped upright at 3.5-5 m/s, the packaged biped holding straight
+    legs stops with its base at 0.63-0.65 m; holding the take-off's pose (0.15 m over standing) its base
+    sinks to 0.19-0.53 m, holding 0.10 m to 0.10-0.38 m (``examples/landing_drop.py``): a dive's landing
+    at 4-6 m/s is stopped by straight legs and the contact, not by the knees' 50 N·m.
     """
 
     task: str = "dive"
@@ -177,9 +194,12 @@ class TaskConfig:
     history: int = 0
     rsi_fraction: float = 0.0
     rsi_steps: int | None = None
+    rsi_window: tuple[float, float] = (0.0, 1.0)
     transition_grace: tuple[int, int] = (0, 0)
     action_offset: str = "none"
     action_lead: int = 0
+    landing_pose: str = "stance"
+    landing_hold: int = 4
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -215,6 +235,17 @@ class TaskConfig:
             isinstance(self.rsi_steps, int) and not isinstance(self.rsi_steps, bool) and self.rsi_steps >= 1
         ):
             raise ValueError(f"rsi_steps: must be a positive integer of control steps or None, got {self.rsi_steps!r}")
+        window = tuple(self.rsi_window) if isinstance(self.rsi_window, list | tuple) else ()
+        if (
+            len(window) != 2
+            or not all(isinstance(w, int | float) and not isinstance(w, bool) for w in window)
+            or not (0.0 <= window[0] < window[1] <= 1.0)
+        ):
+            raise ValueError(
+                f"rsi_window: expected (low, high) fractions of the RSI span with 0 <= low < high <= 1, "
+                f"got {self.rsi_window!r}"
+            )
+        object.__setattr__(self, "rsi_window", (float(window[0]), float(window[1])))
         grace = tuple(self.transition_grace) if isinstance(self.transition_grace, list | tuple) else ()
         if len(grace) != 2 or not all(isinstance(g, int) and not isinstance(g, bool) and g >= 0 for g in grace):
             raise ValueError(
@@ -234,6 +265,11 @@ class TaskConfig:
         object.__setattr__(self, "platform_heights", (float(heights[0]), float(heights[1])))
         if not (isinstance(self.action_lead, int) and not isinstance(self.action_lead, bool) and self.action_lead >= 0):
             raise ValueError(f"action_lead: must be a non-negative integer of samples, got {self.action_lead!r}")
+        if self.landing_pose not in LANDING_POSES:
+            raise ValueError(f"landing_pose: expected one of {LANDING_POSES}, got {self.landing_pose!r}")
+        hold = self.landing_hold
+        if not (isinstance(hold, int) and not isinstance(hold, bool) and hold >= 0):
+            raise ValueError(f"landing_hold: must be a non-negative integer of samples, got {self.landing_hold!r}")
         if self.action_offset not in ACTION_OFFSETS:
             raise ValueError(f"action_offset: expected one of {ACTION_OFFSETS}, got {self.action_offset!r}")
 
@@ -386,7 +422,8 @@ class TaskCore:
 
     def _start_on_reference(self, i: int) -> None:
         """Reference state initialisation of world ``i`` (just reset at its true start, its first reference
-        queried): draw a step ``j`` uniformly over the first ``rsi_steps`` of the task's reference chain
+        queried): draw a step ``j`` uniformly over the config's ``rsi_window`` of the first ``rsi_steps`` of
+        the task's reference chain
         (the next reference queried from the end of the one before, as the env would re-plan on it), put the
         base at that sample's pose and velocity, the joints at the nominal pose in flight or, with a foot in
         planned contact, at the leg pose that holds the base at its height over the terrain
@@ -397,7 +434,9 @@ class TaskCore:
         ref = world.ref
         assert ref is not None
         span = ref.horizon if self.config.rsi_steps is None else self.config.rsi_steps
-        j = int(world.rng.integers(0, span))
+        low, high = self.config.rsi_window
+        first = min(math.floor(low * span), span - 1)
+        j = int(world.rng.integers(first, max(math.ceil(high * span), first + 1)))
         while j >= ref.horizon:  # further along the chain: query from the reference's end, as a re-plan would
             j -= ref.horizon
             self._replan(i, state=ref.states()[-1])
@@ -454,25 +493,40 @@ class TaskCore:
         tilt = rotvec_from_quat(quat_multiply(quat_conjugate(quat_from_yaw(yaw)), q))  # (k, 3) heading frame
         R = quat_to_matrix(q)  # (k, 3, 3)
         c, s_ = np.cos(yaw), np.sin(yaw)
+        straight = self.config.landing_pose == "straight"
+        out_straight = np.zeros_like(out)
+        self._stance_joints(0.0)  # tabulates the profile's poses once
+        top = float(self._stance_pose[0].max())  # the straightest tabulated leg [m above standing]
         for foot, (joints, pitch, roll, ankle, hip_body, v_nom) in enumerate(legs):
             hip = ref.position[stance] + np.einsum("kij,j->ki", R, hip_body)
             d = ref.foot_positions[stance, foot] - hip  # world
             t = np.stack([c * d[:, 0] + s_ * d[:, 1], -s_ * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)  # heading frame
             reach = np.sqrt(np.maximum(np.einsum("ki,ki->k", t, t) - v_nom[0] ** 2 - v_nom[1] ** 2, 1e-6))
             offset = v_nom[2] + reach  # the upright pose whose leg is as long as the reach
-            pose = self._stance_joints(offset)  # (k, nu)
-            v_o = np.broadcast_to(v_nom, t.shape).copy()
-            v_o[:, 2] -= offset
-            swing_pitch = np.arctan2(v_o[:, 0], -v_o[:, 2]) - np.arctan2(t[:, 0], -t[:, 2])
-            swing_roll = np.arctan2(t[:, 1], -t[:, 2]) - np.arctan2(v_o[:, 1], -v_o[:, 2])
-            pose[:, pitch] += swing_pitch - tilt[:, 1]
-            pose[:, ankle] -= swing_pitch
-            pose[:, roll] += swing_roll - tilt[:, 0]
-            out[np.ix_(stance, joints)] = pose[:, joints]
+            lengths = [(out, offset), (out_straight, np.full_like(offset, top))] if straight else [(out, offset)]
+            for target, length in lengths:
+                pose = self._stance_joints(length)  # (k, nu)
+                v_o = np.broadcast_to(v_nom, t.shape).copy()
+                v_o[:, 2] -= length
+                swing_pitch = np.arctan2(v_o[:, 0], -v_o[:, 2]) - np.arctan2(t[:, 0], -t[:, 2])
+                swing_roll = np.arctan2(t[:, 1], -t[:, 2]) - np.arctan2(v_o[:, 1], -v_o[:, 2])
+                pose[:, pitch] += swing_pitch - tilt[:, 1]
+                pose[:, ankle] -= swing_pitch
+                pose[:, roll] += swing_roll - tilt[:, 0]
+                target[np.ix_(stance, joints)] = pose[:, joints]
         out[stance] = np.clip(out[stance], low, high)
+        out_straight[stance] = np.clip(out_straight[stance], low, high)
         contact = ref.contact.any(axis=1)
+        hold, blend = self.config.landing_hold, LANDING_BLEND
         for k in np.flatnonzero(contact[1:] & ~contact[:-1]) + 1:  # touchdowns: the flight's last samples reach
-            out[max(k - 4, 0) : k] = np.where(contact[max(k - 4, 0) : k, None], out[max(k - 4, 0) : k], out[k])
+            if straight:  # straight legs aimed at the touchdown points, held, then eased into the stance pose
+                first, end = max(k - 4, 0), min(k + hold, n1)
+                out[first:end] = out_straight[k]
+                ease = np.arange(1, min(blend, max(n1 - end, 0)) + 1) / (blend + 1)
+                rows = slice(end, end + len(ease))
+                out[rows] = (1.0 - ease[:, None]) * out_straight[k] + ease[:, None] * out[rows]
+            else:
+                out[max(k - 4, 0) : k] = np.where(contact[max(k - 4, 0) : k, None], out[max(k - 4, 0) : k], out[k])
         return out
 
     def _leg_geometry(self) -> tuple[list[tuple[Any, ...]], Array, Array]:

@@ -73,9 +73,10 @@ class TrainConfig:
     (:class:`~ogmp.train.packed_rnn.PackedRNNModel`: the same result as rsl_rl's padded pass without
     the compute on padding); ``False`` gives rsl_rl's own ``RNNModel``.
 
-    ``history`` (observation history, control steps), ``rsi_fraction`` and ``rsi_steps`` (reference state
-    initialisation in the training env) and ``transition_grace`` (no Eq. 12 episode end around a planned
-    contact change) are the :class:`~ogmp.envs.TaskConfig` fields of those names.
+    ``history`` (observation history, control steps), ``rsi_fraction``, ``rsi_steps`` and ``rsi_window``
+    (reference state initialisation in the training env), ``transition_grace`` (no Eq. 12 episode end
+    around a planned contact change), ``action_offset``, ``action_lead``, ``landing_pose`` and
+    ``landing_hold`` are the :class:`~ogmp.envs.TaskConfig` fields of those names.
     ``symmetry`` uses the biped's left-right mirror (:mod:`ogmp.envs.symmetry`) through rsl_rl's symmetry
     extension: ``"augment"`` appends every sample's mirror to the PPO mini-batches, ``"loss"`` adds the
     mirror loss (weight ``mirror_loss_coef``), ``"both"`` does both; ``"none"`` (the paper's) neither. rsl_rl
@@ -111,12 +112,16 @@ class TrainConfig:
     history: int = 0
     rsi_fraction: float = 0.0
     rsi_steps: int | None = None
+    rsi_window: tuple[float, float] = (0.0, 1.0)
     symmetry: str = "none"
     mirror_loss_coef: float = 1.0
     transition_grace: tuple[int, int] = (0, 0)
     # how actions become joint targets (TaskConfig.action_offset: "none" the paper's, "reference")
     action_offset: str = "none"
     action_lead: int = 0  # samples ahead of the reference for the action offset's leg pose
+    # the action offset's leg pose around touchdowns (TaskConfig.landing_pose: "stance" or "straight")
+    landing_pose: str = "stance"
+    landing_hold: int = 4
     # start the actor's mean action at exactly 0 (its last layer zeroed): with action_offset "reference"
     # the untrained policy is then the prior itself
     zero_init_actor: bool = False
@@ -197,9 +202,11 @@ class TrainConfig:
         base = TaskConfig.for_task(self.task)
         overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, "history": self.history,
                                      "rsi_fraction": self.rsi_fraction, "rsi_steps": self.rsi_steps,
+                                     "rsi_window": tuple(self.rsi_window),
                                      "transition_grace": tuple(self.transition_grace),
                                      "action_offset": self.action_offset,
-                                     "action_lead": self.action_lead, **self.env_overrides}  # fmt: skip
+                                     "action_lead": self.action_lead, "landing_pose": self.landing_pose,
+                                     "landing_hold": self.landing_hold, **self.env_overrides}  # fmt: skip
         if self.platform_heights is not None:
             overrides["platform_heights"] = tuple(self.platform_heights)
         if self.rho is not None:

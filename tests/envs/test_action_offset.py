@@ -112,3 +112,59 @@ def test_the_lead_takes_the_pose_further_along_the_reference():
         np.testing.assert_allclose(core.sim.ctrl[0], joints[k + 2])
     with pytest.raises(ValueError, match="action_lead"):
         TaskConfig.dive(action_lead=-1)
+
+
+@pytest.mark.parametrize("direction", ["back", "front"])
+def test_a_straight_landing_aims_straight_legs_at_the_touchdown_points_and_eases_into_the_stance(direction):
+    """``landing_pose="straight"``: from 4 samples before the flip's touchdown to ``landing_hold`` samples
+    after it, one pose whose legs (MuJoCo's forward kinematics at the touchdown sample's base pose) are as
+    long as the force profile's straightest leg and point at the planned foot points (within 2°); after the
+    hold it eases into the stance pose, which it equals from :data:`LANDING_BLEND` samples on; the take-off
+    stance is the stance pose's."""
+    from ogmp.envs.core import LANDING_BLEND
+    from ogmp.models.limits import force_profile
+
+    poses = {}
+    for pose in ("stance", "straight"):
+        core = TaskCore(TaskConfig.dive(action_offset="reference", landing_pose=pose, landing_hold=3,
+                                        platform_heights=(1.2, 1.2)), 1)  # fmt: skip
+        core.reset_world(0, seed=3, options={"direction": direction})
+        poses[pose] = core.reference_joints(core.worlds[0].ref, 0)
+    ref = core.worlds[0].ref
+    contact = ref.contact.any(axis=1)
+    k = int(np.flatnonzero(contact[1:] & ~contact[:-1])[0]) + 1  # the flip's touchdown
+    straight, stance = poses["straight"], poses["stance"]
+    np.testing.assert_array_equal(straight[: k - 4], stance[: k - 4])  # take-off and flight as before
+    for j in range(k - 4, k + 3):
+        np.testing.assert_array_equal(straight[j], straight[k])
+    assert not np.allclose(straight[k], stance[k])
+    np.testing.assert_allclose(straight[k + 3 + LANDING_BLEND :], stance[k + 3 + LANDING_BLEND :])
+    m = k + 3 + LANDING_BLEND // 2  # half-way through the ease: between the straight and the stance pose
+    assert np.all(np.minimum(straight[k], stance[m]) - 1e-9 <= straight[m])
+    assert np.all(straight[m] <= np.maximum(straight[k], stance[m]) + 1e-9)
+    # the legs at the touchdown: straight, aimed at the planned foot points
+    model = core.sim.models[0]
+    data = mujoco.MjData(model)
+    data.qpos[:] = core.nominal_q
+    data.qpos[:3], data.qpos[3:7], data.qpos[7:] = ref.position[k], ref.quaternion[k], straight[k]
+    mujoco.mj_kinematics(model, data)
+    profile = force_profile(core.robot)
+    zero = mujoco.MjData(model)
+    zero.qpos[:] = core.nominal_q
+    zero.qpos[:7] = [0, 0, 0, 1, 0, 0, 0]
+    zero.qpos[7:] = profile.configurations[int(np.argmax(profile.offsets)), 7:]
+    mujoco.mj_kinematics(model, zero)
+    for foot, side in zip(core.robot.foot_names, ("L_", "R_"), strict=True):
+        hip = data.xanchor[model.joint(side + "hip_pitch").id]
+        leg = data.site_xpos[model.site(foot).id] - hip
+        longest = zero.site_xpos[model.site(foot).id] - zero.xanchor[model.joint(side + "hip_pitch").id]
+        assert abs(np.linalg.norm(leg) - np.linalg.norm(longest)) < 0.01
+        aim = ref.foot_positions[k, core.robot.foot_names.index(foot)] - hip
+        angle = np.degrees(np.arccos(leg @ aim / np.linalg.norm(leg) / np.linalg.norm(aim)))
+        assert angle < 2.0, (foot, angle)
+
+
+@pytest.mark.parametrize(("field", "value"), [("landing_pose", "bent"), ("landing_hold", -1), ("landing_hold", 1.5)])
+def test_bad_landing_settings_are_named(field, value):
+    with pytest.raises(ValueError, match=field):
+        TaskConfig.dive(**{field: value})

@@ -50,6 +50,20 @@ def test_rsi_starts_on_a_reference_sample_and_continues_the_reference_from_it(rs
     assert seen_air and seen_stance
 
 
+def test_an_rsi_window_draws_its_starts_within_that_part_of_the_reference():
+    """(0.7, 1.0) of a dive's flip: every start lies in its last 30 % (the last flight samples and the
+    landing); over 24 seeds the starts cover most of that window and none lies before it."""
+    core = TaskCore(TaskConfig.dive(rsi_fraction=1.0, rsi_window=(0.7, 1.0)), 1)
+    starts = []
+    for seed in range(24):
+        core.reset_world(0, seed=seed)
+        horizon = core.worlds[0].ref.horizon
+        j = int(-core.ref_starts[0])
+        assert int(np.floor(0.7 * horizon)) <= j < horizon
+        starts.append(j / horizon)
+    assert max(starts) - min(starts) > 0.2
+
+
 def test_the_test_env_and_explicit_starts_ignore_rsi():
     core = TaskCore(TaskConfig.dive(rsi_fraction=1.0).as_test(), 1)
     for seed in range(3):
@@ -99,6 +113,9 @@ BAD_SETTINGS = [
     ("rsi_steps", 0),
     ("robot_file", "/no/such.xml"),
     ("transition_grace", (1, -1)),
+    ("rsi_window", (0.8, 0.2)),
+    ("rsi_window", (0.0, 1.5)),
+    ("rsi_window", (0.5,)),
 ]
 
 

@@ -116,3 +116,24 @@ def test_zero_init_actor_starts_the_residual_policy_at_the_prior(tmp_path):
         policy, env, _ = load_policy(run, num_envs=2)
         means[bool(flag)] = np.abs(policy_actions(policy, env.env.core.observations())).max()
     assert means[True] < 1e-6 < means[False]
+
+
+def test_the_rsi_window_and_the_landing_pose_reach_the_run_and_its_environments(tmp_path):
+    """``--rsi-window`` and ``--landing-pose`` / ``--landing-hold`` are stored in the run's config and rebuild
+    its environments: the loaded run's env has them (and its test env the landing pose, which is part of
+    what an action means, but no RSI)."""
+    import json
+
+    from ogmp.train import load_policy
+
+    run = tmp_path / "run"
+    train_main([*TINY, "--policy", "mlp", "--mlp-hidden", "8", "8", "--action-offset", "reference", "--rsi", "1",
+                "--rsi-window", "0.7", "1.0", "--landing-pose", "straight", "--landing-hold", "2",
+                "--iterations", "1", "--run-dir", str(run)])  # fmt: skip
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["rsi_window"] == [0.7, 1.0] and saved["landing_pose"] == "straight" and saved["landing_hold"] == 2
+    _, _, cfg = load_policy(run, num_envs=1)
+    task = cfg.task_config()
+    assert task.rsi_window == (0.7, 1.0) and task.landing_pose == "straight" and task.landing_hold == 2
+    test = task.as_test()
+    assert test.landing_pose == "straight" and test.test
