@@ -493,8 +493,11 @@ class TaskCore:
         tilt = rotvec_from_quat(quat_multiply(quat_conjugate(quat_from_yaw(yaw)), q))  # (k, 3) heading frame
         R = quat_to_matrix(q)  # (k, 3, 3)
         c, s_ = np.cos(yaw), np.sin(yaw)
+        contact = ref.contact.any(axis=1)
+        touchdowns = np.flatnonzero(contact[1:] & ~contact[:-1]) + 1
         straight = self.config.landing_pose == "straight"
         out_straight = np.zeros_like(out)
+        aimed = np.isin(stance, touchdowns) if straight else np.zeros(len(stance), dtype=bool)
         self._stance_joints(0.0)  # tabulates the profile's poses once
         top = float(self._stance_pose[0].max())  # the straightest tabulated leg [m above standing]
         for foot, (joints, pitch, roll, ankle, hip_body, v_nom) in enumerate(legs):
@@ -503,22 +506,24 @@ class TaskCore:
             t = np.stack([c * d[:, 0] + s_ * d[:, 1], -s_ * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)  # heading frame
             reach = np.sqrt(np.maximum(np.einsum("ki,ki->k", t, t) - v_nom[0] ** 2 - v_nom[1] ** 2, 1e-6))
             offset = v_nom[2] + reach  # the upright pose whose leg is as long as the reach
-            lengths = [(out, offset), (out_straight, np.full_like(offset, top))] if straight else [(out, offset)]
-            for target, length in lengths:
+            # the stance pose at every stance sample; the straight leg at the touchdowns (landing_pose)
+            for target, rows, length in ((out, slice(None), offset), (out_straight, aimed, np.full(aimed.sum(), top))):
+                if len(length) == 0:
+                    continue
                 pose = self._stance_joints(length)  # (k, nu)
-                v_o = np.broadcast_to(v_nom, t.shape).copy()
+                t_k, tilt_k = t[rows], tilt[rows]
+                v_o = np.broadcast_to(v_nom, t_k.shape).copy()
                 v_o[:, 2] -= length
-                swing_pitch = np.arctan2(v_o[:, 0], -v_o[:, 2]) - np.arctan2(t[:, 0], -t[:, 2])
-                swing_roll = np.arctan2(t[:, 1], -t[:, 2]) - np.arctan2(v_o[:, 1], -v_o[:, 2])
-                pose[:, pitch] += swing_pitch - tilt[:, 1]
+                swing_pitch = np.arctan2(v_o[:, 0], -v_o[:, 2]) - np.arctan2(t_k[:, 0], -t_k[:, 2])
+                swing_roll = np.arctan2(t_k[:, 1], -t_k[:, 2]) - np.arctan2(v_o[:, 1], -v_o[:, 2])
+                pose[:, pitch] += swing_pitch - tilt_k[:, 1]
                 pose[:, ankle] -= swing_pitch
-                pose[:, roll] += swing_roll - tilt[:, 0]
-                target[np.ix_(stance, joints)] = pose[:, joints]
+                pose[:, roll] += swing_roll - tilt_k[:, 0]
+                target[np.ix_(stance[rows], joints)] = pose[:, joints]
         out[stance] = np.clip(out[stance], low, high)
         out_straight[stance] = np.clip(out_straight[stance], low, high)
-        contact = ref.contact.any(axis=1)
         hold, blend = self.config.landing_hold, LANDING_BLEND
-        for k in np.flatnonzero(contact[1:] & ~contact[:-1]) + 1:  # touchdowns: the flight's last samples reach
+        for k in touchdowns:  # the flight's last samples reach for the touchdown
             if straight:  # straight legs aimed at the touchdown points, held, then eased into the stance pose
                 first, end = max(k - 4, 0), min(k + hold, n1)
                 out[first:end] = out_straight[k]
@@ -563,7 +568,13 @@ class TaskCore:
             profile = force_profile(self.robot)
             self._stance_pose = (profile.offsets, profile.configurations[:, 7:])  # Pinocchio order = MuJoCo's
         offsets, joints = self._stance_pose
-        return np.stack([np.interp(offset, offsets, joints[:, k]) for k in range(joints.shape[1])], axis=-1)
+        x = np.asarray(offset, dtype=float)
+        # np.interp's formula for all joints at once (clamped at the table's ends; offsets increase)
+        j = np.clip(np.searchsorted(offsets, x, side="right") - 1, 0, len(offsets) - 2)
+        slope = (joints[j + 1] - joints[j]) / (offsets[j + 1] - offsets[j])[..., None]
+        pose = slope * (x - offsets[j])[..., None] + joints[j]
+        pose = np.where((x <= offsets[0])[..., None], joints[0], pose)
+        return np.where((x >= offsets[-1])[..., None], joints[-1], pose)
 
     def _check_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
         """``options`` as a dict of known keys with values of the right kind; ``ValueError`` naming the key."""
