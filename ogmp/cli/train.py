@@ -162,6 +162,10 @@ def main(argv: list[str] | None = None) -> None:
         help="--landing-pose straight: samples the straight legs are held after the touchdown",
     )  # fmt: skip
     parser.add_argument(
+        "--angular-velocity-weight", type=non_negative_float, default=defaults.angular_velocity_weight,
+        help="add w·exp(-0.1·‖ω − ω_ref‖) to the reward (the base's angular velocity; 0: the paper's reward)",
+    )  # fmt: skip
+    parser.add_argument(
         "--zero-init-actor", action="store_true",
         help="zero the actor's last layer: the untrained mean action is 0 (with --action-offset reference: the prior)",
     )  # fmt: skip
@@ -211,6 +215,7 @@ def main(argv: list[str] | None = None) -> None:
         action_lead=args.action_lead,
         landing_pose=args.landing_pose,
         landing_hold=args.landing_hold,
+        angular_velocity_weight=args.angular_velocity_weight,
         zero_init_actor=args.zero_init_actor,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
     )

@@ -184,6 +184,12 @@ class TaskConfig:
     torque_weight: float = 0.05
     torque_scale: float = 0.01  # 1/(N·m)
     contact_penalty: float = 0.3
+    # + w_ω e^{-k_ω ‖ω − ω_ref‖} (world-frame base angular velocity [rad/s]); 0, the paper's, leaves it out.
+    # A flip's outcome is set by the spin at its take-off, which the paper's terms see only through the
+    # orientation error that follows; with w_ω > 0 the reward's maximum is 1 + w_ω (Eq. 12's reward rule
+    # applies to the sum)
+    angular_velocity_weight: float = 0.0
+    angular_velocity_scale: float = 0.1  # 1/(rad/s)
     # episode end (Eq. 12) in training: a reward below this, or ‖x − x_ref‖_W > ρ
     min_reward: float = 0.5
     # a dive has landed when the trunk is tilted less than this [deg] on the ground below the platform
@@ -223,7 +229,7 @@ class TaskConfig:
                 raise ValueError(f"{name}: must be a positive number, got {getattr(self, name)!r}")
         for name in (
             "orientation_weight", "orientation_scale", "position_weight", "position_scale", "torque_weight",
-            "torque_scale", "contact_penalty",
+            "torque_scale", "contact_penalty", "angular_velocity_weight", "angular_velocity_scale",
         ):  # fmt: skip
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {getattr(self, name)!r}")
@@ -351,6 +357,7 @@ class TaskCore:
         self._ref_horizon = np.zeros(N, dtype=np.int64)
         self._ref_position = np.zeros((N, 1, 3))
         self._ref_quaternion = np.zeros((N, 1, 4))
+        self._ref_angular_velocity = np.zeros((N, 1, 3))  # world frame [rad/s]
         self._ref_phase = np.zeros((N, 1))
         self._ref_grace = np.zeros((N, 1), dtype=bool)  # samples within transition_grace of a contact change
         self._ref_joints = np.zeros((N, 1, self.sim.nu))  # the reference's leg pose (action_offset "reference")
@@ -622,12 +629,14 @@ class TaskCore:
             grow = ((0, 0), (0, n1 - self._ref_phase.shape[1]))
             self._ref_position = np.pad(self._ref_position, (*grow, (0, 0)))
             self._ref_quaternion = np.pad(self._ref_quaternion, (*grow, (0, 0)))
+            self._ref_angular_velocity = np.pad(self._ref_angular_velocity, (*grow, (0, 0)))
             self._ref_phase = np.pad(self._ref_phase, grow)
             self._ref_grace = np.pad(self._ref_grace, grow)
             self._ref_joints = np.pad(self._ref_joints, (*grow, (0, 0)))
         self._ref_horizon[i] = ref.horizon
         self._ref_position[i, :n1] = ref.position
         self._ref_quaternion[i, :n1] = ref.quaternion
+        self._ref_angular_velocity[i, :n1] = ref.angular_velocity
         self._ref_phase[i, :n1] = ref.phase
         self._ref_grace[i] = False
         if self.config.action_offset == "reference":
@@ -713,7 +722,8 @@ class TaskCore:
     # ----------------------------------------------------------------- reward
     def reward(self, actions: Array) -> tuple[Array, dict[str, Array]]:
         """Paper Eq. 11 with the config's named weights (defaults the paper's code's: 0.475 e^{-5 e_o} +
-        0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 · [a non-foot body touches the ground]; maximum 1).
+        0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 · [a non-foot body touches the ground]; maximum 1), plus
+        ``angular_velocity_weight`` e^{-k_ω ‖ω − ω_ref‖} (world-frame base angular velocity; 0 by default).
 
         ``τ`` are the actuator forces at the state after the step; body contact counts if it happens at
         any physics substep of the control period (so a brief touch is not missed between samples)."""
@@ -739,6 +749,11 @@ class TaskCore:
             "base_height": self.base_height(),
         }
         reward = terms["orientation"] + terms["position"] + terms["torque"] + terms["contact"]
+        if cfg.angular_velocity_weight > 0:
+            e_w = np.linalg.norm(base[:, 10:13] - self._ref_angular_velocity[self._rows, j], axis=1)
+            terms["angular_velocity"] = cfg.angular_velocity_weight * np.exp(-cfg.angular_velocity_scale * e_w)
+            terms["angular_velocity_error"] = e_w
+            reward = reward + terms["angular_velocity"]
         return reward, terms
 
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:

@@ -12,6 +12,9 @@ from tensordict import TensorDict
 from ogmp.envs.symmetry import MirrorMap, mirror_map
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 
+#: reward terms logged (TensorBoard ``Episode/reward_*``) when the env reports them
+REWARD_LOG = ("orientation", "position", "torque", "contact", "angular_velocity")
+
 __all__ = ["RslVecEnv"]
 
 
@@ -68,7 +71,7 @@ class RslVecEnv(VecEnv):
         self.episode_length_buf[torch.as_tensor(done, device=self.device)] = 0
         extras = {
             "time_outs": torch.as_tensor(truncated, device=self.device),
-            "log": {f"/reward_{k}": float(np.mean(info[k])) for k in ("orientation", "position", "torque", "contact")},
+            "log": {f"/reward_{k}": float(np.mean(info[k])) for k in REWARD_LOG if k in info},
         }
         return (
             self._obs,

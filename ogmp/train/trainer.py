@@ -122,6 +122,8 @@ class TrainConfig:
     # the action offset's leg pose around touchdowns (TaskConfig.landing_pose: "stance" or "straight")
     landing_pose: str = "stance"
     landing_hold: int = 4
+    # TaskConfig.angular_velocity_weight: a reward term on the base's angular velocity (0: the paper's)
+    angular_velocity_weight: float = 0.0
     # start the actor's mean action at exactly 0 (its last layer zeroed): with action_offset "reference"
     # the untrained policy is then the prior itself
     zero_init_actor: bool = False
@@ -206,7 +208,9 @@ class TrainConfig:
                                      "transition_grace": tuple(self.transition_grace),
                                      "action_offset": self.action_offset,
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,
-                                     "landing_hold": self.landing_hold, **self.env_overrides}  # fmt: skip
+                                     "landing_hold": self.landing_hold,
+                                     "angular_velocity_weight": self.angular_velocity_weight,
+                                     **self.env_overrides}  # fmt: skip
         if self.platform_heights is not None:
             overrides["platform_heights"] = tuple(self.platform_heights)
         if self.rho is not None:

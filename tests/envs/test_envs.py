@@ -100,6 +100,38 @@ def test_reward_terms_are_equation_11():
     assert reward[0] <= 1.0
 
 
+def test_the_angular_velocity_term_rewards_the_reference_spin():
+    """``angular_velocity_weight`` w adds w·exp(−k_ω ‖ω − ω_ref‖) with the base's world-frame angular
+    velocity: at a take-off sample of a back flip (ω_ref about 4-9 rad/s), a base spinning with the
+    reference gets w (up to rounding), a base at rest w·exp(−k_ω ‖ω_ref‖); the paper's reward (w = 0) has no
+    such term."""
+    from ogmp.rotations import quat_to_matrix
+
+    paper = TaskCore(TaskConfig.dive(), 1, nthread=0)
+    core = TaskCore(TaskConfig.dive(angular_velocity_weight=0.2), 1, nthread=0)
+    for c in (paper, core):
+        c.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
+    ref = core.worlds[0].ref
+    j = int(np.flatnonzero(~ref.contact.any(axis=1))[0])  # the take-off
+    core.steps[0] = j  # compare with sample j
+    w_ref = ref.angular_velocity[j]
+    assert np.linalg.norm(w_ref) > 3.0
+    for spin, expected in ((w_ref, 0.2), (np.zeros(3), 0.2 * np.exp(-0.1 * np.linalg.norm(w_ref)))):
+        qpos = core.sim.state[0, core.sim.qpos_columns].copy()
+        qpos[3:7] = ref.quaternion[j]
+        qvel = np.zeros(core.sim.nv)
+        qvel[3:6] = quat_to_matrix(ref.quaternion[j]).T @ spin  # MuJoCo's free joint: body frame
+        core.sim.reset(0, qpos=qpos, qvel=qvel)
+        reward, terms = core.reward(np.zeros((1, 10)))
+        assert terms["angular_velocity"][0] == pytest.approx(expected, rel=1e-9)
+        rest = terms["orientation"] + terms["position"] + terms["torque"] + terms["contact"]
+        assert reward[0] == pytest.approx(rest[0] + expected, rel=1e-12)
+    _, terms = paper.reward(np.zeros((1, 10)))
+    assert "angular_velocity" not in terms
+    with pytest.raises(ValueError, match="angular_velocity_weight"):
+        TaskConfig.dive(angular_velocity_weight=-1.0)
+
+
 def test_termination_fires_exactly_at_rho():
     config = TaskConfig.dive()
     core = TaskCore(config, 1, nthread=0)
