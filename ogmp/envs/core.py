@@ -58,9 +58,11 @@ ACTION_OFFSETS = ("none", "reference")
 LANDING_POSES = ("stance", "straight")
 #: samples over which a straight landing pose eases into the stance pose after its hold
 LANDING_BLEND = 10
+#: flight samples before a touchdown that take the touchdown's leg pose (the legs reach for the ground)
+LANDING_REACH = 4
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
-RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent")
+RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample")
 
 
 def discrete_code(index: int, n_choices: int) -> float:
@@ -391,7 +393,8 @@ class TaskCore:
         ``qpos`` / ``qvel`` (the initial state), ``mode`` and ``params`` (command this mode at every
         re-plan instead of the task's mode sequence, as the analyses do), ``latent`` (a fixed mode
         command ``(mode_size,)`` given to the policy instead of the encoded reference: the latent-space
-        analyses).
+        analyses), ``reference_sample`` (an int: start at that sample of the first reference, as an RSI
+        start does, in any env, the test env included: where a skill is lost, e.g. a dive's landing).
         """
         options = self._check_options(options)
         world = self.worlds[i]
@@ -421,13 +424,19 @@ class TaskCore:
             world.latent = latent
         self._replan(i)
         cfg = self.config
-        if not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options and world.rng.random() < cfg.rsi_fraction:
+        if options.get("reference_sample") is not None:
+            j = options["reference_sample"]
+            horizon = world.ref.horizon
+            if not (isinstance(j, int | np.integer) and not isinstance(j, bool) and 0 <= j < horizon):
+                raise ValueError(f"options.reference_sample: expected an int in [0, {horizon}), got {j!r}")
+            self._start_on_reference(i, int(j))
+        elif not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options and world.rng.random() < cfg.rsi_fraction:
             self._start_on_reference(i)
         if cfg.history:  # the past before the episode: its first state, held with its joint targets
             self._last_proprio[i] = self._proprioception(np.array([i]))[0]
             self._history[i] = np.concatenate([self._last_proprio[i], self.sim.ctrl[i]])[None, :]
 
-    def _start_on_reference(self, i: int) -> None:
+    def _start_on_reference(self, i: int, sample: int | None = None) -> None:
         """Reference state initialisation of world ``i`` (just reset at its true start, its first reference
         queried): draw a step ``j`` uniformly over the config's ``rsi_window`` of the first ``rsi_steps`` of
         the task's reference chain
@@ -436,14 +445,14 @@ class TaskCore:
         planned contact, at the leg pose that holds the base at its height over the terrain
         (:func:`~ogmp.models.limits.force_profile`'s inverse kinematics; the robot then lowered until its
         lowest sole is on the terrain, which a tilted trunk lifts by up to about 2 cm), raise the robot out of
-        any penetration, and continue the reference from sample ``j``."""
+        any penetration, and continue the reference from sample ``j`` (``sample``: that ``j``, no draw)."""
         world = self.worlds[i]
         ref = world.ref
         assert ref is not None
         span = ref.horizon if self.config.rsi_steps is None else self.config.rsi_steps
         low, high = self.config.rsi_window
         first = min(math.floor(low * span), span - 1)
-        j = int(world.rng.integers(first, max(math.ceil(high * span), first + 1)))
+        j = int(world.rng.integers(first, max(math.ceil(high * span), first + 1))) if sample is None else sample
         while j >= ref.horizon:  # further along the chain: query from the reference's end, as a re-plan would
             j -= ref.horizon
             self._replan(i, state=ref.states()[-1])
@@ -532,13 +541,14 @@ class TaskCore:
         hold, blend = self.config.landing_hold, LANDING_BLEND
         for k in touchdowns:  # the flight's last samples reach for the touchdown
             if straight:  # straight legs aimed at the touchdown points, held, then eased into the stance pose
-                first, end = max(k - 4, 0), min(k + hold, n1)
+                first, end = max(k - LANDING_REACH, 0), min(k + hold, n1)
                 out[first:end] = out_straight[k]
                 ease = np.arange(1, min(blend, max(n1 - end, 0)) + 1) / (blend + 1)
                 rows = slice(end, end + len(ease))
                 out[rows] = (1.0 - ease[:, None]) * out_straight[k] + ease[:, None] * out[rows]
             else:
-                out[max(k - 4, 0) : k] = np.where(contact[max(k - 4, 0) : k, None], out[max(k - 4, 0) : k], out[k])
+                before = slice(max(k - LANDING_REACH, 0), k)
+                out[before] = np.where(contact[before, None], out[before], out[k])
         return out
 
     def _leg_geometry(self) -> tuple[list[tuple[Any, ...]], Array, Array]:

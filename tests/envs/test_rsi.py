@@ -153,3 +153,23 @@ def test_transition_grace_suspends_eq12_around_contact_changes_but_not_a_fall():
     core.sim.reset(0, qpos=qpos)
     *_, terminated, _truncated, _info = core.step(np.zeros((1, core.sim.nu)))
     assert terminated[0]
+
+
+def test_a_reference_sample_starts_any_env_there_the_test_env_included():
+    """``options["reference_sample"]`` j: the world starts on its first reference's sample j (base pose and
+    velocity from it, the reference continuing from j) in the test env as in training; out-of-range or
+    non-integer samples are named."""
+    core = TaskCore(TaskConfig.dive().as_test(), 1)
+    core.reset_world(0, seed=5, options={"direction": "front", "height": 1.2})
+    ref = core.worlds[0].ref
+    touchdown = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+    for j in (touchdown - 3, touchdown):
+        core.reset_world(0, seed=5, options={"direction": "front", "height": 1.2, "reference_sample": j})
+        assert int(-core.ref_starts[0]) == j
+        qvel = core.sim.state[0, core.sim.qvel_columns]
+        np.testing.assert_allclose(qvel[:3], core.worlds[0].ref.linear_velocity[j], atol=1e-12)
+        core.step(np.zeros((1, core.sim.nu)))
+        np.testing.assert_allclose(core._last_ref[0][0], core.worlds[0].ref.position[j + 1])
+    for bad in (-1, ref.horizon, 2.5, True):
+        with pytest.raises(ValueError, match="reference_sample"):
+            core.reset_world(0, seed=5, options={"direction": "front", "height": 1.2, "reference_sample": bad})
