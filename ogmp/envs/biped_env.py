@@ -60,7 +60,8 @@ the ground below the platform.
 *truncated*: the time limit (training 200 parkour / 100 dive steps; test 400 / 150), never terminal.
 
 ``reset(seed=...)`` is deterministic; ``options`` may fix the task variant (``track``, or ``height`` and
-``direction``), the initial ``qpos`` / ``qvel``, and a commanded ``mode`` with its ``params``.
+``direction``), the initial ``qpos`` / ``qvel``, a commanded ``mode`` with its ``params``, a fixed
+``latent`` mode command, and a ``reference_sample`` to start at (a sample of the first reference).
 """
 
 from __future__ import annotations
