@@ -41,12 +41,14 @@ Array = NDArray[np.float64]
 __all__ = [
     "ClearanceReport",
     "ConsistencyReport",
+    "LandingMomentum",
     "LandingSpin",
     "PhaseWrenchReport",
     "ViolationReport",
     "constraint_violation",
     "dynamic_consistency",
     "implied_wrenches",
+    "landing_momentum",
     "landing_spin",
     "phase_wrenches",
     "terrain_clearance",
@@ -370,3 +372,51 @@ def landing_spin(ref: Reference, robot: RobotModel, *, mu: float = 0.5, toleranc
     inertia = float(axis @ (R @ SRBModel.from_robot(robot).inertia_body @ R.T) @ axis)
     alpha = max(moment, 0.0) / inertia
     return LandingSpin(omega, alpha, float(np.sqrt(2.0 * alpha * tolerance)), float(tolerance), tilt)
+
+
+@dataclass(frozen=True)
+class LandingMomentum:
+    """The whole body's angular momentum about the feet at a reference sample (a landing's touchdown):
+    ``about_feet`` [N·m·s] along the horizontal axis across the CoM's travel (positive: turning the body
+    over its feet in the travel's sense), ``spin`` [N·m·s] its part from the rotation about the CoM,
+    ``travel`` [m/s] the CoM's horizontal speed, ``feet_ahead`` [m] the feet's mean point ahead of the CoM
+    along the travel, and ``feet_needed`` [m] where along the travel they would zero ``about_feet`` (the
+    body then comes to rest over them, if the ground's impulse is all through the feet)."""
+
+    about_feet: float
+    spin: float
+    travel: float
+    feet_ahead: float
+    feet_needed: float
+
+
+def landing_momentum(ref: Reference, robot: RobotModel, sample: int | None = None) -> LandingMomentum | None:
+    """The :class:`LandingMomentum` of ``ref`` at ``sample`` (default: its last touchdown; None without
+    a flight ending in contact, or with no horizontal travel): the composite inertia about the CoM at the
+    nominal pose (``robot.inertia_com``, rotated by the sample's base orientation), the reference's CoM
+    position and velocity, its angular velocity and the mean of its planned foot points at the sample."""
+    stance = np.asarray(ref.contact, dtype=bool).any(axis=1)
+    airborne = np.flatnonzero(~stance)
+    if sample is None:
+        if len(airborne) == 0 or airborne[-1] + 1 >= len(stance):
+            return None
+        sample = int(airborne[-1] + 1)
+    if not (isinstance(sample, int | np.integer) and 0 <= sample < len(ref.t)):
+        raise ValueError(f"sample: expected a sample index in [0, {len(ref.t)}), got {sample!r}")
+    k = int(sample)
+    com = np.asarray(ref.com_position[k], dtype=float)
+    v = np.asarray(ref.com_velocity[k], dtype=float)
+    speed = float(np.hypot(v[0], v[1]))
+    if speed < 1e-9:
+        return None
+    u = np.array([v[0] / speed, v[1] / speed, 0.0])
+    axis = np.cross([0.0, 0.0, 1.0], u)  # horizontal, across the travel: turning over the feet is positive
+    R = quat_to_matrix(ref.quaternion[k])
+    spin = float(axis @ (R @ np.asarray(robot.inertia_com) @ R.T @ np.asarray(ref.angular_velocity[k], dtype=float)))
+    foot = np.asarray(ref.foot_positions[k], dtype=float).mean(axis=0)
+    about = spin + float(robot.mass) * float(axis @ np.cross(com - foot, v))
+    # moving the feet by s along u changes it by −m s (u × v)·axis: zero at s = −about / rate
+    rate = -float(robot.mass) * float(axis @ np.cross(u, v))
+    ahead = float((foot - com)[:2] @ u[:2])
+    needed = ahead - about / rate if abs(rate) > 1e-12 else float("inf")
+    return LandingMomentum(about, spin, speed, ahead, needed)

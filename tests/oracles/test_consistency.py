@@ -134,3 +134,40 @@ def test_the_landing_spin_bound_is_the_cone_and_line_feet_under_the_com(oracles,
     # the plan touches down under-rotated by ½ ω T (the spin stopped over flip_spin_stop after touchdown)
     assert spin.stoppable
     assert spin.tilt == pytest.approx(0.5 * spin.omega * oracles["li"].timing.flip_spin_stop, abs=0.01)
+
+
+@pytest.mark.parametrize("direction", ["front", "back", "left"])
+def test_the_landing_momentum_is_mujocos_about_the_planned_feet(direction):
+    """``landing_momentum`` at a flight sample against MuJoCo: the robot put on the reference's state there
+    (``reference_sample``: nominal joints in flight, so the body is the locked composite), its angular
+    momentum about the planned feet from MuJoCo's subtree CoM, CoM velocity and angular momentum
+    (``mj_subtreeVel``), along the axis across the travel; and the foot shift it reports zeroes it."""
+    import mujoco
+
+    from ogmp.envs.core import TaskConfig, TaskCore
+    from ogmp.oracles.consistency import landing_momentum
+
+    core = TaskCore(TaskConfig.dive(platform_heights=(1.2, 1.2)), 1)
+    core.reset_world(0, seed=2, options={"direction": direction})
+    ref = core.worlds[0].ref
+    k = int(np.flatnonzero(~ref.contact.any(axis=1))[-1])  # the last flight sample
+    core.reset_world(0, seed=2, options={"direction": direction, "reference_sample": k})
+    report = landing_momentum(ref, core.robot, sample=k)
+    m, data = core.sim.models[0], core.sim.data(0)
+    mujoco.mj_forward(m, data)
+    mujoco.mj_subtreeVel(m, data)
+    com, v, spin_l = data.subtree_com[1], data.subtree_linvel[1], data.subtree_angmom[1]
+    u = np.array([v[0], v[1], 0.0]) / np.hypot(v[0], v[1])
+    axis = np.cross([0.0, 0.0, 1.0], u)
+    foot = ref.foot_positions[k].mean(axis=0)
+    mass = float(m.body_subtreemass[1])
+    about = axis @ (spin_l + mass * np.cross(com - foot, v))
+    assert abs(about) > 1.0 and abs(axis @ spin_l) > 1.0  # a spinning, travelling flight
+    assert report.spin == pytest.approx(axis @ spin_l, rel=1e-9)  # the same composite inertia, locked joints
+    assert report.about_feet == pytest.approx(about, rel=1e-9)
+    assert report.travel == pytest.approx(np.hypot(v[0], v[1]), rel=1e-9)
+    shifted = foot + (report.feet_needed - report.feet_ahead) * u
+    assert abs(axis @ (spin_l + mass * np.cross(com - shifted, v))) < 1e-9
+    assert landing_momentum(ref, core.robot) == landing_momentum(ref, core.robot, sample=k + 1)  # the touchdown
+    with pytest.raises(ValueError, match="sample"):
+        landing_momentum(ref, core.robot, sample=len(ref.t))
