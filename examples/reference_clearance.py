@@ -8,6 +8,8 @@ the MPC with 4-step input blocks and a normal force of 4 m·g):
 * dive: flips in the four directions from platforms 1.0-1.75 m high: flight samples with a non-foot body
   in the platform or the ground; at the first landing-contact sample the tilt and the base height; the
   spin at touchdown against the largest spin the landing stance can stop within 10° of further turning;
+  the whole body's angular momentum about the planned feet at touchdown and how far short along the
+  travel the feet are of the point that would zero it (``consistency.landing_momentum``);
 * parkour: receding-horizon runs along seeded training tracks, each query from the previous reference's
   end state: samples in contact per mode;
 * wrenches: the take-off and landing wrenches of every flip and jump against the friction cone and the
@@ -30,7 +32,7 @@ import numpy as np
 
 from ogmp.envs.replay import replay_reference, replay_track_queries
 from ogmp.oracles import FLIP_DIRECTIONS, FLIP_VECTORS, OracleWarning, PlatformTerrain, make_oracle
-from ogmp.oracles.consistency import landing_spin, phase_wrenches
+from ogmp.oracles.consistency import landing_momentum, landing_spin, phase_wrenches
 from ogmp.oracles.plan import ModeTiming
 from ogmp.tasks import Platform, get_task
 
@@ -52,7 +54,7 @@ def oracle_for(name: str, setup: str):
 def dive_rows(oracle) -> dict:
     task = get_task("dive")
     flight = contacts = 0
-    tilts, heights, spins, stoppable = [], [], [], []
+    tilts, heights, spins, stoppable, momenta, shortfall = [], [], [], [], [], []
     for direction in FLIP_DIRECTIONS:
         for h in HEIGHTS:
             params = {"direction": direction, "h": h}
@@ -69,6 +71,10 @@ def dive_rows(oracle) -> dict:
             heights.append(ref.position[landed, 2])
             spins.append(spin.omega)
             stoppable.append(spin.omega_max)
+            momentum = landing_momentum(ref, oracle.robot)
+            if momentum is not None:
+                momenta.append(momentum.about_feet)
+                shortfall.append(momentum.feet_needed - momentum.feet_ahead)
     return {
         "flight_contacts": contacts,
         "flight_samples": flight,
@@ -76,6 +82,8 @@ def dive_rows(oracle) -> dict:
         "base_height": (min(heights), max(heights)),
         "spin": (min(spins), max(spins)),
         "stoppable": (min(stoppable), max(stoppable)),
+        "momentum": (min(momenta), max(momenta)) if momenta else (np.nan, np.nan),
+        "feet_short": (min(shortfall), max(shortfall)) if shortfall else (np.nan, np.nan),
     }
 
 
@@ -119,13 +127,16 @@ def main() -> None:
         print(f"\n=== setup: {setup} ===")
         print(f"dive: {len(FLIP_DIRECTIONS)} directions × platforms {HEIGHTS} m")
         print(f"{'oracle':>7} {'flight samples in contact':>27} {'landing tilt °':>15} {'base z m':>12} "
-              f"{'touchdown |ω| rad/s':>20} {'stoppable |ω|':>14}")  # fmt: skip
+              f"{'touchdown |ω| rad/s':>20} {'stoppable |ω|':>14} {'L about feet N·m·s':>19} "
+              f"{'feet short m':>13}")  # fmt: skip
         for name in args.oracles:
             r = dive_rows(oracle_for(name, setup))
             print(
                 f"{name:>7} {r['flight_contacts']:>12d} of {r['flight_samples']:<11d} "
                 f"{r['tilt'][0]:5.1f}-{r['tilt'][1]:<5.1f}   {r['base_height'][0]:5.2f}-{r['base_height'][1]:<5.2f} "
                 f"{r['spin'][0]:9.1f}-{r['spin'][1]:<5.1f}     {r['stoppable'][0]:5.1f}-{r['stoppable'][1]:<5.1f}"
+                f"     {r['momentum'][0]:6.1f}-{r['momentum'][1]:<6.1f}"
+                f"     {r['feet_short'][0]:5.2f}-{r['feet_short'][1]:<5.2f}"
             )
         print(f"\nparkour: {args.tracks} seeded 3 m training tracks, each query from the last reference's end")
         print(f"{'oracle':>7} {'mode':>6} {'samples in contact':>24} {'flight samples in contact':>27}")
