@@ -18,30 +18,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 
-import numpy as np
-
+from ogmp.analysis.landing import drop_lowest_base, upright_leg_pose
 from ogmp.envs.core import TaskConfig, TaskCore
-from ogmp.models.limits import force_profile
-
-
-def lowest_base(core: TaskCore, joints: np.ndarray, speed: float, steps: int = 25) -> float:
-    """Drop world 0 with its soles 5 mm over the ground at ``speed`` [m/s] down, the PD targets held at
-    ``joints``; the lowest base height [m] over ``steps`` control steps."""
-    qpos = core.nominal_q.copy()
-    qpos[:7] = [-2.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]  # behind the platform, over the ground
-    qpos[7:] = joints
-    core.sim.reset(0, qpos=qpos, qvel=np.zeros(core.sim.nv))
-    data = core.sim.data(0)
-    soles = min(data.site_xpos[data.model.site(name).id][2] for name in core.robot.foot_names)
-    qpos[2] = -soles + 0.005
-    qvel = np.zeros(core.sim.nv)
-    qvel[2] = -speed
-    core.sim.reset(0, qpos=qpos, qvel=qvel)
-    lowest = np.inf
-    for _ in range(steps):
-        core.sim.step(joints[None, :])
-        lowest = min(lowest, float(core.sim.state[0, core.sim.qpos_columns][2]))
-    return lowest
 
 
 def main() -> None:
@@ -51,12 +29,10 @@ def main() -> None:
     args = parser.parse_args()
     core = TaskCore(TaskConfig.dive(), 1)
     core.reset_world(0, seed=0)
-    profile = force_profile(core.robot)
     print(f"{'extension [m]':>13}  " + "  ".join(f"{v:>5.1f} m/s" for v in args.speeds))
     for extension in args.extensions:
-        joints = np.array([np.interp(extension, profile.offsets, profile.configurations[:, 7 + k])
-                           for k in range(core.sim.nu)])  # fmt: skip
-        lows = [lowest_base(core, joints, speed) for speed in args.speeds]
+        joints = upright_leg_pose(core, extension)
+        lows = [drop_lowest_base(core, joints, speed) for speed in args.speeds]
         print(f"{extension:>13.2f}  " + "  ".join(f"{z:>7.2f} m" for z in lows))
 
 
