@@ -4,7 +4,8 @@
   and rollout-based (:mod:`ogmp.analysis.rollout_epsilon`);
 * ρ selection from the α(ε) trend (:mod:`ogmp.analysis.rho`) over a resumable grid of training runs
   (:mod:`ogmp.analysis.grid`, any ``TrainConfig`` fields: the hyperparameter studies use it too);
-* figures and tables (:mod:`ogmp.analysis.plots`).
+* figures and tables (:mod:`ogmp.analysis.plots`);
+* what the robot's legs can stop in a landing (:mod:`ogmp.analysis.landing`: the drop test).
 
 The paper's other analyses (agility table, mode-parameter heatmaps, latent reachability) belong here.
 """
