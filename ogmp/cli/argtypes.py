@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
-__all__ = ["non_negative_float", "non_negative_int", "positive_float", "positive_int"]
+__all__ = ["non_negative_float", "non_negative_int", "positive_float", "positive_int", "timing_item"]
 
 
 def _integer(text: str, least: int, kind: str) -> int:
@@ -47,3 +47,14 @@ def positive_float(text: str) -> float:
     if value == 0:
         raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
     return value
+
+
+def timing_item(text: str) -> tuple[str, float | str]:
+    """``FIELD=VALUE`` for ``--timing``: the value a number where it reads as one, else the text."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE (a ModeTiming field), got {text!r}")
+    try:
+        return name, float(value)
+    except ValueError:
+        return name, value

@@ -10,7 +10,7 @@ import argparse
 import math
 import pathlib
 
-from ogmp.cli.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
+from ogmp.cli.argtypes import non_negative_float, non_negative_int, positive_float, positive_int, timing_item
 from ogmp.envs.core import ACTION_OFFSETS, LANDING_POSES, OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
@@ -166,6 +166,10 @@ def main(argv: list[str] | None = None) -> None:
         help="add w·exp(-0.1·‖ω − ω_ref‖) to the reward (the base's angular velocity; 0: the paper's reward)",
     )  # fmt: skip
     parser.add_argument(
+        "--timing", nargs="+", default=[], metavar="FIELD=VALUE", type=timing_item,
+        help="change the oracle plan's ModeTiming fields, e.g. flip_landing_feet=momentum flip_spin_stop=0.05",
+    )  # fmt: skip
+    parser.add_argument(
         "--zero-init-actor", action="store_true",
         help="zero the actor's last layer: the untrained mean action is 0 (with --action-offset reference: the prior)",
     )  # fmt: skip
@@ -216,6 +220,7 @@ def main(argv: list[str] | None = None) -> None:
         landing_pose=args.landing_pose,
         landing_hold=args.landing_hold,
         angular_velocity_weight=args.angular_velocity_weight,
+        timing=dict(args.timing),
         zero_init_actor=args.zero_init_actor,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
     )

@@ -13,7 +13,7 @@ from __future__ import annotations
 import difflib
 import math
 import pathlib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import mujoco
@@ -25,7 +25,7 @@ from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
 from ogmp.models import RobotModel
 from ogmp.models.limits import force_profile
-from ogmp.oracles import MODES, Reference, make_oracle
+from ogmp.oracles import MODES, ModeTiming, Reference, make_oracle
 from ogmp.rotations import (
     heading_yaw,
     quat_conjugate,
@@ -157,6 +157,8 @@ class TaskConfig:
     task: str = "dive"
     oracle: str = "prev"
     oracle_options: dict[str, Any] = field(default_factory=dict)
+    # ModeTiming fields to change by name, e.g. {"flip_landing_feet": "momentum"} (over oracle_options' timing)
+    timing: dict[str, Any] = field(default_factory=dict)
     control_dt: float = 0.03
     timestep: float = 0.002
     horizon: int = 30
@@ -219,6 +221,15 @@ class TaskConfig:
             raise ValueError(f"weights: expected 3 finite non-negative weights over (x, y, z), got {self.weights!r}")
         object.__setattr__(self, "weights", weights)
         object.__setattr__(self, "observations", tuple(self.observations))
+        if not isinstance(self.timing, dict):
+            raise ValueError(f"timing: expected a dict of ModeTiming fields, got {self.timing!r}")
+        unknown_timing = sorted(set(self.timing) - {f.name for f in fields(ModeTiming)})
+        if unknown_timing:
+            raise ValueError(f"timing: unknown ModeTiming field(s) {unknown_timing}")
+        try:
+            ModeTiming(**self.timing)  # its own checks, naming the field
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"timing: {exc}") from exc
         unknown = set(self.observations) - set(OBSERVATION_PARTS)
         if unknown:
             raise ValueError(f"observations: unknown part(s) {sorted(unknown)}; choose from {OBSERVATION_PARTS}")
@@ -335,9 +346,10 @@ class TaskCore:
         self.sim = BatchedSim(n_worlds, scene, control_dt=config.control_dt, nthread=nthread)
         self.n_worlds = n_worlds
         robot = None if config.robot_file is None else RobotModel.from_file(config.robot_file)
-        self.oracle = make_oracle(
-            config.oracle, robot, dt=config.control_dt, horizon=config.horizon, **config.oracle_options
-        )
+        options = dict(config.oracle_options)
+        if config.timing:  # the plan's timing fields changed by name (JSON-able, unlike a ModeTiming)
+            options["timing"] = replace(options.get("timing") or ModeTiming(), **config.timing)
+        self.oracle = make_oracle(config.oracle, robot, dt=config.control_dt, horizon=config.horizon, **options)
         self.robot = self.oracle.robot
         self.modes = self.task.modes
         self.worlds = [_World(np.random.default_rng()) for _ in range(n_worlds)]

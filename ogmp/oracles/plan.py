@@ -111,14 +111,22 @@ class ModeTiming:
     # m, CoM above its standing height that makes a query state airborne (above the legs' extension at
     # take-off and touchdown, flip_extension and hop_extension, which are stance states)
     airborne_clearance: float = 0.13
+    # where a flip's landing feet are planned: "com" (under the CoM, as the stance placement does) or
+    # "momentum": moved along the CoM's travel to where the whole body's angular momentum about them is 0
+    # at the touchdown (composite inertia at the nominal pose), so that the landing's impulse through the
+    # feet stops the spin and the travel together (see consistency.landing_momentum: with "com" every
+    # oracle's landing keeps 5.3-9.6 N·m·s about its feet, the feet 0.06-0.15 m short of that point)
+    flip_landing_feet: str = "com"
 
     def __post_init__(self) -> None:
         if self.flip_schedule not in ("clearance", "fixed"):
             raise ValueError(f"timing.flip_schedule: expected 'clearance' or 'fixed', got {self.flip_schedule!r}")
         if self.hop_profile not in ("ballistic", "linear"):
             raise ValueError(f"timing.hop_profile: expected 'ballistic' or 'linear', got {self.hop_profile!r}")
+        if self.flip_landing_feet not in ("com", "momentum"):
+            raise ValueError(f"timing.flip_landing_feet: expected 'com' or 'momentum', got {self.flip_landing_feet!r}")
         for name, value in self.__dict__.items():
-            if name in ("flip_schedule", "hop_profile"):
+            if name in ("flip_schedule", "hop_profile", "flip_landing_feet"):
                 continue
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"timing.{name}: must be a finite non-negative number, got {value!r}")
@@ -945,6 +953,9 @@ def build_plan(
         R0,
     )
 
+    if mode == "flip" and timing.flip_landing_feet == "momentum":
+        feet = _momentum_landing_feet(robot, pose, rates, contact, feet, yaw)
+
     return ModePlan(
         mode=ModeCommand(mode, dict(params)),
         n=n,
@@ -975,3 +986,36 @@ def build_plan(
             else None
         ),
     )
+
+
+def _momentum_landing_feet(robot: RobotModel, pose: np.ndarray, rates: np.ndarray, contact: np.ndarray,
+                           feet: np.ndarray, yaw: float) -> np.ndarray:  # fmt: skip
+    """``feet (m, n_feet, 3)`` with the landing stance's points (from the last touchdown to the end of that
+    stance) moved along the CoM's horizontal travel at the touchdown to where the whole body's angular
+    momentum about their mean point vanishes: ``I ω + m (c − p) × v = 0`` along the horizontal axis across
+    the travel, with the composite inertia ``robot.inertia_com`` at the heading (a flip's own rotation is
+    about that axis and leaves the inertia along it unchanged)."""
+    stance = contact.any(axis=1)
+    touchdowns = np.flatnonzero(stance[1:] & ~stance[:-1]) + 1
+    if len(touchdowns) == 0:
+        return feet
+    k = int(touchdowns[-1])
+    end = k + int(np.argmax(~stance[k:])) if not stance[k:].all() else len(stance)
+    com, v, w = pose[k, 0:3], rates[k, 0:3], rates[k, 3:6]
+    speed = float(np.hypot(v[0], v[1]))
+    if speed < 1e-6:
+        return feet
+    u = np.array([v[0] / speed, v[1] / speed, 0.0])
+    axis = np.cross([0.0, 0.0, 1.0], u)
+    c, s = math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    point = feet[k].mean(axis=0)
+    about = float(axis @ (Rz @ np.asarray(robot.inertia_com) @ Rz.T @ w)) + robot.mass * float(
+        axis @ np.cross(com - point, v)
+    )
+    rate = -robot.mass * float(axis @ np.cross(u, v))  # d about / d shift along u
+    if abs(rate) < 1e-9:
+        return feet
+    out = feet.copy()
+    out[k:end, :, :2] += (-about / rate) * u[:2]
+    return out

@@ -124,6 +124,8 @@ class TrainConfig:
     landing_hold: int = 4
     # TaskConfig.angular_velocity_weight: a reward term on the base's angular velocity (0: the paper's)
     angular_velocity_weight: float = 0.0
+    # TaskConfig.timing: the oracle plan's ModeTiming fields changed by name
+    timing: dict[str, Any] = field(default_factory=dict)
     # start the actor's mean action at exactly 0 (its last layer zeroed): with action_offset "reference"
     # the untrained policy is then the prior itself
     zero_init_actor: bool = False
@@ -210,6 +212,7 @@ class TrainConfig:
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,
                                      "landing_hold": self.landing_hold,
                                      "angular_velocity_weight": self.angular_velocity_weight,
+                                     "timing": dict(self.timing),
                                      **self.env_overrides}  # fmt: skip
         if self.platform_heights is not None:
             overrides["platform_heights"] = tuple(self.platform_heights)
