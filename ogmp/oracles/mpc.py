@@ -52,6 +52,7 @@ from ogmp.oracles.srb_common import (
     _as_weight,
     midpoints,
     phase_frame_demand,
+    srb_reference,
     start_state,
     to_world_trajectory,
 )
@@ -353,6 +354,10 @@ class MPCOracle(Oracle):
 
     # ------------------------------------------------------------------- solve
     def _solve(self, plan: ModePlan) -> Reference:
+        if not plan.contact[: plan.n].any():  # airborne through the whole horizon: no wrench, a ballistic flight
+            A_pow, drift = self._powers(plan.n)
+            X = A_pow @ start_state(plan) + drift  # (n+1, 12): A⁰ = I, no drift at step 0
+            return srb_reference(plan, self.name, X, np.zeros((plan.n, 6)), info={"solver": None, "ballistic": True})
         S = self._structure(plan)
         n, nf = plan.n, self.n_feet
         x0 = start_state(plan)

@@ -59,3 +59,20 @@ def test_a_flip_cannot_start_in_the_air(oracles, robot):
 def test_a_standing_query_is_not_airborne(oracles, robot, backend):
     ref = oracles[backend].query(standing(robot, 0.04), "pace", {"v": 0.5})
     assert ref.contact[0].all()
+
+
+@pytest.mark.parametrize("oracle", ["li", "lqr", "prev", "mpc"])
+def test_a_start_airborne_through_the_whole_horizon_gives_the_ballistic_flight(oracle):
+    """From 5 m up at rest no foot reaches the ground within the 0.9 s horizon: every backend returns the
+    ballistic fall (z₀ − ½ g t²), finite, with no contact (the MPC has no wrench to optimise: it used to
+    fail on its empty constraint pattern, found by the fuzz test)."""
+    import numpy as np
+
+    from ogmp.oracles import make_oracle
+
+    start = np.array([0.0, 0.0, 5.0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
+    ref = make_oracle(oracle, None, dt=0.03, horizon=30).query(start, "pace", {"v": 0.0}, None)
+    assert not ref.contact.any()
+    t = np.asarray(ref.t)
+    np.testing.assert_allclose(ref.com_position[:, 2] - ref.com_position[0, 2], -0.5 * 9.81 * t**2, atol=2e-3)
+    assert np.all(np.isfinite(ref.states()))
