@@ -1,7 +1,7 @@
 """What a robot's legs can stop: the drop test behind ``TaskConfig.landing_pose``.
 
 The robot is dropped upright onto flat ground at a vertical speed, its PD targets held at one leg pose
-(the force profile's upright pose ``extension`` m over standing: :func:`~ogmp.models.limits.force_profile`),
+(the force profile's upright pose ``extension`` m over standing: :meth:`~ogmp.envs.TaskCore.stance_joints`),
 and the lowest base height that follows is read. A dive lands at 4-6 m/s; the paper's test env calls a
 base under 0.3 m a fall.
 """
@@ -13,7 +13,6 @@ import math
 import numpy as np
 
 from ogmp.envs.core import TaskCore
-from ogmp.models.limits import force_profile
 
 __all__ = ["drop_lowest_base", "upright_leg_pose"]
 
@@ -23,9 +22,7 @@ def upright_leg_pose(core: TaskCore, extension: float) -> np.ndarray:
     (clamped to the tabulated range; its largest offset is the straightest leg)."""
     if not math.isfinite(extension):
         raise ValueError(f"extension: must be a finite offset [m], got {extension!r}")
-    profile = force_profile(core.robot)
-    table = profile.configurations[:, 7:]  # Pinocchio's joint order is MuJoCo's
-    return np.array([np.interp(extension, profile.offsets, table[:, k]) for k in range(core.sim.nu)])
+    return core.stance_joints(float(extension))
 
 
 def drop_lowest_base(core: TaskCore, joints: np.ndarray, speed: float, steps: int = 25, world: int = 0) -> float:

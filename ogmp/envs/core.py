@@ -526,8 +526,7 @@ class TaskCore:
         straight = self.config.landing_pose == "straight"
         out_straight = np.zeros_like(out)
         aimed = np.isin(stance, touchdowns) if straight else np.zeros(len(stance), dtype=bool)
-        self._stance_joints(0.0)  # tabulates the profile's poses once
-        top = float(self._stance_pose[0].max())  # the straightest tabulated leg [m above standing]
+        top = float(self.stance_table()[0].max())  # the straightest tabulated leg [m above standing]
         for foot, (joints, pitch, roll, ankle, hip_body, v_nom) in enumerate(legs):
             hip = ref.position[stance] + np.einsum("kij,j->ki", R, hip_body)
             d = ref.foot_positions[stance, foot] - hip  # world
@@ -538,7 +537,7 @@ class TaskCore:
             for target, rows, length in ((out, slice(None), offset), (out_straight, aimed, np.full(aimed.sum(), top))):
                 if len(length) == 0:
                     continue
-                pose = self._stance_joints(length)  # (k, nu)
+                pose = self.stance_joints(length)  # (k, nu)
                 t_k, tilt_k = t[rows], tilt[rows]
                 v_o = np.broadcast_to(v_nom, t_k.shape).copy()
                 v_o[:, 2] -= length
@@ -589,21 +588,20 @@ class TaskCore:
             legs.append((joints, found["hip_pitch"][0], found["hip_roll"][0], found["ankle"][0], hip_body, v_nom))
         return legs, m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
 
-    def _stance_joints(self, offset: float | Array) -> Array:
-        """Joint positions ``(nu,)`` (``(k, nu)`` for ``k`` offsets) that hold the base ``offset`` [m] above its
-        nominal standing height with the feet under their nominal points (interpolated over the legs'
-        tabulated extensions)."""
+    def stance_table(self) -> tuple[Array, Array]:
+        """The legs' tabulated upright poses: offsets ``(K,)`` [m above nominal standing, increasing] and
+        joint positions ``(K, nu)`` [rad] (:func:`~ogmp.models.limits.force_profile`'s, computed once)."""
         if self._stance_pose is None:
             profile = force_profile(self.robot)
             self._stance_pose = (profile.offsets, profile.configurations[:, 7:])  # Pinocchio order = MuJoCo's
-        offsets, joints = self._stance_pose
-        x = np.asarray(offset, dtype=float)
-        # np.interp's formula for all joints at once (clamped at the table's ends; offsets increase)
-        j = np.clip(np.searchsorted(offsets, x, side="right") - 1, 0, len(offsets) - 2)
-        slope = (joints[j + 1] - joints[j]) / (offsets[j + 1] - offsets[j])[..., None]
-        pose = slope * (x - offsets[j])[..., None] + joints[j]
-        pose = np.where((x <= offsets[0])[..., None], joints[0], pose)
-        return np.where((x >= offsets[-1])[..., None], joints[-1], pose)
+        return self._stance_pose
+
+    def stance_joints(self, offset: float | Array) -> Array:
+        """Joint positions ``(nu,)`` (``(k, nu)`` for ``k`` offsets) that hold the base ``offset`` [m] above its
+        nominal standing height with the feet under their nominal points (interpolated over the legs'
+        tabulated extensions, clamped at their ends)."""
+        offsets, joints = self.stance_table()
+        return np.stack([np.interp(offset, offsets, joints[:, k]) for k in range(joints.shape[1])], axis=-1)
 
     def _check_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
         """``options`` as a dict of known keys with values of the right kind; ``ValueError`` naming the key."""

@@ -25,6 +25,7 @@ from ogmp.models.limits import BodyEnvelope, body_envelope
 from ogmp.models.robot import RobotModel
 from ogmp.models.srb import SRBModel
 from ogmp.oracles.base import Reference
+from ogmp.oracles.plan import momentum_about_feet
 from ogmp.oracles.terrain import FlatTerrain, Terrain, terrain_height
 from ogmp.rotations import (
     cross,
@@ -405,18 +406,15 @@ def landing_momentum(ref: Reference, robot: RobotModel, sample: int | None = Non
         raise ValueError(f"sample: expected a sample index in [0, {len(ref.t)}), got {sample!r}")
     k = int(sample)
     com = np.asarray(ref.com_position[k], dtype=float)
-    v = np.asarray(ref.com_velocity[k], dtype=float)
-    speed = float(np.hypot(v[0], v[1]))
-    if speed < 1e-9:
-        return None
-    u = np.array([v[0] / speed, v[1] / speed, 0.0])
-    axis = np.cross([0.0, 0.0, 1.0], u)  # horizontal, across the travel: turning over the feet is positive
     R = quat_to_matrix(ref.quaternion[k])
-    spin = float(axis @ (R @ np.asarray(robot.inertia_com) @ R.T @ np.asarray(ref.angular_velocity[k], dtype=float)))
     foot = np.asarray(ref.foot_positions[k], dtype=float).mean(axis=0)
-    about = spin + float(robot.mass) * float(axis @ np.cross(com - foot, v))
-    # moving the feet by s along u changes it by −m s (u × v)·axis: zero at s = −about / rate
-    rate = -float(robot.mass) * float(axis @ np.cross(u, v))
+    balance = momentum_about_feet(R @ np.asarray(robot.inertia_com) @ R.T, float(robot.mass), com,
+                                  np.asarray(ref.com_velocity[k], dtype=float),
+                                  np.asarray(ref.angular_velocity[k], dtype=float), foot)  # fmt: skip
+    if balance is None:
+        return None
+    about, spin, rate, u = balance
     ahead = float((foot - com)[:2] @ u[:2])
     needed = ahead - about / rate if abs(rate) > 1e-12 else float("inf")
+    speed = float(np.hypot(ref.com_velocity[k][0], ref.com_velocity[k][1]))
     return LandingMomentum(about, spin, speed, ahead, needed)

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 
-__all__ = ["ModePlan", "ModeTiming", "build_plan"]
+__all__ = ["ModePlan", "ModeTiming", "build_plan", "momentum_about_feet"]
 
 
 @dataclass(frozen=True)
@@ -988,34 +988,48 @@ def build_plan(
     )
 
 
+def momentum_about_feet(
+    inertia: np.ndarray, mass: float, com: np.ndarray, velocity: np.ndarray, omega: np.ndarray, point: np.ndarray
+) -> tuple[float, float, float, np.ndarray] | None:
+    """The whole body's angular momentum about a foot ``point (3,)`` [m, world] along the horizontal axis
+    across the CoM's travel (positive: turning the body over the point in the travel's sense), from its
+    world-frame composite ``inertia (3, 3)`` about the CoM [kg·m²], ``mass`` [kg], CoM ``com`` and
+    ``velocity`` and ``omega (3,)``: ``(about, spin, rate, u)``, ``spin`` the part of ``about`` from the
+    rotation about the CoM [N·m·s], ``rate`` its change per metre the point moves along ``u``, the unit
+    horizontal travel; None without horizontal travel."""
+    speed = float(np.hypot(velocity[0], velocity[1]))
+    if speed < 1e-9:
+        return None
+    u = np.array([velocity[0] / speed, velocity[1] / speed, 0.0])
+    axis = np.cross([0.0, 0.0, 1.0], u)
+    spin = float(axis @ inertia @ omega)
+    about = spin + mass * float(axis @ np.cross(com - point, velocity))
+    rate = -mass * float(axis @ np.cross(u, velocity))  # moving the point by s along u adds s · rate
+    return about, spin, rate, u
+
+
 def _momentum_landing_feet(robot: RobotModel, pose: np.ndarray, rates: np.ndarray, contact: np.ndarray,
                            feet: np.ndarray, yaw: float) -> np.ndarray:  # fmt: skip
     """``feet (m, n_feet, 3)`` with the landing stance's points (from the last touchdown to the end of that
     stance) moved along the CoM's horizontal travel at the touchdown to where the whole body's angular
-    momentum about their mean point vanishes: ``I ω + m (c − p) × v = 0`` along the horizontal axis across
-    the travel, with the composite inertia ``robot.inertia_com`` at the heading (a flip's own rotation is
-    about that axis and leaves the inertia along it unchanged)."""
+    momentum about their mean point vanishes (:func:`momentum_about_feet`), with the composite inertia
+    ``robot.inertia_com`` at the heading (a flip's own rotation is about that axis and leaves the inertia
+    along it unchanged)."""
     stance = contact.any(axis=1)
     touchdowns = np.flatnonzero(stance[1:] & ~stance[:-1]) + 1
     if len(touchdowns) == 0:
         return feet
     k = int(touchdowns[-1])
     end = k + int(np.argmax(~stance[k:])) if not stance[k:].all() else len(stance)
-    com, v, w = pose[k, 0:3], rates[k, 0:3], rates[k, 3:6]
-    speed = float(np.hypot(v[0], v[1]))
-    if speed < 1e-6:
+    if np.hypot(rates[k, 0], rates[k, 1]) < 1e-6:  # no travel to move the feet along
         return feet
-    u = np.array([v[0] / speed, v[1] / speed, 0.0])
-    axis = np.cross([0.0, 0.0, 1.0], u)
     c, s = math.cos(yaw), math.sin(yaw)
     Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    point = feet[k].mean(axis=0)
-    about = float(axis @ (Rz @ np.asarray(robot.inertia_com) @ Rz.T @ w)) + robot.mass * float(
-        axis @ np.cross(com - point, v)
-    )
-    rate = -robot.mass * float(axis @ np.cross(u, v))  # d about / d shift along u
-    if abs(rate) < 1e-9:
+    balance = momentum_about_feet(Rz @ np.asarray(robot.inertia_com) @ Rz.T, robot.mass, pose[k, 0:3],
+                                  rates[k, 0:3], rates[k, 3:6], feet[k].mean(axis=0))  # fmt: skip
+    if balance is None or abs(balance[2]) < 1e-9:
         return feet
+    about, _, rate, u = balance
     out = feet.copy()
     out[k:end, :, :2] += (-about / rate) * u[:2]
     return out
