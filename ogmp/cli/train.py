@@ -137,6 +137,10 @@ def main(argv: list[str] | None = None) -> None:
         help="RSI draws its start over this part of its span (fractions; 0.7 1.0: a dive's landing)",
     )  # fmt: skip
     parser.add_argument(
+        "--rsi-reuse", type=non_negative_int, default=defaults.rsi_reuse, metavar="R",
+        help="an RSI episode may restart on its world's last drawn variant and reference up to R times (no query)",
+    )  # fmt: skip
+    parser.add_argument(
         "--transition-grace", type=non_negative_int, nargs=2, default=list(defaults.transition_grace),
         metavar=("BEFORE", "AFTER"),
         help="control steps before and after a planned take-off or touchdown in which only a fall ends an episode",
@@ -213,6 +217,7 @@ def main(argv: list[str] | None = None) -> None:
         rsi_fraction=args.rsi,
         rsi_steps=args.rsi_steps,
         rsi_window=tuple(args.rsi_window),
+        rsi_reuse=args.rsi_reuse,
         symmetry=args.symmetry,
         transition_grace=tuple(args.transition_grace),
         action_offset=args.action_offset,

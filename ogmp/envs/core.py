@@ -126,7 +126,11 @@ class TaskConfig:
     :meth:`TaskCore.reset_world`). 0 is the paper's. ``rsi_window`` ``(low, high)`` narrows the draw to
     that part of the span (fractions of it; ``(0, 1)`` the whole): ``(0.7, 1.0)`` starts a dive's
     episodes in the last flight samples and the landing, where a flip is lost, so that the landing is
-    learnt before the take-off that leads to it.
+    learnt before the take-off that leads to it. ``rsi_reuse`` R > 0: an RSI episode may start on the
+    variant and first reference of its world's last freshly drawn episode, up to R times in a row, instead
+    of drawing a variant and querying the oracle again (the true start, hence the reference, is the same:
+    the reset then costs no query; the RSI coin is then flipped before the variant is drawn, so the draws
+    differ from R = 0's). 0 (the default) queries at every reset.
 
     ``transition_grace`` ``(before, after)`` [control steps]: within that window around every planned
     contact change of the reference (a take-off, a touchdown), Eq. 12's reward and ρ rules do not end a
@@ -205,6 +209,7 @@ class TaskConfig:
     rsi_fraction: float = 0.0
     rsi_steps: int | None = None
     rsi_window: tuple[float, float] = (0.0, 1.0)
+    rsi_reuse: int = 0
     transition_grace: tuple[int, int] = (0, 0)
     action_offset: str = "none"
     action_lead: int = 0
@@ -265,6 +270,9 @@ class TaskConfig:
                 f"got {self.rsi_window!r}"
             )
         object.__setattr__(self, "rsi_window", (float(window[0]), float(window[1])))
+        reuse = self.rsi_reuse
+        if not (isinstance(reuse, int) and not isinstance(reuse, bool) and reuse >= 0):
+            raise ValueError(f"rsi_reuse: must be a non-negative integer of episodes, got {self.rsi_reuse!r}")
         grace = tuple(self.transition_grace) if isinstance(self.transition_grace, list | tuple) else ()
         if len(grace) != 2 or not all(isinstance(g, int) and not isinstance(g, bool) and g >= 0 for g in grace):
             raise ValueError(
@@ -322,6 +330,9 @@ class _World:
     ref: Reference | None = None
     command: tuple[str, dict[str, Any]] | None = None
     latent: Array | None = None
+    # rsi_reuse: the last freshly drawn variant, its first reference and that reference's leg pose
+    first: tuple[Any, Reference, Array] | None = None
+    reused: int = 0  # RSI episodes started on ``first`` since it was drawn
 
 
 class TaskCore:
@@ -412,7 +423,17 @@ class TaskCore:
         world = self.worlds[i]
         if seed is not None:
             world.rng = np.random.default_rng(seed)
-        world.variant = self.task.draw_variant(world.rng, self.config, options)
+        cfg = self.config
+        fixed = {"qpos", "qvel", "mode", "params", "latent", "reference_sample", *self.task.reset_options}
+        free = not set(options) & fixed  # nothing of this reset given: it may reuse the world's last draw
+        rsi_first = cfg.rsi_reuse > 0 and not cfg.test and cfg.rsi_fraction > 0 and free  # the coin before the draw
+        rsi_now = rsi_first and world.rng.random() < cfg.rsi_fraction
+        reuse = rsi_now and seed is None and world.first is not None and world.reused < cfg.rsi_reuse
+        if reuse:
+            world.variant = world.first[0]
+            world.reused += 1
+        else:
+            world.variant = self.task.draw_variant(world.rng, self.config, options)
         self.sim.set_terrain(i, *self.task.scene_boxes(world.variant, self.config))
         self.terrain.set(i, world.variant)
         qpos = self.task.start_qpos(self.nominal_q, world.variant)
@@ -434,14 +455,24 @@ class TaskCore:
                     f"latent: expected {self._mode_size()} finite values (the mode command), got {options['latent']!r}"
                 )
             world.latent = latent
-        self._replan(i)
-        cfg = self.config
+        if reuse:
+            assert world.first is not None
+            world.ref = world.first[1]
+            self._install_reference(i, world.ref, joints=world.first[2])
+        else:
+            self._replan(i)
+            if rsi_first:
+                world.first = (world.variant, world.ref, self._ref_joints[i, : len(world.ref.t)].copy())
+                world.reused = 0
         if options.get("reference_sample") is not None:
             j = options["reference_sample"]
             horizon = world.ref.horizon
             if not (isinstance(j, int | np.integer) and not isinstance(j, bool) and 0 <= j < horizon):
                 raise ValueError(f"options.reference_sample: expected an int in [0, {horizon}), got {j!r}")
             self._start_on_reference(i, int(j))
+        elif rsi_first:
+            if rsi_now:
+                self._start_on_reference(i)
         elif not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options and world.rng.random() < cfg.rsi_fraction:
             self._start_on_reference(i)
         if cfg.history:  # the past before the episode: its first state, held with its joint targets
@@ -643,6 +674,12 @@ class TaskCore:
             mode, params = self.task.next_command(world.variant, state, world.ref is None, self.config, self.robot)
         ref = self.oracle.query(state, mode, params, terrain=terrain)
         world.ref = ref
+        self._install_reference(i, ref)
+
+    def _install_reference(self, i: int, ref: Reference, joints: Array | None = None) -> None:
+        """Make ``ref`` world ``i``'s current reference from this step on (``joints``: its leg pose
+        :meth:`reference_joints`, if already computed)."""
+        world = self.worlds[i]
         self.ref_starts[i] = self.steps[i]
         n1 = len(ref.t)
         if n1 > self._ref_phase.shape[1]:
@@ -660,7 +697,7 @@ class TaskCore:
         self._ref_phase[i, :n1] = ref.phase
         self._ref_grace[i] = False
         if self.config.action_offset == "reference":
-            self._ref_joints[i, :n1] = self.reference_joints(ref, i)
+            self._ref_joints[i, :n1] = self.reference_joints(ref, i) if joints is None else joints
         before, after = self.config.transition_grace
         if before or after:
             contact = ref.contact.any(axis=1)

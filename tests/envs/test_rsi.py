@@ -116,6 +116,8 @@ BAD_SETTINGS = [
     ("rsi_window", (0.8, 0.2)),
     ("rsi_window", (0.0, 1.5)),
     ("rsi_window", (0.5,)),
+    ("rsi_reuse", -1),
+    ("rsi_reuse", 1.5),
 ]
 
 
@@ -173,3 +175,35 @@ def test_a_reference_sample_starts_any_env_there_the_test_env_included():
     for bad in (-1, ref.horizon, 2.5, True):
         with pytest.raises(ValueError, match="reference_sample"):
             core.reset_world(0, seed=5, options={"direction": "front", "height": 1.2, "reference_sample": bad})
+
+
+def test_rsi_reuse_restarts_on_the_last_drawn_reference_which_a_fresh_query_reproduces():
+    """With ``rsi_reuse`` 2 and every episode an RSI start, a world's unseeded resets run in groups of
+    three on one platform: the first draws it and queries the oracle, the next two start on that same
+    reference (no query), then a new platform is drawn. The reused reference and its leg pose are what
+    a fresh world given that platform queries; a seeded reset always draws anew."""
+    cfg = TaskConfig.dive(rsi_fraction=1.0, rsi_reuse=2, action_offset="reference")
+    core = TaskCore(cfg, 1)
+    core.reset_world(0, seed=3)
+    variants, refs = [core.worlds[0].variant], [core.worlds[0].ref]
+    for _ in range(5):
+        core.reset_world(0)
+        variants.append(core.worlds[0].variant)
+        refs.append(core.worlds[0].ref)
+    assert refs[1] is refs[0] and refs[2] is refs[0] and refs[3] is not refs[0]
+    assert refs[4] is refs[3] and refs[5] is refs[3]
+    assert variants[1] is variants[0] and variants[3].height != variants[0].height
+    # an independent world, given the reused platform, queries the same reference and leg pose
+    platform = variants[5]
+    fresh = TaskCore(TaskConfig.dive(action_offset="reference"), 1)
+    fresh.reset_world(0, seed=0, options={"height": platform.height, "direction": platform.direction})
+    ref = fresh.worlds[0].ref
+    np.testing.assert_allclose(refs[5].position, ref.position, atol=1e-9)
+    np.testing.assert_allclose(refs[5].quaternion, ref.quaternion, atol=1e-9)
+    n1 = len(ref.t)
+    np.testing.assert_allclose(core._ref_joints[0, :n1], fresh._ref_joints[0, :n1], atol=1e-9)
+    # the reused episode still starts on a sample of it, as an RSI start does
+    j = int(-core.ref_starts[0])
+    np.testing.assert_allclose(core.sim.state[0, core.sim.qpos_columns][3:7], refs[5].quaternion[j], atol=1e-12)
+    core.reset_world(0, seed=11)
+    assert core.worlds[0].ref is not refs[5]
