@@ -482,13 +482,14 @@ class TaskCore:
     def _start_on_reference(self, i: int, sample: int | None = None) -> None:
         """Reference state initialisation of world ``i`` (just reset at its true start, its first reference
         queried): draw a step ``j`` uniformly over the config's ``rsi_window`` of the first ``rsi_steps`` of
-        the task's reference chain
-        (the next reference queried from the end of the one before, as the env would re-plan on it), put the
-        base at that sample's pose and velocity, the joints at the nominal pose in flight or, with a foot in
-        planned contact, at the leg pose that holds the base at its height over the terrain
-        (:func:`~ogmp.models.limits.force_profile`'s inverse kinematics; the robot then lowered until its
-        lowest sole is on the terrain, which a tilted trunk lifts by up to about 2 cm), raise the robot out of
-        any penetration, and continue the reference from sample ``j`` (``sample``: that ``j``, no draw)."""
+        the task's reference chain (the next reference queried from the end of the one before, as the env
+        would re-plan on it), put the base at that sample's pose and velocity, the joints at the nominal pose
+        in flight (with ``action_offset`` "reference", at that offset's pose, so the legs already reach for a
+        touchdown where it does: no swing at the start) or, with a foot in planned contact, at the leg pose
+        that holds the base at its height over the terrain (:func:`~ogmp.models.limits.force_profile`'s
+        inverse kinematics; the robot then lowered until its lowest sole is on the terrain, which a tilted
+        trunk lifts by up to about 2 cm), raise the robot out of any penetration, and continue the reference
+        from sample ``j`` (``sample``: that ``j``, no draw)."""
         world = self.worlds[i]
         ref = world.ref
         assert ref is not None
@@ -503,9 +504,11 @@ class TaskCore:
         pos, quat = ref.position[j], ref.quaternion[j]
         qpos = self.nominal_q.copy()
         qpos[:3], qpos[3:7] = pos, quat
-        if ref.contact[j].any():  # the leg pose is kept per query only when actions are offsets from it
-            offset = self.config.action_offset == "reference"
-            qpos[7:] = self._ref_joints[i, j] if offset else self.reference_joints(ref, i)[j]
+        offset = self.config.action_offset == "reference"  # the leg pose is kept per query only then
+        if offset:  # the joints where the zero action holds them (in flight too: no swing at the start)
+            qpos[7:] = self._ref_joints[i, j]
+        elif ref.contact[j].any():
+            qpos[7:] = self.reference_joints(ref, i)[j]
         qvel = np.zeros(self.sim.nv)
         qvel[:3] = ref.linear_velocity[j]
         qvel[3:6] = quat_to_matrix(quat).T @ ref.angular_velocity[j]  # MuJoCo's free joint: body-frame ω

@@ -207,3 +207,20 @@ def test_rsi_reuse_restarts_on_the_last_drawn_reference_which_a_fresh_query_repr
     np.testing.assert_allclose(core.sim.state[0, core.sim.qpos_columns][3:7], refs[5].quaternion[j], atol=1e-12)
     core.reset_world(0, seed=11)
     assert core.worlds[0].ref is not refs[5]
+
+
+def test_an_rsi_flight_start_with_the_action_offset_puts_the_joints_at_its_pose():
+    """With ``action_offset`` "reference" a flight start's joints are the offset's pose at that sample
+    (straight legs aimed at the touchdown in the last flight samples with ``landing_pose`` "straight"),
+    so that the zero action does not swing the legs at the start."""
+    cfg = TaskConfig.dive(action_offset="reference", landing_pose="straight")
+    core = TaskCore(cfg, 1)
+    core.reset_world(0, seed=2, options={"direction": "back", "height": 1.2})
+    ref = core.worlds[0].ref
+    touchdown = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+    for j in (touchdown - 2, touchdown - 8):
+        core.reset_world(0, seed=2, options={"direction": "back", "height": 1.2, "reference_sample": j})
+        assert not ref.contact[j].any()
+        joints = core.sim.state[0, core.sim.qpos_columns][7:]
+        np.testing.assert_allclose(joints, core._ref_joints[0, j], atol=1e-12)
+    assert np.abs(core._ref_joints[0, touchdown - 2]).max() > 0.1  # reaching: not the nominal pose
