@@ -113,6 +113,10 @@ def main(argv: list[str] | None = None) -> None:
         help="floor of the learned action std (the paper fixed it at 0.13)",
     )
     parser.add_argument(
+        "--init-std", type=positive_float, default=defaults.init_std,
+        help="initial action std [rad of joint target] (the paper's fixed 0.13 was at kp 30: 3.9 N·m of torque noise)",
+    )  # fmt: skip
+    parser.add_argument(
         "--device", default="cpu", help="torch device of the policy and the PPO update, e.g. cuda (worlds: CPU)"
     )
     parser.add_argument(
@@ -209,6 +213,7 @@ def main(argv: list[str] | None = None) -> None:
         entropy_coef=args.entropy_coef,
         learning_rate=args.learning_rate,
         min_std=args.min_std,
+        init_std=args.init_std,
         device=args.device,
         seed=args.seed,
         policy=args.policy,

@@ -128,14 +128,15 @@ def test_the_rsi_window_and_the_landing_pose_reach_the_run_and_its_environments(
 
     run = tmp_path / "run"
     train_main([*TINY, "--policy", "mlp", "--mlp-hidden", "8", "8", "--action-offset", "reference", "--rsi", "1",
-                "--rsi-window", "0.7", "1.0", "--landing-pose", "straight", "--landing-hold", "2",
-                "--timing", "flip_landing_feet=momentum", "flip_spin_stop=0.05",
+                "--rsi-window", "0.7", "1.0", "--landing-pose", "straight", "--landing-hold", "2", "--rsi-reuse", "3",
+                "--init-std", "0.02", "--timing", "flip_landing_feet=momentum", "flip_spin_stop=0.05",
                 "--iterations", "1", "--run-dir", str(run)])  # fmt: skip
     saved = json.loads((run / "config.json").read_text())
     assert saved["rsi_window"] == [0.7, 1.0] and saved["landing_pose"] == "straight" and saved["landing_hold"] == 2
     _, _, cfg = load_policy(run, num_envs=1)
     task = cfg.task_config()
     assert task.rsi_window == (0.7, 1.0) and task.landing_pose == "straight" and task.landing_hold == 2
+    assert saved["rsi_reuse"] == 3 and task.rsi_reuse == 3 and saved["init_std"] == 0.02
     test = task.as_test()
     assert test.landing_pose == "straight" and test.test
     assert saved["timing"] == {"flip_landing_feet": "momentum", "flip_spin_stop": 0.05}
