@@ -42,10 +42,10 @@ def main() -> None:
     parser.add_argument("--noise", type=float, default=0.0, help="std [rad] of noise added to the joint targets")
     parser.add_argument("--repeats", type=int, default=1, help="runs of every case (fresh noise each)")
     args = parser.parse_args()
-    policy, _, cfg = load_policy(args.run_dir, args.checkpoint, num_envs=1)
-    test = dataclasses.replace(cfg.task_config().as_test(), episode_steps=args.steps)
     if args.noise < 0 or args.repeats < 1:
         parser.error("--noise must be >= 0 and --repeats >= 1")
+    policy, _, cfg = load_policy(args.run_dir, args.checkpoint, num_envs=1)
+    test = dataclasses.replace(cfg.task_config().as_test(), episode_steps=args.steps)
     cases = [(d, h) for h in args.heights for d in FLIP_DIRECTIONS] * args.repeats
     noise = np.random.default_rng(args.seed)
     core = TaskCore(test, len(cases))

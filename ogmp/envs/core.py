@@ -424,9 +424,8 @@ class TaskCore:
         if seed is not None:
             world.rng = np.random.default_rng(seed)
         cfg = self.config
-        fixed = {"qpos", "qvel", "mode", "params", "latent", "reference_sample", *self.task.reset_options}
-        free = not set(options) & fixed  # nothing of this reset given: it may reuse the world's last draw
-        rsi_first = cfg.rsi_reuse > 0 and not cfg.test and cfg.rsi_fraction > 0 and free  # the coin before the draw
+        # with rsi_reuse, an unconstrained reset (no option given) flips the RSI coin before the draw
+        rsi_first = cfg.rsi_reuse > 0 and not cfg.test and cfg.rsi_fraction > 0 and not options
         rsi_now = rsi_first and world.rng.random() < cfg.rsi_fraction
         reuse = rsi_now and seed is None and world.first is not None and world.reused < cfg.rsi_reuse
         if reuse:
@@ -457,8 +456,7 @@ class TaskCore:
             world.latent = latent
         if reuse:
             assert world.first is not None
-            world.ref = world.first[1]
-            self._install_reference(i, world.ref, joints=world.first[2])
+            self._install_reference(i, world.first[1], joints=world.first[2])
         else:
             self._replan(i)
             if rsi_first:
@@ -470,11 +468,12 @@ class TaskCore:
             if not (isinstance(j, int | np.integer) and not isinstance(j, bool) and 0 <= j < horizon):
                 raise ValueError(f"options.reference_sample: expected an int in [0, {horizon}), got {j!r}")
             self._start_on_reference(i, int(j))
-        elif rsi_first:
+        else:
+            if not rsi_first:  # the coin after the draw (rsi_reuse 0)
+                rsi_now = not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options
+                rsi_now = rsi_now and world.rng.random() < cfg.rsi_fraction
             if rsi_now:
                 self._start_on_reference(i)
-        elif not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options and world.rng.random() < cfg.rsi_fraction:
-            self._start_on_reference(i)
         if cfg.history:  # the past before the episode: its first state, held with its joint targets
             self._last_proprio[i] = self._proprioception(np.array([i]))[0]
             self._history[i] = np.concatenate([self._last_proprio[i], self.sim.ctrl[i]])[None, :]
@@ -675,14 +674,13 @@ class TaskCore:
             mode, params = world.command
         else:
             mode, params = self.task.next_command(world.variant, state, world.ref is None, self.config, self.robot)
-        ref = self.oracle.query(state, mode, params, terrain=terrain)
-        world.ref = ref
-        self._install_reference(i, ref)
+        self._install_reference(i, self.oracle.query(state, mode, params, terrain=terrain))
 
     def _install_reference(self, i: int, ref: Reference, joints: Array | None = None) -> None:
         """Make ``ref`` world ``i``'s current reference from this step on (``joints``: its leg pose
         :meth:`reference_joints`, if already computed)."""
         world = self.worlds[i]
+        world.ref = ref
         self.ref_starts[i] = self.steps[i]
         n1 = len(ref.t)
         if n1 > self._ref_phase.shape[1]:
