@@ -14,7 +14,9 @@ to the rollout length (the baseline), with ogmp's packed update
 (:class:`ogmp.train.packed_rnn.PackedRNNModel`, the default), and with the feed-forward learner
 (``policy="mlp"``: MLP 256×256 actor and critic, observation normalisation); ``--skills`` adds the
 skills setup's rows (MLP with a 2-step history, RSI 0.5 and symmetry augmentation, at 5 and 3 epochs, at
-128×128, and without the symmetry); the last column is each run's training rate over the padded one's.
+128×128, and without the symmetry, and the 5-epoch row with torch's threads at every CPU throughout, as
+before ``TrainConfig.torch_threads``, whose default (1, 0) collects on one torch thread and updates on
+every CPU); the last column is each run's training rate over the padded one's.
 
 It prints samples per second of the whole training loop and of the collection phase, each as a ratio
 to the env's own rate at the same number of worlds (goal: the whole loop at ≥ 60 %), and the update's
@@ -69,6 +71,7 @@ SKILLS = {"policy": "mlp", "history": 2, "rsi_fraction": 0.5, "symmetry": "augme
 ROWS = [("padded", {"packed_update": False}), ("packed", {}), ("mlp", {"policy": "mlp"})]
 SKILL_ROWS = [
     ("skills e5", {**SKILLS, "epochs": 5}),
+    ("skills e5 2/2", {**SKILLS, "epochs": 5, "torch_threads": (0, 0)}),
     ("skills e3", {**SKILLS, "epochs": 3}),
     ("skills e5 128", {**SKILLS, "epochs": 5, "mlp_hidden": (128, 128)}),
     ("skills e3 128", {**SKILLS, "epochs": 3, "mlp_hidden": (128, 128)}),

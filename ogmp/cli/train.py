@@ -120,6 +120,11 @@ def main(argv: list[str] | None = None) -> None:
         "--device", default="cpu", help="torch device of the policy and the PPO update, e.g. cuda (worlds: CPU)"
     )
     parser.add_argument(
+        "--torch-threads", type=non_negative_int, nargs=2, default=list(defaults.torch_threads),
+        metavar=("COLLECT", "UPDATE"),
+        help="torch CPU threads while collecting rollouts and in the PPO update (0: every CPU)",
+    )  # fmt: skip
+    parser.add_argument(
         "--policy", choices=("lstm", "mlp"), default="lstm",
         help="the learner: the paper's recurrent LSTM, or a feed-forward MLP with observation normalisation",
     )  # fmt: skip
@@ -215,6 +220,7 @@ def main(argv: list[str] | None = None) -> None:
         min_std=args.min_std,
         init_std=args.init_std,
         device=args.device,
+        torch_threads=tuple(args.torch_threads),
         seed=args.seed,
         policy=args.policy,
         mlp_hidden=tuple(args.mlp_hidden),

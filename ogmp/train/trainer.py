@@ -133,6 +133,10 @@ class TrainConfig:
     # dive: the training env's platform heights [m] (None: the task's); the test env keeps the paper's
     platform_heights: tuple[float, float] | None = None
     device: str = "cpu"
+    # torch's CPU threads while collecting rollouts and during the PPO update (0: every CPU). The batched
+    # MuJoCo step owns the CPUs while it collects, and torch's idle threads spinning beside it cost the
+    # env about a fifth of its rate on 2 vCPUs; the update then has the CPUs to itself.
+    torch_threads: tuple[int, int] = (1, 0)
     save_interval: int = 10
     eval_episodes: int = 10
     seed: int = 0
@@ -177,6 +181,13 @@ class TrainConfig:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {value!r}")
+        threads = tuple(self.torch_threads) if isinstance(self.torch_threads, list | tuple) else ()
+        if len(threads) != 2 or not all(isinstance(t, int) and not isinstance(t, bool) and t >= 0 for t in threads):
+            raise ValueError(
+                f"torch_threads: expected (collection, update) thread counts, non-negative integers (0: every "
+                f"CPU), got {self.torch_threads!r}"
+            )
+        object.__setattr__(self, "torch_threads", threads)
         if not (isinstance(self.save_interval, int) and self.save_interval >= 1):
             raise ValueError(f"save_interval: must be a positive integer, got {self.save_interval!r}")
         if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 0):
@@ -428,18 +439,44 @@ def train(
     runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device=cfg.device)
     runner.ogmp_cfg = cfg
     runner._started = started
-    if cfg.zero_init_actor and not resume:
-        last = [m for m in runner.alg.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
-        with torch.no_grad():
-            last.weight.zero_()
-            last.bias.zero_()
-    if resume:
-        runner.resume(run_dir / "last.pt")
-        progress = run_dir / "progress.json"
-        if progress.is_file():
-            runner._wall_before = float(json.loads(progress.read_text()).get("wall_clock_s", 0.0))
-    runner.learn(cfg.iterations)
+    threads_before = torch.get_num_threads()
+    try:
+        _split_threads(runner, cfg.torch_threads)
+        if cfg.zero_init_actor and not resume:
+            last = [m for m in runner.alg.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+            with torch.no_grad():
+                last.weight.zero_()
+                last.bias.zero_()
+        if resume:
+            runner.resume(run_dir / "last.pt")
+            progress = run_dir / "progress.json"
+            if progress.is_file():
+                runner._wall_before = float(json.loads(progress.read_text()).get("wall_clock_s", 0.0))
+        runner.learn(cfg.iterations)
+    finally:  # the caller's thread count, as it was
+        torch.set_num_threads(threads_before)
     return run_dir / "last.pt"
+
+
+def _threads(count: int) -> int:
+    return count or (os.cpu_count() or 1)
+
+
+def _split_threads(runner: OnPolicyRunner, threads: tuple[int, int]) -> None:
+    """Run ``runner``'s rollouts with ``threads[0]`` torch threads and its PPO updates with ``threads[1]``
+    (0: every CPU); the process's thread count is put back when an update ends, also on an error."""
+    collect, update = _threads(threads[0]), _threads(threads[1])
+    torch.set_num_threads(collect)
+    run_update = runner.alg.update
+
+    def update_with_threads(*args: Any, **kwargs: Any) -> Any:
+        torch.set_num_threads(update)
+        try:
+            return run_update(*args, **kwargs)
+        finally:
+            torch.set_num_threads(collect)
+
+    runner.alg.update = update_with_threads
 
 
 def load_policy(run_dir: str | os.PathLike, checkpoint: str = "last.pt", num_envs: int = 1):

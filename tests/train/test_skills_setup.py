@@ -144,3 +144,44 @@ def test_the_rsi_window_and_the_landing_pose_reach_the_run_and_its_environments(
 
     oracle_timing = TaskCore(test, 1).oracle.timing  # the test env plans with the run's timing too
     assert oracle_timing.flip_landing_feet == "momentum" and oracle_timing.flip_spin_stop == 0.05
+
+
+def test_rollouts_and_updates_run_with_their_own_torch_thread_counts(tmp_path):
+    """``torch_threads`` (collection, update): the PPO update runs with the second count (0: every CPU),
+    the rollouts with the first, also after an update that failed; the run keeps the choice; bad values
+    are named."""
+    from ogmp.train import TrainConfig
+    from ogmp.train.trainer import _split_threads
+
+    before = torch.get_num_threads()
+    seen: list[int] = []
+
+    class Algorithm:  # stands in for rsl_rl's PPO: only its update is wrapped
+        def update(self, fail: bool = False) -> dict:
+            seen.append(torch.get_num_threads())
+            if fail:
+                raise RuntimeError("update failed")
+            return {}
+
+    class Runner:
+        alg = Algorithm()
+
+    runner = Runner()
+    try:
+        _split_threads(runner, (1, 2))
+        assert torch.get_num_threads() == 1
+        runner.alg.update()
+        assert seen == [2] and torch.get_num_threads() == 1
+        with pytest.raises(RuntimeError, match="update failed"):
+            runner.alg.update(fail=True)
+        assert torch.get_num_threads() == 1
+        _split_threads(Runner(), (2, 0))  # 0: every CPU
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+    train_main([*TINY, "--iterations", "1", "--torch-threads", "1", "2", "--run-dir", str(tmp_path / "r")])
+    assert torch.get_num_threads() == before  # the caller's count, put back when training ends
+    assert json.loads((tmp_path / "r" / "config.json").read_text())["torch_threads"] == [1, 2]
+    for bad in ((1,), (1, -1), (1.5, 1), (True, 1)):
+        with pytest.raises(ValueError, match="torch_threads: expected"):
+            TrainConfig(torch_threads=bad)
