@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import warnings
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,10 +60,26 @@ from ogmp.rotations import cross
 
 Array = NDArray[np.float64]
 
-__all__ = ["MPCOracle"]
+__all__ = ["DEFAULT_MODE_WEIGHTS", "MPCOracle"]
+
+
+def _slack_weight(name: str, value: Any) -> float:
+    if not (isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value) and value > 0):
+        raise ValueError(f"{name}: must be a positive weight per N², got {value!r}")
+    return float(value)
+
 
 DEFAULT_MPC_Q = (200.0, 200.0, 200.0, 1000.0, 1000.0, 2000.0, 2.0, 2.0, 2.0, 20.0, 20.0, 20.0)
 DEFAULT_MPC_R = (1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3)
+#: the parkour hops' weights (pace, jump, leap): position and velocity weights 8× the defaults and the force
+#: slack 100× dearer. Chained over 50 seeded training tracks (``examples/reference_clearance.py``) the
+#: default weights left 1.15 % of the samples with a body touching a block or the ground (13 flight
+#: samples), these 0.12 % (1); a flip with them over-rotates by 0.2-0.5 rad, so flips and settles keep Q.
+HOP_MODE_WEIGHTS = {
+    "Q": tuple(8.0 * w if k in (3, 4, 5, 9, 10, 11) else w for k, w in enumerate(DEFAULT_MPC_Q)),
+    "force_slack_weight": 1e-2,
+}
+DEFAULT_MODE_WEIGHTS = {mode: HOP_MODE_WEIGHTS for mode in ("pace", "jump", "leap")}
 FORCE_ROWS = 5  # friction pyramid (4), normal force bounds (1)
 MOMENT_ROWS = 6  # |τ_x|, τ_y, |τ_z| limits in the foot frame
 
@@ -111,6 +127,10 @@ class MPCOracle(Oracle):
     solver_settings : dict, optional
         Passed to the backend.
     Q : 12 weights over ``[θ' (rad), p (m), ω' (rad/s), v (m/s)]``.
+    mode_weights : mapping, optional
+        Per mode name, ``{"Q": 12 weights, "force_slack_weight": w}`` (either key) in place of ``Q`` and
+        ``force_slack_weight`` for that mode's queries; default :data:`DEFAULT_MODE_WEIGHTS` (the parkour
+        hops track 8× tighter), ``{}`` the same weights for every mode.
     R : 6 weights over one foot's wrench ``[f (N), τ̄' (N·m)]``, about gravity compensation.
     mu : float
         Friction coefficient of the pyramid.
@@ -147,13 +167,24 @@ class MPCOracle(Oracle):
         moment_tol: float = 0.1,
         cache_size: int = 64,
         force_slack_weight: float = 1e-4,
+        mode_weights: Mapping[str, Mapping[str, Any]] | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(robot, **kwargs)
-        if not (np.isfinite(force_slack_weight) and force_slack_weight > 0):
-            raise ValueError(f"force_slack_weight: must be a positive weight per N², got {force_slack_weight!r}")
-        self.force_slack_weight = float(force_slack_weight)
+        self.force_slack_weight = _slack_weight("force_slack_weight", force_slack_weight)
         self.Q = _as_weight("Q", Q, 12)
+        self.mode_weights: dict[str, tuple[Array, float]] = {}
+        for mode, weights in (DEFAULT_MODE_WEIGHTS if mode_weights is None else mode_weights).items():
+            if not isinstance(weights, Mapping) or not set(weights) <= {"Q", "force_slack_weight"}:
+                raise ValueError(
+                    f"mode_weights[{mode!r}]: expected a mapping with keys 'Q' and/or 'force_slack_weight', "
+                    f"got {weights!r}"
+                )
+            self.mode_weights[str(mode)] = (
+                _as_weight(f"mode_weights[{mode!r}]['Q']", weights.get("Q", self.Q), 12),
+                _slack_weight(f"mode_weights[{mode!r}]['force_slack_weight']",
+                              weights.get("force_slack_weight", self.force_slack_weight)),
+            )  # fmt: skip
         self.R = _as_weight("R", R, 6, positive=True)
         if not (np.isfinite(mu) and mu > 0):
             raise ValueError(f"mu: must be a positive friction coefficient, got {mu!r}")
@@ -191,6 +222,13 @@ class MPCOracle(Oracle):
         self._drift: list[Array] = [np.zeros(12)]
 
     # ------------------------------------------------------------------ helpers
+    def _weights(self, plan: ModePlan) -> tuple[Array, float, str | None]:
+        """The state weights and force-slack weight of ``plan``'s mode, and the mode's name if it has its own."""
+        mode = plan.mode.mode
+        if mode in self.mode_weights:
+            return (*self.mode_weights[mode], mode)
+        return self.Q, self.force_slack_weight, None
+
     def _moment_excess(self, S: _Structure, yaw: float, forces: Array, moments: Array) -> float:
         """Largest excess [N·m] of the stance feet's moments over the line-foot limits."""
         steps, fidx = S.pairs
@@ -216,7 +254,8 @@ class MPCOracle(Oracle):
     def _structure(self, plan: ModePlan) -> _Structure:
         n, nf = plan.n, self.n_feet
         contact = plan.contact[:n]
-        key = (n, self.input_block, contact.tobytes())
+        Q, _, own = self._weights(plan)
+        key = (n, self.input_block, contact.tobytes(), own)
         cached = self._cache.get(key)
         if cached is not None:
             self._cache.move_to_end(key)
@@ -236,7 +275,7 @@ class MPCOracle(Oracle):
         com = gamma.reshape(n, 12, nz)[:, 3:6, :]
         com_mid = 0.5 * com
         com_mid[1:] += 0.5 * com[:-1]
-        Qv = np.tile(self.Q, n)
+        Qv = np.tile(Q, n)
         H = gamma.T @ (Qv[:, None] * gamma) + np.diag((count[used][:, None] * self.R).ravel())
         H = 0.5 * (H + H.T)
         # for dense solvers, whitening z = W y with H = W⁻ᵀ W⁻¹ (W = R⁻¹ of the Cholesky factor
@@ -372,7 +411,8 @@ class MPCOracle(Oracle):
         u_ref = np.zeros((S.n_blocks, nf, 6))
         np.add.at(u_ref[:, :, 2], S.block_of, fz_bar)
         u_ref = u_ref[S.used]
-        q = S.gamma.T @ ((x_free - X_ref[1 : n + 1]).ravel() * np.tile(self.Q, n)) - (u_ref * self.R).ravel()
+        Q, slack_weight, _ = self._weights(plan)
+        q = S.gamma.T @ ((x_free - X_ref[1 : n + 1]).ravel() * np.tile(Q, n)) - (u_ref * self.R).ravel()
         q_w = S.W.T @ q  # the linear term in the whitened variables
         # linearisation point: Ξ_li's CoM and gravity-compensating forces, then each solution in turn
         feet = plan.foot_positions[: n + 1].copy()
@@ -394,7 +434,7 @@ class MPCOracle(Oracle):
         n_used = int(S.used.sum())
         soft = self.force_profile is not None
         n_s = n_used if soft else 0
-        slack_scale = 1.0 / np.sqrt(self.force_slack_weight)
+        slack_scale = 1.0 / np.sqrt(slack_weight)
         key = (S.key, *(r[3] for r in rows), n_s)
         pattern = np.vstack([S.pattern, *(r[4] for r in rows)])
         if soft:

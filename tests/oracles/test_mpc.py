@@ -191,3 +191,40 @@ def test_a_solved_status_with_a_non_finite_solution_degrades_with_a_warning(robo
     with pytest.warns(OracleWarning, match="gravity compensation"):
         ref = oracle.query(standing(robot), "jump", {"w": 0.5, "h": 0.3})
     assert np.all(np.isfinite(ref.position)) and np.all(np.isfinite(ref.foot_forces))
+
+
+def test_parkour_hops_track_with_their_own_weights_and_flips_keep_the_defaults(robot):
+    """``mode_weights``: pace, jump and leap queries use :data:`DEFAULT_MODE_WEIGHTS` (the same plan as an
+    MPC given those weights for every mode); chained over 50 seeded training tracks and replayed in MuJoCo
+    they leave under 1 % of the samples with a body on the terrain, under half of what the flips' weights
+    leave (measured: 0.12 % against 1.15 %); a flip's plan is the one without per-mode weights; bad entries
+    are named."""
+    from ogmp.envs.replay import replay_track_queries
+    from ogmp.oracles.mpc import DEFAULT_MODE_WEIGHTS, HOP_MODE_WEIGHTS
+
+    assert set(DEFAULT_MODE_WEIGHTS) == {"pace", "jump", "leap"}
+    default, uniform = MPCOracle(robot), MPCOracle(robot, mode_weights={})
+    hop_everywhere = MPCOracle(robot, mode_weights={}, **HOP_MODE_WEIGHTS)
+    params = {"w": 0.5, "h": 0.3}
+    np.testing.assert_allclose(
+        default.query(start(robot, "jump"), "jump", params).position,
+        hop_everywhere.query(start(robot, "jump"), "jump", params).position,
+    )
+    flip = {"direction": "back", "h": 1.5}
+    np.testing.assert_array_equal(
+        default.query(start(robot, "flip"), "flip", flip).position,
+        uniform.query(start(robot, "flip"), "flip", flip).position,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OracleWarning)
+        touching = []
+        for oracle in (default, uniform):
+            rows = replay_track_queries(oracle, 50, seed=0).values()
+            touching.append(sum(r[0] for r in rows) / sum(r[1] for r in rows))
+    assert touching[0] < 0.01 and touching[0] < 0.5 * touching[1]
+    with pytest.raises(ValueError, match=r"mode_weights\['jump'\]\['Q'\]: expected 12"):
+        MPCOracle(robot, mode_weights={"jump": {"Q": [1.0, 2.0]}})
+    with pytest.raises(ValueError, match=r"mode_weights\['pace'\]\['force_slack_weight'\]: must be a positive"):
+        MPCOracle(robot, mode_weights={"pace": {"force_slack_weight": 0.0}})
+    with pytest.raises(ValueError, match=r"mode_weights\['leap'\]: expected a mapping"):
+        MPCOracle(robot, mode_weights={"leap": {"R": 1.0}})
