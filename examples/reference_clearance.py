@@ -47,7 +47,7 @@ def oracle_for(name: str, setup: str):
     options = {"lqr": {"law": "lti"}, "prev": {"law": "lti"}}.get(name, {})
     if name == "mpc":
         robot = make_oracle("li").robot
-        options = {"input_block": 4, "f_max": 4.0 * robot.mass * 9.81}
+        options = {"input_block": 4, "f_max": 4.0 * robot.mass * 9.81, "mode_weights": {}}  # one set of weights
     return make_oracle(name, timing=PAPER_TIMING, **options)
 
 
