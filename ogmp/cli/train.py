@@ -120,6 +120,10 @@ def main(argv: list[str] | None = None) -> None:
         "--device", default="cpu", help="torch device of the policy and the PPO update, e.g. cuda (worlds: CPU)"
     )
     parser.add_argument(
+        "--time-budget", type=positive_float, default=None, metavar="SECONDS",
+        help="stop after the first iteration past this much wall clock of the run (summed over resumes)",
+    )  # fmt: skip
+    parser.add_argument(
         "--torch-threads", type=non_negative_int, nargs=2, default=list(defaults.torch_threads),
         metavar=("COLLECT", "UPDATE"),
         help="torch CPU threads while collecting rollouts and in the PPO update (0: every CPU)",
@@ -221,6 +225,7 @@ def main(argv: list[str] | None = None) -> None:
         init_std=args.init_std,
         device=args.device,
         torch_threads=tuple(args.torch_threads),
+        time_budget=args.time_budget,
         seed=args.seed,
         policy=args.policy,
         mlp_hidden=tuple(args.mlp_hidden),

@@ -137,6 +137,9 @@ class TrainConfig:
     # MuJoCo step owns the CPUs while it collects, and torch's idle threads spinning beside it cost the
     # env about a fifth of its rate on 2 vCPUs; the update then has the CPUs to itself.
     torch_threads: tuple[int, int] = (1, 0)
+    # the run's wall clock [s], summed over resumes as progress.json counts it: training stops after the
+    # first iteration past it and saves a checkpoint there (None: no limit); equal-wall-clock comparisons
+    time_budget: float | None = None
     save_interval: int = 10
     eval_episodes: int = 10
     seed: int = 0
@@ -188,6 +191,11 @@ class TrainConfig:
                 f"CPU), got {self.torch_threads!r}"
             )
         object.__setattr__(self, "torch_threads", threads)
+        budget = self.time_budget
+        if budget is not None and not (
+            isinstance(budget, int | float) and not isinstance(budget, bool) and np.isfinite(budget) and budget > 0
+        ):
+            raise ValueError(f"time_budget: must be a positive number of seconds or None, got {budget!r}")
         if not (isinstance(self.save_interval, int) and self.save_interval >= 1):
             raise ValueError(f"save_interval: must be a positive integer, got {self.save_interval!r}")
         if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 0):
@@ -423,7 +431,8 @@ def train(
     if resume:
         if not (run_dir / "last.pt").is_file():
             raise RunSetupError(f"resume: no checkpoint last.pt in {str(run_dir)!r}")
-        cfg = _read_config(run_dir, iterations=cfg.iterations)
+        budget = {} if cfg.time_budget is None else {"time_budget": cfg.time_budget}  # a new one, if given
+        cfg = _read_config(run_dir, iterations=cfg.iterations, **budget)
     started = time.monotonic()
     torch.manual_seed(cfg.seed)  # the environments are seeded through RslVecEnv
     try:
@@ -452,10 +461,36 @@ def train(
             progress = run_dir / "progress.json"
             if progress.is_file():
                 runner._wall_before = float(json.loads(progress.read_text()).get("wall_clock_s", 0.0))
-        runner.learn(cfg.iterations)
+        if cfg.time_budget is not None:
+            _stop_at_budget(runner, cfg.time_budget)
+        try:
+            runner.learn(cfg.iterations)
+        except _TimeBudgetReached:  # rsl_rl closed its writer; the checkpoint of the last iteration done
+            it = runner.current_learning_iteration
+            runner._last_eval = it  # no evaluation without the writer
+            runner.save(str(run_dir / f"model_{it}.pt"))
+            print(f"time_budget: {cfg.time_budget:g} s of wall clock reached after iteration {it}; saved model_{it}.pt")
     finally:  # the caller's thread count, as it was
         torch.set_num_threads(threads_before)
     return run_dir / "last.pt"
+
+
+class _TimeBudgetReached(Exception):
+    """Raised after an iteration's logging once the run's wall clock has reached its time budget."""
+
+
+def _stop_at_budget(runner: _Runner, budget: float) -> None:
+    """End ``runner``'s learning loop after the first iteration whose end passes ``budget`` [s] of the
+    run's wall clock (earlier sessions' included)."""
+    log = runner.logger.log
+
+    def log_then_check(*args: Any, **kwargs: Any) -> Any:
+        out = log(*args, **kwargs)
+        if runner._started is not None and runner._wall_before + time.monotonic() - runner._started >= budget:
+            raise _TimeBudgetReached
+        return out
+
+    runner.logger.log = log_then_check
 
 
 def _threads(count: int) -> int:

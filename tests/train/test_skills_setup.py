@@ -185,3 +185,24 @@ def test_rollouts_and_updates_run_with_their_own_torch_thread_counts(tmp_path):
     for bad in ((1,), (1, -1), (1.5, 1), (True, 1)):
         with pytest.raises(ValueError, match="torch_threads: expected"):
             TrainConfig(torch_threads=bad)
+
+
+def test_a_time_budget_ends_the_run_after_the_iteration_that_reaches_it_and_a_resume_continues(tmp_path, capsys):
+    """``--time-budget S``: training stops after the first iteration whose end passes S seconds of the
+    run's wall clock and saves a loadable checkpoint of it (progress.json counts it); a resume with a new
+    budget continues from there; a budget that is not a positive number of seconds is named."""
+    from ogmp.train import TrainConfig, load_policy
+
+    run = tmp_path / "budget"
+    train_main([*TINY, "--iterations", "50", "--time-budget", "0.001", "--run-dir", str(run)])
+    assert "time_budget: 0.001 s of wall clock reached after iteration 0" in capsys.readouterr().out
+    progress = json.loads((run / "progress.json").read_text())
+    assert progress["iteration"] == 0 and progress["samples"] == 16 and (run / "model_0.pt").is_file()
+    assert json.loads((run / "config.json").read_text())["time_budget"] == 0.001
+    load_policy(run, "last.pt")  # a checkpoint like any other
+    budget = progress["wall_clock_s"] + 1e-3  # one more iteration at most
+    train_main(["--run-dir", str(run), "--iterations", "50", "--resume", "--time-budget", str(budget)])
+    assert json.loads((run / "progress.json").read_text())["iteration"] == 1
+    for bad in (0.0, -5.0, float("nan"), True):
+        with pytest.raises(ValueError, match="time_budget: must be a positive number of seconds"):
+            TrainConfig(time_budget=bad)
