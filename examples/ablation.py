@@ -1,0 +1,120 @@
+"""The skills issue's ablation at equal wall clock: every row trains a dive policy for the same budget of
+wall clock (``ogmp-train --time-budget``), one row at a time, then evaluates its last checkpoint over the
+stratified test episodes (``ogmp-eval``: 25 per direction, platform heights U[1.0, 1.75] m), and the table
+of flips landed and test return is written with the command of every row.
+
+    python examples/ablation.py --budget 1200 --seeds 0 1 --out runs/ablation
+        [--rows paper rsi mlp symmetry skills] [--oracles li lqr prev mpc --chosen skills] [--episodes 100]
+        [--extra "--platform-heights 1.0 1.4"]
+
+Rows, each adding to the one before (the issue's order; rsl_rl's symmetry needs a feed-forward learner,
+so the mirror row comes after the MLP one):
+
+* ``paper``: the paper's learner and rules (LSTM 2×128, action std 0.13, here a floor under the learned
+  one, Eq. 12's ends, no RSI);
+* ``rsi``: + reference state initialisation over half the episodes (the world's reference reused up to 3×);
+* ``mlp``: the feed-forward learner instead of the LSTM (MLP 256×256, observation normalisation, a
+  2-step history; 5 epochs, learning rate 3e-4, 64 × 32 samples per iteration);
+* ``symmetry``: + mirror augmentation;
+* ``skills``: + the action offset from the reference's leg pose, lead 2, the straight landing pose, a
+  grace of 3 / 30 steps around contact changes, the actor starting at the prior, the action std at
+  0.02 (the paper's torque noise at ogmp's PD gains; the fourth session's landing setup).
+
+``--oracles`` then trains the ``--chosen`` row once per oracle (seed ``--seeds[0]``). A row whose
+evaluation (``eval_last.json`` in its run directory) exists is not run again, so an interrupted ablation
+resumes where it stopped; ``ablation.md`` in ``--out`` holds the table, rewritten after every row.
+Timed rows own the machine: run nothing beside them.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import json
+import pathlib
+import shlex
+
+from ogmp.cli import eval_main, train_main
+from ogmp.io import write_text
+
+ROWS: dict[str, list[str]] = {"paper": ["--min-std", "0.13"]}  # the paper's std: 0.13 (a floor here)
+ROWS["rsi"] = [*ROWS["paper"], "--rsi", "0.5", "--rsi-reuse", "3"]
+ROWS["mlp"] = [*ROWS["rsi"], "--policy", "mlp", "--history", "2", "--epochs", "5", "--learning-rate", "3e-4",
+               "--steps-per-env", "32"]  # fmt: skip
+ROWS["symmetry"] = [*ROWS["mlp"], "--symmetry", "augment"]
+ROWS["skills"] = [*ROWS["symmetry"], "--action-offset", "reference", "--action-lead", "2", "--landing-pose",
+                  "straight", "--transition-grace", "3", "30", "--zero-init-actor", "--init-std", "0.02",
+                  "--min-std", "0.02"]  # fmt: skip
+COMMON = ["--task", "dive", "--iterations", "100000", "--save-interval", "50", "--eval-episodes", "0"]
+COLUMNS = (
+    "return_mean",
+    "length_mean",
+    "flips_landed",
+    *(f"flips_landed_{d}" for d in ("front", "back", "left", "right")),
+)
+
+
+def run_row(out: pathlib.Path, name: str, flags: list[str], oracle: str, seed: int, budget: float,
+            episodes: int) -> dict:  # fmt: skip
+    """Train and evaluate one row (unless its evaluation exists); its result with the commands."""
+    run_dir = out / f"{name}_{oracle}_s{seed}"
+    train_args = [*COMMON, "--oracle", oracle, *flags, "--seed", str(seed), "--time-budget", f"{budget:g}",
+                  "--run-dir", str(run_dir)]  # fmt: skip
+    eval_args = ["--run-dir", str(run_dir), "--episodes", str(episodes)]
+    result = run_dir / "eval_last.json"
+    if not result.is_file():
+        train_main(train_args)
+        eval_main(eval_args)
+    progress = json.loads((run_dir / "progress.json").read_text())
+    return {
+        "row": name, "oracle": oracle, "seed": seed, "samples": progress["samples"],
+        "wall_clock_s": progress["wall_clock_s"], **json.loads(result.read_text()),
+        "command": "ogmp-train " + shlex.join(train_args) + " && ogmp-eval " + shlex.join(eval_args),
+    }  # fmt: skip
+
+
+def table(rows: list[dict], budget: float) -> str:
+    """The ablation table (markdown): one line per row and seed, its command below the table."""
+    head = ["row", "oracle", "seed", "samples", "wall clock [min]", *COLUMNS]
+    lines = [f"Dive ablation, {budget:g} s ({budget / 60:.1f} min) of wall clock per row.", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
+    for r in rows:
+        values = [r["row"], r["oracle"], str(r["seed"]), f"{r['samples']:,}", f"{r['wall_clock_s'] / 60:.1f}"]
+        values += [f"{r.get(c, float('nan')):.3f}" for c in COLUMNS]
+        lines.append("| " + " | ".join(values) + " |")
+    lines += ["", "Commands:", ""] + [
+        f"- {r['row']} / {r['oracle']} / seed {r['seed']}: `{r['command']}`" for r in rows
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--budget", type=float, default=1200.0, help="wall clock per row [s]")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--rows", nargs="*", default=list(ROWS), choices=list(ROWS))
+    parser.add_argument("--oracles", nargs="*", default=[], help="train the --chosen row once per oracle")
+    parser.add_argument("--chosen", default="skills", choices=list(ROWS))
+    parser.add_argument("--oracle", default="prev", help="the oracle of the --rows")
+    parser.add_argument("--episodes", type=int, default=100, help="test episodes per row")
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/ablation"))
+    parser.add_argument("--extra", default="", help="flags added to every row's ogmp-train (one string)")
+    args = parser.parse_args(argv)
+    if not args.budget > 0 or args.episodes < 1:
+        parser.error(f"--budget must be positive and --episodes at least 1, got {args.budget!r}, {args.episodes!r}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    plan = [(name, args.oracle, seed) for name in args.rows for seed in args.seeds]
+    plan += [(args.chosen, oracle, args.seeds[0]) for oracle in args.oracles]
+    done: list[dict] = []
+    for name, oracle, seed in plan:
+        flags = [*ROWS[name], *shlex.split(args.extra)]
+        done.append(run_row(args.out, name, flags, oracle, seed, args.budget, args.episodes))
+        write_text(args.out / "ablation.md", table(done, args.budget))
+    print(table(done, args.budget))
+
+
+if __name__ == "__main__":
+    main()
