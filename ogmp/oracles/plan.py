@@ -80,14 +80,16 @@ class ModeTiming:
     flip_push_stroke: float = 0.15  # m
     flip_extension: float = 0.15  # m
     flip_spinup: float = 0.1  # s
-    # s: the landing stance stops the flip's spin at a constant rate over this time, so the feet touch
-    # down under-rotated by ½ ω T (about 0.39 rad at 8.8 rad/s) and the spin is ended by the ground force
-    # acting ahead of the CoM in the turn's sense. An upright touchdown (0, the earlier plan) leaves the
-    # vertical force no lever: the spin (I_yy ω ≈ 2.9 N·m·s on the packaged biped) then needs about
-    # 100 N·m within one control step, and a robot holding its legs pivots over its feet and falls (back
-    # flip from 1.0 m, zero action from an RSI start at the touchdown sample: it turned on to 9.55 rad,
-    # 3.3 rad past upright, and fell within 13 steps)
-    flip_spin_stop: float = 0.09
+    # s: the landing stance stops the flip's spin at a constant rate over this time after the touchdown, so
+    # the feet touch down under-rotated by ½ ω T and the ground force, acting ahead of the CoM in the turn's
+    # sense, ends the spin. 0 (the default): an upright touchdown, the spin stopped within the control step
+    # of the touchdown, as a legged strut stops it in MuJoCo (zero residual, straight landing pose: 9.4 →
+    # −3.6 rad/s over the touchdown's step) and within what the landing stance's wrenches can stop within
+    # 10° (consistency.landing_spin: 13-23 rad/s against 8-10.4 at touchdown). 0.09 s (three control steps,
+    # the third and fourth sessions' default) touched down 20-31° short of upright: front and back flips
+    # then first touched 1.4-8.5 cm short of the planned landing point (upright: 0.6-2.1 cm; the zero-residual
+    # prior, examples/landing_from_reference.py --contacts), and it landed no more flips
+    flip_spin_stop: float = 0.0
     # m: the bottom of the landing base 0.35 m over the ground, 5 cm above the paper's test-env fall
     # line of 0.3 m and within the legs' inverse kinematics (0.45 went to 0.20 m, a "fall" if tracked)
     flip_landing_stroke: float = 0.27

@@ -4,8 +4,9 @@
 dive run with a small LSTM); ``eval_baseline.json`` is what ``evaluate(run, episodes=4, num_envs=2)``
 gave there, re-recorded when the references changed on purpose (the flip clearance schedule, the
 linear backends' law over the contact schedule, the plans' push-offs, ballistic hops and landings, the
-flip landing's shorter stroke, its spin stopped over the landing stance) and when evaluation began to
-stratify its dive episodes by direction and to count every episode it starts.
+flip landing's shorter stroke, its spin stopped over the landing stance, then again within the
+touchdown's step) and when evaluation began to stratify its dive episodes by direction and to count
+every episode it starts.
 """
 
 from __future__ import annotations
