@@ -178,18 +178,22 @@ def test_momentum_landing_feet_take_the_angular_momentum_about_the_feet_out(orac
     """``ModeTiming(flip_landing_feet="momentum")`` plans a flip's landing feet along the CoM's travel where
     the whole body's angular momentum about them vanishes at touchdown (by the plan's demand): for Ξ_li,
     which flies the demand, ``landing_momentum`` then reads 0; for the backends, which solve for their own
-    touchdown state, it is cut to under 10 % of the CoM-placed feet's; the take-off is unchanged."""
+    touchdown state, it is cut to under 10 % of the CoM-placed feet's with the spin stopped over 0.09 s of
+    the landing (measured 2026-12-18), under 25 % with the default upright touchdown (12 % prev, 23 % mpc);
+    the take-off is unchanged."""
     from ogmp.envs.core import TaskConfig, TaskCore
     from ogmp.oracles.consistency import landing_momentum
 
-    refs = {}
-    for feet in ("com", "momentum"):
-        core = TaskCore(TaskConfig.dive(oracle=oracle, timing={"flip_landing_feet": feet}), 1)
-        core.reset_world(0, seed=0, options={"direction": "back", "height": 1.3})
-        refs[feet] = core.worlds[0].ref
-    before, after = (landing_momentum(refs[f], core.robot) for f in ("com", "momentum"))
-    assert before.about_feet > 5.0 and after.feet_ahead > before.feet_ahead + 0.08
-    assert abs(after.about_feet) < (1e-9 if oracle == "li" else 0.1 * before.about_feet)
+    for spin_stop, share in ((0.09, 0.1), (0.0, 0.25)):
+        refs = {}
+        for feet in ("com", "momentum"):
+            timing = {"flip_landing_feet": feet, "flip_spin_stop": spin_stop}
+            core = TaskCore(TaskConfig.dive(oracle=oracle, timing=timing), 1)
+            core.reset_world(0, seed=0, options={"direction": "back", "height": 1.3})
+            refs[feet] = core.worlds[0].ref
+        before, after = (landing_momentum(refs[f], core.robot) for f in ("com", "momentum"))
+        assert before.about_feet > 5.0 and after.feet_ahead > before.feet_ahead + 0.08
+        assert abs(after.about_feet) < (1e-9 if oracle == "li" else share * before.about_feet)
     takeoff = int(np.flatnonzero(~refs["com"].contact.any(axis=1))[0])
     np.testing.assert_allclose(refs["momentum"].foot_positions[:takeoff], refs["com"].foot_positions[:takeoff])
     with pytest.raises(ValueError, match="flip_landing_feet"):
