@@ -75,11 +75,13 @@ DEFAULT_MPC_R = (1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3)
 #: slack 100× dearer. Chained over 50 seeded training tracks (``examples/reference_clearance.py``) the
 #: default weights left 1.15 % of the samples with a body touching a block or the ground (13 flight
 #: samples), these 0.12 % (1); a flip with them over-rotates by 0.2-0.5 rad, so flips and settles keep Q.
-HOP_MODE_WEIGHTS = {
-    "Q": tuple(8.0 * w if k in (3, 4, 5, 9, 10, 11) else w for k, w in enumerate(DEFAULT_MPC_Q)),
-    "force_slack_weight": 1e-2,
-}
-DEFAULT_MODE_WEIGHTS = {mode: HOP_MODE_WEIGHTS for mode in ("pace", "jump", "leap")}
+HOP_MODES = ("pace", "jump", "leap")
+HOP_Q_SCALE = np.array([1.0, 1.0, 1.0, 8.0, 8.0, 8.0, 1.0, 1.0, 1.0, 8.0, 8.0, 8.0])
+HOP_SLACK_SCALE = 100.0
+HOP_MODE_WEIGHTS = {"Q": tuple(HOP_Q_SCALE * DEFAULT_MPC_Q), "force_slack_weight": HOP_SLACK_SCALE * 1e-4}
+#: what ``mode_weights=None`` gives with the default ``Q`` and ``force_slack_weight`` (with others, the
+#: hops' weights are theirs scaled the same way)
+DEFAULT_MODE_WEIGHTS = {mode: HOP_MODE_WEIGHTS for mode in HOP_MODES}
 FORCE_ROWS = 5  # friction pyramid (4), normal force bounds (1)
 MOMENT_ROWS = 6  # |τ_x|, τ_y, |τ_z| limits in the foot frame
 
@@ -129,8 +131,9 @@ class MPCOracle(Oracle):
     Q : 12 weights over ``[θ' (rad), p (m), ω' (rad/s), v (m/s)]``.
     mode_weights : mapping, optional
         Per mode name, ``{"Q": 12 weights, "force_slack_weight": w}`` (either key) in place of ``Q`` and
-        ``force_slack_weight`` for that mode's queries; default :data:`DEFAULT_MODE_WEIGHTS` (the parkour
-        hops track 8× tighter), ``{}`` the same weights for every mode.
+        ``force_slack_weight`` for that mode's queries. Default: the parkour hops (pace, jump, leap) with
+        ``Q``'s position and velocity weights × 8 and ``force_slack_weight`` × 100
+        (:data:`DEFAULT_MODE_WEIGHTS` with the default weights); ``{}`` the same weights for every mode.
     R : 6 weights over one foot's wrench ``[f (N), τ̄' (N·m)]``, about gravity compensation.
     mu : float
         Friction coefficient of the pyramid.
@@ -174,7 +177,10 @@ class MPCOracle(Oracle):
         self.force_slack_weight = _slack_weight("force_slack_weight", force_slack_weight)
         self.Q = _as_weight("Q", Q, 12)
         self.mode_weights: dict[str, tuple[Array, float]] = {}
-        for mode, weights in (DEFAULT_MODE_WEIGHTS if mode_weights is None else mode_weights).items():
+        if mode_weights is None:  # the hops track tighter than the given weights
+            hop = {"Q": HOP_Q_SCALE * self.Q, "force_slack_weight": HOP_SLACK_SCALE * self.force_slack_weight}
+            mode_weights = dict.fromkeys(HOP_MODES, hop)
+        for mode, weights in mode_weights.items():
             if not isinstance(weights, Mapping) or not set(weights) <= {"Q", "force_slack_weight"}:
                 raise ValueError(
                     f"mode_weights[{mode!r}]: expected a mapping with keys 'Q' and/or 'force_slack_weight', "

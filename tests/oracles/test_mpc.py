@@ -204,6 +204,9 @@ def test_parkour_hops_track_with_their_own_weights_and_flips_keep_the_defaults(r
 
     assert set(DEFAULT_MODE_WEIGHTS) == {"pace", "jump", "leap"}
     default, uniform = MPCOracle(robot), MPCOracle(robot, mode_weights={})
+    custom = MPCOracle(robot, Q=2.0, force_slack_weight=1e-3)  # the hops' weights scale the given ones
+    np.testing.assert_array_equal(custom.mode_weights["jump"][0], [2.0] * 3 + [16.0] * 3 + [2.0] * 3 + [16.0] * 3)
+    assert custom.mode_weights["leap"][1] == pytest.approx(0.1)
     hop_everywhere = MPCOracle(robot, mode_weights={}, **HOP_MODE_WEIGHTS)
     params = {"w": 0.5, "h": 0.3}
     np.testing.assert_allclose(
