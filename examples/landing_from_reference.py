@@ -89,9 +89,10 @@ def main() -> None:
         for k in range(test.episode_steps):
             actions = np.zeros((len(cases), core.sim.nu)) if args.zero else policy_actions(policy, obs)
             actions = actions + args.noise * noise.standard_normal(actions.shape)
-            before = [copy.copy(core.sim.data(i)) for i in range(len(cases))] if args.contacts else []
+            pending = np.flatnonzero(alive & np.isnan(touched[:, 0])) if args.contacts else []
+            before = {int(i): copy.copy(core.sim.data(int(i))) for i in pending}  # to re-run a first touch
             obs, _, terminated, truncated, info = core.step(actions)
-            for i in np.flatnonzero(alive & np.isnan(touched[:, 0])) if args.contacts else []:
+            for i in pending:
                 if _foot_contacts(core.sim.data(int(i)), foot_geoms):
                     touched[i] = _first_touch(core, int(i), before[i], foot_geoms, planned[i], travel[i])
             quat = core.sim.state[:, core.sim.qpos_columns][:, 3:7]

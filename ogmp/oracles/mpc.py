@@ -71,6 +71,7 @@ def _slack_weight(name: str, value: Any) -> float:
 
 DEFAULT_MPC_Q = (200.0, 200.0, 200.0, 1000.0, 1000.0, 2000.0, 2.0, 2.0, 2.0, 20.0, 20.0, 20.0)
 DEFAULT_MPC_R = (1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3)
+DEFAULT_FORCE_SLACK_WEIGHT = 1e-4  # per N² of normal force over the legs' bound
 #: the parkour hops' weights (pace, jump, leap): position and velocity weights 8× the defaults and the force
 #: slack 100× dearer. Chained over 50 seeded training tracks (``examples/reference_clearance.py``) the
 #: default weights left 1.15 % of the samples with a body touching a block or the ground (13 flight
@@ -78,7 +79,10 @@ DEFAULT_MPC_R = (1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3)
 HOP_MODES = ("pace", "jump", "leap")
 HOP_Q_SCALE = np.array([1.0, 1.0, 1.0, 8.0, 8.0, 8.0, 1.0, 1.0, 1.0, 8.0, 8.0, 8.0])
 HOP_SLACK_SCALE = 100.0
-HOP_MODE_WEIGHTS = {"Q": tuple(HOP_Q_SCALE * DEFAULT_MPC_Q), "force_slack_weight": HOP_SLACK_SCALE * 1e-4}
+HOP_MODE_WEIGHTS = {
+    "Q": tuple(HOP_Q_SCALE * DEFAULT_MPC_Q),
+    "force_slack_weight": HOP_SLACK_SCALE * DEFAULT_FORCE_SLACK_WEIGHT,
+}
 #: what ``mode_weights=None`` gives with the default ``Q`` and ``force_slack_weight`` (with others, the
 #: hops' weights are theirs scaled the same way)
 DEFAULT_MODE_WEIGHTS = {mode: HOP_MODE_WEIGHTS for mode in HOP_MODES}
@@ -169,7 +173,7 @@ class MPCOracle(Oracle):
         iterations: int = 10,
         moment_tol: float = 0.1,
         cache_size: int = 64,
-        force_slack_weight: float = 1e-4,
+        force_slack_weight: float = DEFAULT_FORCE_SLACK_WEIGHT,
         mode_weights: Mapping[str, Mapping[str, Any]] | None = None,
         **kwargs: Any,
     ) -> None:

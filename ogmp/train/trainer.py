@@ -328,15 +328,20 @@ class _Runner(OnPolicyRunner):
     _started: float | None = None  # time.monotonic() when this process began training
     _wall_before: float = 0.0  # wall clock [s] of the run's earlier sessions (resumes)
 
+    def wall_clock(self) -> float | None:
+        """The run's wall clock [s] so far, earlier sessions included (None before training began)."""
+        return None if self._started is None else self._wall_before + time.monotonic() - self._started
+
     def save(self, path: str, infos: dict | None = None) -> None:
         self._save_atomic(path, infos)
         cfg = self.ogmp_cfg
         it = self.current_learning_iteration
-        if cfg is not None and self._started is not None:
+        wall = self.wall_clock()
+        if cfg is not None and wall is not None:
             write_json(pathlib.Path(path).parent / "progress.json", {
                 "iteration": it,
                 "samples": cfg.samples(it),
-                "wall_clock_s": round(self._wall_before + time.monotonic() - self._started, 1),
+                "wall_clock_s": round(wall, 1),
             })  # fmt: skip
         if cfg is not None and cfg.eval_episodes > 0 and self.logger.writer is not None and it != self._last_eval:
             self._last_eval = it
@@ -486,7 +491,8 @@ def _stop_at_budget(runner: _Runner, budget: float) -> None:
 
     def log_then_check(*args: Any, **kwargs: Any) -> Any:
         out = log(*args, **kwargs)
-        if runner._started is not None and runner._wall_before + time.monotonic() - runner._started >= budget:
+        wall = runner.wall_clock()
+        if wall is not None and wall >= budget:
             raise _TimeBudgetReached
         return out
 
