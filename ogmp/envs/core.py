@@ -666,15 +666,18 @@ class TaskCore:
         return self.terrain.height(x, y, idx)
 
     def _replan(self, i: int, state: Array | None = None) -> None:
-        """Query world ``i``'s next reference from its base state (or ``state (13,)``)."""
+        """Query world ``i``'s next reference from its base state (or ``state (13,)``); from the world's own
+        state the oracle is told whether the feet touch the ground (a robot landed on straight legs stands
+        higher than the oracle's airborne threshold)."""
         world = self.worlds[i]
+        feet_down = state is None and self.sim.feet_on_ground(i)
         state = self.sim.base_state(i) if state is None else state
         terrain = self.task.oracle_terrain(world.variant, self.config)
         if world.command is not None:
             mode, params = world.command
         else:
             mode, params = self.task.next_command(world.variant, state, world.ref is None, self.config, self.robot)
-        self._install_reference(i, self.oracle.query(state, mode, params, terrain=terrain))
+        self._install_reference(i, self.oracle.query(state, mode, params, terrain=terrain, feet_down=feet_down))
 
     def _install_reference(self, i: int, ref: Reference, joints: Array | None = None) -> None:
         """Make ``ref`` world ``i``'s current reference from this step on (``joints``: its leg pose

@@ -110,6 +110,10 @@ class Scene:
         self.template.stat.extent = 3.0
         self.max_boxes = max_boxes
         self.floor_id = mujoco.mj_name2id(self.template, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        #: the ids of the robot's foot geoms (those of ``foot_geoms`` the robot has)
+        self.foot_geom_ids = frozenset(
+            i for name in foot_geoms if (i := mujoco.mj_name2id(self.template, mujoco.mjtObj.mjOBJ_GEOM, name)) >= 0
+        )
         self.box_ids = np.array(
             [mujoco.mj_name2id(self.template, mujoco.mjtObj.mjOBJ_GEOM, f"terrain_{i}") for i in range(max_boxes)]
         )

@@ -258,6 +258,12 @@ class BatchedSim:
             self._sync(int(world))
         return (self.sensordata[:, :, self._touch] > 0).any(axis=(1, 2))
 
+    def feet_on_ground(self, world: int) -> bool:
+        """Whether a foot geom of world ``world``'s robot touches the terrain at the current state."""
+        data = self.data(world)
+        feet = self.scene.foot_geom_ids
+        return any(data.contact.geom1[c] in feet or data.contact.geom2[c] in feet for c in range(data.ncon))
+
     def base_state(self, world: int) -> Array:
         """``(13,)`` base state of one world (see :meth:`base_states`)."""
         return kernels.base_readout(self.state, np.array([self._check(world)]), self.nq)[0][0]

@@ -93,15 +93,21 @@ class Oracle(ABC):
         terrain: Terrain | None = None,
         *,
         horizon: int | None = None,
+        feet_down: bool = False,
     ) -> Reference:
         """Reference for ``mode`` with ``params`` from ``state`` over ``horizon`` control steps.
+
+        ``feet_down``: the caller knows the feet touch the ground at ``state`` (a simulator's contacts), so
+        the plan starts in stance however high the CoM is; otherwise a CoM more than
+        ``timing.airborne_clearance`` above its standing height makes the state airborne (a robot landed
+        on straight legs stands that high).
 
         Raises ``ValueError`` (naming field and value) for a NaN, wrong-shape or implausible state
         (:data:`QUERY_LIMITS`), an unknown mode, bad parameters, out-of-domain parameters when
         ``strict``, a terrain without finite heights, and a backend whose reference is not finite.
         """
         start = time.perf_counter()
-        ref = self._solve(self.plan(state, mode, params, terrain, horizon=horizon))
+        ref = self._solve(self.plan(state, mode, params, terrain, horizon=horizon, feet_down=feet_down))
         self._check_finite(ref, mode)
         ref.info["query_seconds"] = time.perf_counter() - start
         return ref
@@ -136,8 +142,10 @@ class Oracle(ABC):
         terrain: Terrain | None = None,
         *,
         horizon: int | None = None,
+        feet_down: bool = False,
     ) -> list[Reference]:
-        """References for many start states ``(B, 13)`` with one mode and parameter set.
+        """References for many start states ``(B, 13)`` with one mode and parameter set (``feet_down``:
+        as :meth:`query`, for every state).
 
         The default answers one state after another; a backend that can solve many plans at once
         overrides :meth:`_solve_many`.
@@ -146,7 +154,7 @@ class Oracle(ABC):
         if states.ndim != 2 or states.shape[1] != 13:
             raise ValueError(f"states: expected shape (B, 13), got {states.shape}")
         start = time.perf_counter()
-        plans = [self.plan(s, mode, params, terrain, horizon=horizon) for s in states]
+        plans = [self.plan(s, mode, params, terrain, horizon=horizon, feet_down=feet_down) for s in states]
         refs = self._solve_many(plans)
         for ref in refs:
             self._check_finite(ref, mode)
@@ -166,9 +174,11 @@ class Oracle(ABC):
         terrain: Terrain | None = None,
         *,
         horizon: int | None = None,
+        feet_down: bool = False,
     ) -> ModePlan:
         """The validated :class:`~ogmp.oracles.plan.ModePlan` a query solves: the Ξ_li demand (with
-        this backend's look-ahead), the contact schedule and the frozen orientation."""
+        this backend's look-ahead), the contact schedule and the frozen orientation (``feet_down``: as
+        :meth:`query`)."""
         base = BaseState.coerce(state)
         flat = state if type(state) is np.ndarray and state.dtype == np.float64 else base.as_array()
         if (np.abs(flat) > _LIMIT_VECTOR).any():
@@ -198,6 +208,7 @@ class Oracle(ABC):
             horizon=horizon,
             timing=self.timing,
             extra_steps=self.lookahead_steps,
+            feet_down=bool(feet_down),
         )
 
     @abstractmethod

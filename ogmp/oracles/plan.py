@@ -670,8 +670,10 @@ def build_plan(
     horizon: int | None,
     timing: ModeTiming,
     extra_steps: int = 0,
+    feet_down: bool = False,
 ) -> ModePlan:
-    """Build the Ξ_li demand and contact schedule of ``mode`` from ``base`` (validated inputs)."""
+    """Build the Ξ_li demand and contact schedule of ``mode`` from ``base`` (validated inputs); with
+    ``feet_down`` the start is a stance whatever the CoM's height (see :meth:`Oracle.query`)."""
     g = GRAVITY
     terrain = terrain if terrain is not None else _FLAT
     q0 = base.quaternion
@@ -688,7 +690,7 @@ def build_plan(
     # (with the ballistic hop profile: touchdown with the legs extended, the fall stopped over the landing
     # stroke as a hop lands, and the mode starts at the bottom of that stroke)
     t_air, t_land, drift, z_air = 0.0, 0.0, np.zeros(2), [(0.0, z0)]
-    if mode != "flip" and z0 - (ground0 + z_nom) > timing.airborne_clearance:
+    if mode != "flip" and not feet_down and z0 - (ground0 + z_nom) > timing.airborne_clearance:
         vz = float(vcom0[2])
         e_td = timing.hop_extension if timing.hop_profile == "ballistic" else 0.0
         ground_td = ground0
@@ -843,7 +845,7 @@ def build_plan(
             reach = D + 0.5 * (D / t_fl) * push.time
         ground_land = _height(terrain, float(com0[0]) + reach * direction[0], float(com0[1]) + reach * direction[1])
         start_surface = ground_land + fall  # the platform top
-        if z0 - (start_surface + z_nom) > timing.airborne_clearance:
+        if not feet_down and z0 - (start_surface + z_nom) > timing.airborne_clearance:
             raise ValueError(
                 f"state: a flip starts with its take-off stance on the platform (top {start_surface:.3f} m for "
                 f"params.h = {fall!r}), but the CoM is {z0 - start_surface - z_nom:.3f} m above its standing "

@@ -168,3 +168,42 @@ def test_a_straight_landing_aims_straight_legs_at_the_touchdown_points_and_eases
 def test_bad_landing_settings_are_named(field, value):
     with pytest.raises(ValueError, match=field):
         TaskConfig.dive(**{field: value})
+
+
+def test_a_robot_standing_on_straight_legs_replans_a_stance_not_a_fall():
+    """After a landing on straight legs the base stands 0.16-0.18 m above its standing height, over the
+    oracle's airborne threshold. The env tells the oracle that the feet touch the ground (MuJoCo's
+    contacts), so the settle it replans keeps the feet down from its first sample and its leg pose starts
+    at the straight legs the robot stands on (within 0.05 rad), changing < 0.3 rad per sample (without
+    the hint: a 1.15 rad jump of the hips); lifted 0.3 m off the terrain, the same state replans the
+    ballistic fall first."""
+    from ogmp.models.limits import force_profile
+
+    core = TaskCore(TaskConfig.dive(action_offset="reference", landing_pose="straight"), 1)
+    core.reset_world(0, seed=3, options={"direction": "back"})  # standing on the platform
+    profile = force_profile(core.robot)
+    top = int(np.argmax(profile.offsets))
+    straight = profile.configurations[top, 7:]
+    qpos = core.sim.qpos[0].copy()
+    qpos[7:] = straight
+    core.sim.reset(0, qpos=qpos, qvel=np.zeros(core.sim.nv))
+    data = core.sim.data(0)
+    top_surface = core.task.oracle_terrain(core.worlds[0].variant, core.config).height_at(float(qpos[0]))
+    soles = min(data.site_xpos[data.model.site(name).id][2] for name in core.robot.foot_names)
+    qpos[2] -= soles - top_surface  # the foot sites on the platform's top: the soles a little into it
+    core.sim.reset(0, qpos=qpos, qvel=np.zeros(core.sim.nv))
+    data = core.sim.data(0)
+    qpos[2] += max(-data.contact[k].dist for k in range(data.ncon)) - 1e-4  # lifted to touch 0.1 mm deep
+    for lift, stance in ((0.0, True), (0.3, False)):
+        q = qpos.copy()
+        q[2] += lift
+        core.sim.reset(0, qpos=q, qvel=np.zeros(core.sim.nv))
+        assert core.sim.feet_on_ground(0) is stance
+        core.worlds[0].command = ("settle", {})
+        core._replan(0)
+        ref = core.worlds[0].ref
+        assert bool(ref.contact[0].all()) is stance
+        if stance:  # from the straight legs it stands on, with no jump between samples
+            joints = core._ref_joints[0, : len(ref.t)]
+            assert np.abs(joints[0] - straight).max() < 0.05
+            assert np.abs(np.diff(joints, axis=0)).max() < 0.3

@@ -76,3 +76,24 @@ def test_a_start_airborne_through_the_whole_horizon_gives_the_ballistic_flight(o
     t = np.asarray(ref.t)
     np.testing.assert_allclose(ref.com_position[:, 2] - ref.com_position[0, 2], -0.5 * 9.81 * t**2, atol=2e-3)
     assert np.all(np.isfinite(ref.states()))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_feet_down_makes_a_high_stance_a_stance(oracles, robot, backend):
+    """A robot landed on straight legs stands 0.15-0.18 m above its standing height, over the airborne
+    threshold: told that its feet touch the ground, every backend plans the settle from stance (feet
+    in contact from the first sample, the CoM down to standing height); untold, it plans the fall."""
+    state = standing(robot, 0.16)
+    state[7] = 0.5
+    told = oracles[backend].query(state, "settle", {}, horizon=20, feet_down=True)
+    untold = oracles[backend].query(state, "settle", {}, horizon=20)
+    assert told.contact.all()
+    assert not untold.contact[0].any()
+    # the told plan's CoM comes down to standing height, never below it
+    assert told.com_position[-1, 2] == pytest.approx(robot.nominal_com_height, abs=0.02)
+    assert told.com_position[:, 2].min() > robot.nominal_com_height - 0.02
+    # a flip from the platform's top with the legs extended starts too, only when told
+    high = standing(robot, 1.0 + 0.16)
+    with pytest.raises(ValueError, match="airborne state cannot start a flip"):
+        oracles[backend].query(high, "flip", {"direction": "back", "h": 1.0})
+    assert oracles[backend].query(high, "flip", {"direction": "back", "h": 1.0}, feet_down=True).contact[0].all()

@@ -5,8 +5,8 @@ dive run with a small LSTM); ``eval_baseline.json`` is what ``evaluate(run, epis
 gave there, re-recorded when the references changed on purpose (the flip clearance schedule, the
 linear backends' law over the contact schedule, the plans' push-offs, ballistic hops and landings, the
 flip landing's shorter stroke, its spin stopped over the landing stance, then again within the
-touchdown's step) and when evaluation began to stratify its dive episodes by direction and to count
-every episode it starts.
+touchdown's step; re-plans told by the env that the feet touch the ground) and when evaluation began to
+stratify its dive episodes by direction and to count every episode it starts.
 """
 
 from __future__ import annotations
