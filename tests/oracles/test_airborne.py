@@ -80,7 +80,7 @@ def test_a_start_airborne_through_the_whole_horizon_gives_the_ballistic_flight(o
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_feet_down_makes_a_high_stance_a_stance(oracles, robot, backend):
-    """A robot landed on straight legs stands 0.15-0.18 m above its standing height, over the airborne
+    """A robot landed on straight legs stands 0.16-0.18 m above its standing height, over the airborne
     threshold: told that its feet touch the ground, every backend plans the settle from stance (feet
     in contact from the first sample, the CoM down to standing height); untold, it plans the fall."""
     state = standing(robot, 0.16)
