@@ -5,6 +5,7 @@ lasted, its tilt at the end, its turn about the commanded axis and whether that 
 
     python examples/landing_from_reference.py RUN_DIR [--checkpoint last.pt] [--zero]
         [--offsets -4 -2 0] [--heights 1.0 1.3] [--steps 60] [--noise STD --repeats K] [--contacts]
+        [--spin-scale S]
 
 ``--contacts`` also prints, per start, where the feet first touched the ground against the reference's
 planned landing point, both along the flip's travel and from the CoM, and the whole body's angular
@@ -52,10 +53,16 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--noise", type=float, default=0.0, help="std [rad] of noise added to the joint targets")
     parser.add_argument("--repeats", type=int, default=1, help="runs of every case (fresh noise each)")
+    parser.add_argument(
+        "--spin-scale",
+        type=float,
+        default=1.0,
+        help="scale the start's spin (reset option spin_scale; 0: a spin-free touchdown)",
+    )
     parser.add_argument("--contacts", action="store_true", help="where the feet first touched, against the plan")
     args = parser.parse_args()
-    if args.noise < 0 or args.repeats < 1:
-        parser.error("--noise must be >= 0 and --repeats >= 1")
+    if args.noise < 0 or args.repeats < 1 or not args.spin_scale >= 0:
+        parser.error("--noise must be >= 0, --repeats >= 1 and --spin-scale >= 0")
     policy, _, cfg = load_policy(args.run_dir, args.checkpoint, num_envs=1)
     test = dataclasses.replace(cfg.task_config().as_test(), episode_steps=args.steps)
     cases = [(d, h) for h in args.heights for d in FLIP_DIRECTIONS] * args.repeats
@@ -79,7 +86,8 @@ def main() -> None:
             ref = core.worlds[i].ref
             touchdown = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
             sample = min(max(touchdown + offset, 0), ref.horizon - 1)
-            core.reset_world(i, seed=args.seed + i, options={**options, "reference_sample": sample})
+            start = {**options, "reference_sample": sample, "spin_scale": args.spin_scale}
+            core.reset_world(i, seed=args.seed + i, options=start)
             planned[i] = ref.foot_positions[touchdown].mean(axis=0)
         reset_policy(policy)
         alive = np.ones(len(cases), dtype=bool)

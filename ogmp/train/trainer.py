@@ -73,10 +73,10 @@ class TrainConfig:
     (:class:`~ogmp.train.packed_rnn.PackedRNNModel`: the same result as rsl_rl's padded pass without
     the compute on padding); ``False`` gives rsl_rl's own ``RNNModel``.
 
-    ``history`` (observation history, control steps), ``rsi_fraction``, ``rsi_steps``, ``rsi_window`` and
-    ``rsi_reuse`` (reference state initialisation in the training env), ``transition_grace`` (no Eq. 12 episode end
-    around a planned contact change), ``action_offset``, ``action_lead``, ``landing_pose`` and
-    ``landing_hold`` are the :class:`~ogmp.envs.TaskConfig` fields of those names.
+    ``history`` (observation history, control steps), ``rsi_fraction``, ``rsi_steps``, ``rsi_window``,
+    ``rsi_reuse`` and ``rsi_spin_scale`` (reference state initialisation in the training env),
+    ``transition_grace`` (no Eq. 12 episode end around a planned contact change), ``action_offset``,
+    ``action_lead``, ``landing_pose`` and ``landing_hold`` are the :class:`~ogmp.envs.TaskConfig` fields of those names.
     ``symmetry`` uses the biped's left-right mirror (:mod:`ogmp.envs.symmetry`) through rsl_rl's symmetry
     extension: ``"augment"`` appends every sample's mirror to the PPO mini-batches, ``"loss"`` adds the
     mirror loss (weight ``mirror_loss_coef``), ``"both"`` does both; ``"none"`` (the paper's) neither. rsl_rl
@@ -114,6 +114,7 @@ class TrainConfig:
     rsi_steps: int | None = None
     rsi_window: tuple[float, float] = (0.0, 1.0)
     rsi_reuse: int = 0
+    rsi_spin_scale: tuple[float, float] = (1.0, 1.0)
     symmetry: str = "none"
     mirror_loss_coef: float = 1.0
     transition_grace: tuple[int, int] = (0, 0)
@@ -227,6 +228,7 @@ class TrainConfig:
         overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, "history": self.history,
                                      "rsi_fraction": self.rsi_fraction, "rsi_steps": self.rsi_steps,
                                      "rsi_window": tuple(self.rsi_window), "rsi_reuse": self.rsi_reuse,
+                                     "rsi_spin_scale": tuple(self.rsi_spin_scale),
                                      "transition_grace": tuple(self.transition_grace),
                                      "action_offset": self.action_offset,
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 from ogmp.envs.core import TaskConfig, TaskCore, proprioception_size
-from ogmp.rotations import quat_to_matrix
+from ogmp.rotations import quat_conjugate, quat_multiply, quat_to_matrix, rotation_about, rotvec_from_quat
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +119,9 @@ BAD_SETTINGS = [
     ("rsi_window", (0.5,)),
     ("rsi_reuse", -1),
     ("rsi_reuse", 1.5),
+    ("rsi_spin_scale", (1.0, 0.5)),
+    ("rsi_spin_scale", (-0.1, 1.0)),
+    ("rsi_spin_scale", (0.0, float("inf"))),
 ]
 
 
@@ -224,3 +228,31 @@ def test_an_rsi_flight_start_with_the_action_offset_puts_the_joints_at_its_pose(
         joints = core.sim.state[0, core.sim.qpos_columns][7:]
         np.testing.assert_allclose(joints, core._ref_joints[0, j], atol=1e-12)
     assert np.abs(core._ref_joints[0, touchdown - 2]).max() > 0.1  # reaching: not the nominal pose
+
+
+@pytest.mark.parametrize("scale", [0.0, 0.5])
+def test_a_scaled_spin_start_keeps_the_com_velocity_and_turns_back_towards_the_touchdown(scale):
+    """A start 5 flight samples before a back flip's touchdown with its spin scaled: the whole robot's CoM
+    moves as the reference's (MuJoCo's subtree velocity, an independent computation), the angular velocity
+    is the reference's × the scale, and the orientation still to turn before the touchdown is scaled too
+    (0: the touchdown's own orientation); the turn counted so far is that of the scaled orientation."""
+    core = TaskCore(TaskConfig.dive(), 1)
+    options = {"direction": "back", "height": 1.2}
+    core.reset_world(0, seed=0, options=options)
+    ref = core.worlds[0].ref
+    touchdown = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+    j = touchdown - 5
+    core.reset_world(0, seed=0, options={**options, "reference_sample": j, "spin_scale": scale})
+    qpos, qvel = core.sim.qpos[0], core.sim.qvel[0]
+    data = core.sim.data(0)
+    mujoco.mj_subtreeVel(data.model, data)
+    np.testing.assert_allclose(data.subtree_linvel[1], ref.com_velocity[j], atol=1e-6)
+    R = quat_to_matrix(qpos[3:7])
+    np.testing.assert_allclose(R @ qvel[3:6], scale * ref.angular_velocity[j], atol=1e-9)
+    remaining = rotvec_from_quat(quat_multiply(quat_conjugate(ref.quaternion[touchdown]), qpos[3:7]))
+    full = rotvec_from_quat(quat_multiply(quat_conjugate(ref.quaternion[touchdown]), ref.quaternion[j]))
+    np.testing.assert_allclose(remaining, scale * full, atol=1e-9)
+    axis = core._turn_axis[0]
+    turned = np.sum(rotation_about(ref.quaternion[:touchdown], ref.quaternion[1 : touchdown + 1], axis))
+    still_to_turn = float((quat_to_matrix(ref.quaternion[touchdown]) @ full) @ axis)  # negative: the turn ahead
+    assert abs(core._turned[0] - (turned + scale * still_to_turn)) < 1e-6
