@@ -38,7 +38,7 @@ def main() -> None:
     for i, (direction, height) in enumerate(cases):
         core.reset_world(i, seed=args.seed + i, options={"direction": direction, "height": height})
     reset_policy(policy)
-    touchdown = [int(np.flatnonzero(~w.ref.contact.any(axis=1))[-1]) + 1 for w in core.worlds]
+    touchdown = [w.ref.touchdown_sample() for w in core.worlds]
     alive = np.ones(len(cases), dtype=bool)
     length = np.zeros(len(cases), dtype=int)
     turn, tilt, flipped = np.zeros(len(cases)), np.zeros(len(cases)), np.zeros(len(cases), dtype=bool)

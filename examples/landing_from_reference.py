@@ -84,7 +84,7 @@ def main() -> None:
             options = {"direction": direction, "height": height}
             core.reset_world(i, seed=args.seed + i, options=options)
             ref = core.worlds[i].ref
-            touchdown = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+            touchdown = ref.touchdown_sample()
             sample = min(max(touchdown + offset, 0), ref.horizon - 1)
             start = {**options, "reference_sample": sample, "spin_scale": args.spin_scale}
             core.reset_world(i, seed=args.seed + i, options=start)

@@ -91,7 +91,7 @@ def _score(core: TaskCore, candidates: np.ndarray, groups: list[list[int]], knot
         options = {"direction": args.direction, "height": heights[i % len(heights)]}
         core.reset_world(i, seed=args.seed + i, options=options)
         ref = core.worlds[i].ref
-        k = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+        k = ref.touchdown_sample()
         if args.full:
             touchdown[i] = k
         else:

@@ -66,7 +66,7 @@ def dive_rows(oracle) -> dict:
             spin = landing_spin(ref, oracle.robot)
             if spin is None:
                 continue
-            landed = np.flatnonzero(~ref.contact.any(axis=1))[-1] + 1
+            landed = ref.touchdown_sample()
             tilts.append(np.degrees(spin.tilt))
             heights.append(ref.position[landed, 2])
             spins.append(spin.omega)

@@ -138,6 +138,20 @@ class Reference:
     def __len__(self) -> int:
         return len(self.t)
 
+    def takeoff_sample(self) -> int | None:
+        """The first sample with no foot in planned contact (a flip's or hop's first flight sample), or
+        ``None`` if the reference never leaves the ground."""
+        airborne = np.flatnonzero(~self.contact.any(axis=1))
+        return int(airborne[0]) if len(airborne) else None
+
+    def touchdown_sample(self) -> int | None:
+        """The sample after the reference's last flight sample (a flip's first landing-contact sample), or
+        ``None`` if it never flies or ends in flight."""
+        airborne = np.flatnonzero(~self.contact.any(axis=1))
+        if not len(airborne) or airborne[-1] == len(self.t) - 1:
+            return None
+        return int(airborne[-1]) + 1
+
     def states(self) -> Array:
         """Flat base states ``(n+1, 13)`` as :meth:`BaseState.as_array` orders them."""
         return np.concatenate([self.position, self.quaternion, self.linear_velocity, self.angular_velocity], axis=1)

@@ -112,7 +112,7 @@ def test_the_angular_velocity_term_rewards_the_reference_spin():
     for c in (paper, core):
         c.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
     ref = core.worlds[0].ref
-    j = int(np.flatnonzero(~ref.contact.any(axis=1))[0])  # the take-off
+    j = ref.takeoff_sample()  # the take-off
     core.steps[0] = j  # compare with sample j
     w_ref = ref.angular_velocity[j]
     assert np.linalg.norm(w_ref) > 3.0

@@ -140,7 +140,7 @@ def test_transition_grace_suspends_eq12_around_contact_changes_but_not_a_fall():
         core = TaskCore(TaskConfig.dive(transition_grace=grace), 4)
         for i in range(4):
             core.reset_world(i, seed=200 + i)
-        takeoff = [int(np.flatnonzero(~w.ref.contact.any(axis=1))[0]) for w in core.worlds]
+        takeoff = [w.ref.takeoff_sample() for w in core.worlds]
         steps = np.zeros(4, dtype=int)
         alive = np.ones(4, dtype=bool)
         for _ in range(60):
@@ -168,7 +168,7 @@ def test_a_reference_sample_starts_any_env_there_the_test_env_included():
     core = TaskCore(TaskConfig.dive().as_test(), 1)
     core.reset_world(0, seed=5, options={"direction": "front", "height": 1.2})
     ref = core.worlds[0].ref
-    touchdown = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+    touchdown = ref.touchdown_sample()
     for j in (touchdown - 3, touchdown):
         core.reset_world(0, seed=5, options={"direction": "front", "height": 1.2, "reference_sample": j})
         assert int(-core.ref_starts[0]) == j
@@ -221,7 +221,7 @@ def test_an_rsi_flight_start_with_the_action_offset_puts_the_joints_at_its_pose(
     core = TaskCore(cfg, 1)
     core.reset_world(0, seed=2, options={"direction": "back", "height": 1.2})
     ref = core.worlds[0].ref
-    touchdown = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+    touchdown = ref.touchdown_sample()
     for j in (touchdown - 2, touchdown - 8):
         core.reset_world(0, seed=2, options={"direction": "back", "height": 1.2, "reference_sample": j})
         assert not ref.contact[j].any()
@@ -240,7 +240,7 @@ def test_a_scaled_spin_start_keeps_the_com_velocity_and_turns_back_towards_the_t
     options = {"direction": "back", "height": 1.2}
     core.reset_world(0, seed=0, options=options)
     ref = core.worlds[0].ref
-    touchdown = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+    touchdown = ref.touchdown_sample()
     j = touchdown - 5
     core.reset_world(0, seed=0, options={**options, "reference_sample": j, "spin_scale": scale})
     qpos, qvel = core.sim.qpos[0], core.sim.qvel[0]

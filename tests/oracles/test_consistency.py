@@ -122,7 +122,7 @@ def test_the_landing_spin_bound_is_the_cone_and_line_feet_under_the_com(oracles,
 
     ref = oracles["li"].query(standing(robot, 1.5), "flip", {"direction": "back", "h": 1.5})
     spin = landing_spin(ref, robot)
-    k = int(np.flatnonzero(~ref.contact.any(axis=1))[-1]) + 1
+    k = ref.touchdown_sample()
     h = ref.com_position[k, 2] - ref.foot_positions[k, 0, 2]
     assert np.allclose(ref.foot_positions[k, :, 0], ref.com_position[k, 0], atol=0.02)  # under the CoM
     bounds = force_profile(robot).per_foot(h - robot.nominal_com_height + np.zeros(2))
@@ -194,7 +194,7 @@ def test_momentum_landing_feet_take_the_angular_momentum_about_the_feet_out(orac
         before, after = (landing_momentum(refs[f], core.robot) for f in ("com", "momentum"))
         assert before.about_feet > 5.0 and after.feet_ahead > before.feet_ahead + 0.08
         assert abs(after.about_feet) < (1e-9 if oracle == "li" else share * before.about_feet)
-    takeoff = int(np.flatnonzero(~refs["com"].contact.any(axis=1))[0])
+    takeoff = refs["com"].takeoff_sample()
     np.testing.assert_allclose(refs["momentum"].foot_positions[:takeoff], refs["com"].foot_positions[:takeoff])
     with pytest.raises(ValueError, match="flip_landing_feet"):
         TaskConfig.dive(timing={"flip_landing_feet": "ahead"})

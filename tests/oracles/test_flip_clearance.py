@@ -31,7 +31,7 @@ def test_flips_clear_the_platform_in_every_direction(name, height):
         report = replay_reference(ref, "dive", Platform(height, direction))
         assert report.flight_samples > 10
         assert report.flight_contacts == 0, (direction, [b for b in report.bodies if b])
-        landed = np.flatnonzero(~ref.contact.any(axis=1))[-1] + 1  # the first landing-contact sample
+        landed = ref.touchdown_sample()  # the first landing-contact sample
         assert np.all(ref.foot_positions[landed, :, 2] == 0.0)  # on the ground below the platform
         assert terrain.along(*ref.position[landed, :2]) > terrain.edge
         assert oracle.robot.nominal_base_height - 0.06 < ref.position[landed, 2] < straight + 0.01
@@ -73,3 +73,18 @@ def test_the_clearance_half_spaces_hold_on_the_plans_and_fail_on_the_papers():
         assert (slack.min() >= -1e-9) == inside
         if not inside:
             assert slack.min() < -0.1
+
+
+def test_take_off_and_touchdown_samples_bound_the_flight():
+    """``Reference.takeoff_sample`` / ``touchdown_sample`` against the contact flags: every sample between
+    them is airborne, the samples either side are in contact; a settle on the ground has neither."""
+    oracle = make_oracle("prev")
+    task = get_task("dive")
+    params = {"direction": "left", "h": 1.2}
+    ref = oracle.query(task.start_state(oracle.robot, "flip", params), "flip", params, horizon=None)
+    up, down = ref.takeoff_sample(), ref.touchdown_sample()
+    assert up is not None and down is not None and 0 < up < down < ref.horizon
+    in_contact = ref.contact.any(axis=1)
+    assert in_contact[up - 1] and in_contact[down] and not in_contact[up:down].any()
+    settle = oracle.query(task.start_state(oracle.robot, "settle", {}), "settle", {"v": 0.0}, horizon=20)
+    assert settle.takeoff_sample() is None and settle.touchdown_sample() is None

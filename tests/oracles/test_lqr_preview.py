@@ -217,7 +217,7 @@ def test_the_schedule_law_lands_a_preview_flip_as_planned_and_the_paper_law_stay
     params = {"direction": "back", "h": 1.4}
     schedule = PreviewOracle(robot).query(state, "flip", params, horizon=None)
     paper = PreviewOracle(robot, law="lti").query(state, "flip", params, horizon=None)
-    landed = np.flatnonzero(~schedule.contact.any(axis=1))[-1] + 1  # the first landing-contact sample
+    landed = schedule.touchdown_sample()  # the first landing-contact sample
     _, x, y, _ = schedule.quaternion[landed]
     # upright but for the plan's under-rotation ½ ω T (the landing stance stops the spin over flip_spin_stop)
     planned = 0.5 * np.linalg.norm(schedule.angular_velocity[landed - 1]) * ModeTiming().flip_spin_stop
