@@ -49,6 +49,14 @@ def positive_float(text: str) -> float:
     return value
 
 
+def unit_fraction(text: str) -> float:
+    """An argparse type: a number in (0, 1]."""
+    value = positive_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"must lie in (0, 1], got {text!r}")
+    return value
+
+
 def timing_item(text: str) -> tuple[str, float | str]:
     """``FIELD=VALUE`` for ``--timing``: the value a number where it reads as one, else the text."""
     name, sep, value = text.partition("=")

@@ -10,7 +10,14 @@ import argparse
 import math
 import pathlib
 
-from ogmp.cli.argtypes import non_negative_float, non_negative_int, positive_float, positive_int, timing_item
+from ogmp.cli.argtypes import (
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    timing_item,
+    unit_fraction,
+)
 from ogmp.envs.core import ACTION_OFFSETS, LANDING_POSES, OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
@@ -92,6 +99,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--learning-rate", type=positive_float, default=defaults.learning_rate, help="PPO's (fixed) learning rate"
     )
+    parser.add_argument(
+        "--gamma", type=unit_fraction, default=defaults.gamma, help="PPO discount per control step (0.95: the paper)"
+    )
+    parser.add_argument("--lam", type=unit_fraction, default=defaults.lam, help="GAE's λ")
     parser.add_argument("--iterations", type=positive_int, default=100)
     parser.add_argument("--save-interval", type=positive_int, default=10)
     parser.add_argument(
@@ -226,6 +237,8 @@ def main(argv: list[str] | None = None) -> None:
         eval_episodes=args.eval_episodes,
         entropy_coef=args.entropy_coef,
         learning_rate=args.learning_rate,
+        gamma=args.gamma,
+        lam=args.lam,
         min_std=args.min_std,
         init_std=args.init_std,
         device=args.device,
