@@ -5,7 +5,7 @@ lasted, its tilt at the end, its turn about the commanded axis and whether that 
 
     python examples/landing_from_reference.py RUN_DIR [--checkpoint last.pt] [--zero]
         [--offsets -4 -2 0] [--heights 1.0 1.3] [--steps 60] [--noise STD --repeats K] [--contacts]
-        [--spin-scale S]
+        [--momentum-scale S]
 
 ``--contacts`` also prints, per start, where the feet first touched the ground against the reference's
 planned landing point, both along the flip's travel and from the CoM, and the whole body's angular
@@ -54,15 +54,15 @@ def main() -> None:
     parser.add_argument("--noise", type=float, default=0.0, help="std [rad] of noise added to the joint targets")
     parser.add_argument("--repeats", type=int, default=1, help="runs of every case (fresh noise each)")
     parser.add_argument(
-        "--spin-scale",
+        "--momentum-scale",
         type=float,
         default=1.0,
-        help="scale the start's spin (reset option spin_scale; 0: a spin-free touchdown)",
+        help="scale the start's spin and horizontal velocity (reset option momentum_scale; 0: a straight drop)",
     )
     parser.add_argument("--contacts", action="store_true", help="where the feet first touched, against the plan")
     args = parser.parse_args()
-    if args.noise < 0 or args.repeats < 1 or not args.spin_scale >= 0:
-        parser.error("--noise must be >= 0, --repeats >= 1 and --spin-scale >= 0")
+    if args.noise < 0 or args.repeats < 1 or not args.momentum_scale >= 0:
+        parser.error("--noise must be >= 0, --repeats >= 1 and --momentum-scale >= 0")
     policy, _, cfg = load_policy(args.run_dir, args.checkpoint, num_envs=1)
     test = dataclasses.replace(cfg.task_config().as_test(), episode_steps=args.steps)
     cases = [(d, h) for h in args.heights for d in FLIP_DIRECTIONS] * args.repeats
@@ -86,7 +86,7 @@ def main() -> None:
             ref = core.worlds[i].ref
             touchdown = ref.touchdown_sample()
             sample = min(max(touchdown + offset, 0), ref.horizon - 1)
-            start = {**options, "reference_sample": sample, "spin_scale": args.spin_scale}
+            start = {**options, "reference_sample": sample, "momentum_scale": args.momentum_scale}
             core.reset_world(i, seed=args.seed + i, options=start)
             planned[i] = ref.foot_positions[touchdown].mean(axis=0)
         reset_policy(policy)

@@ -165,9 +165,9 @@ def main(argv: list[str] | None = None) -> None:
         help="an RSI episode may restart on its world's last drawn variant and reference up to R times (no query)",
     )  # fmt: skip
     parser.add_argument(
-        "--rsi-spin-scale", type=non_negative_float, nargs=2, default=list(defaults.rsi_spin_scale),
+        "--rsi-momentum-scale", type=non_negative_float, nargs=2, default=list(defaults.rsi_momentum_scale),
         metavar=("LOW", "HIGH"),
-        help="an RSI start's spin scaled by a factor from [LOW, HIGH] (0 0: spin-free touchdowns; 1 1: the reference)",
+        help="an RSI start's spin and horizontal velocity scaled by a factor from [LOW, HIGH] (0 0: straight drops)",
     )  # fmt: skip
     parser.add_argument(
         "--transition-grace", type=non_negative_int, nargs=2, default=list(defaults.transition_grace),
@@ -252,7 +252,7 @@ def main(argv: list[str] | None = None) -> None:
         rsi_steps=args.rsi_steps,
         rsi_window=tuple(args.rsi_window),
         rsi_reuse=args.rsi_reuse,
-        rsi_spin_scale=tuple(args.rsi_spin_scale),
+        rsi_momentum_scale=tuple(args.rsi_momentum_scale),
         symmetry=args.symmetry,
         transition_grace=tuple(args.transition_grace),
         action_offset=args.action_offset,

@@ -64,7 +64,7 @@ LANDING_BLEND = 10
 LANDING_REACH = 4
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
-RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample", "spin_scale")
+RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample", "momentum_scale")
 
 
 def discrete_code(index: int, n_choices: int) -> float:
@@ -133,11 +133,12 @@ class TaskConfig:
     of drawing a variant and querying the oracle again (the true start, hence the reference, is the same:
     the reset then costs no query; the RSI coin is then flipped before the variant is drawn, so the draws
     differ from R = 0's). 0 (the default) queries at every reset.
-    ``rsi_spin_scale`` ``(low, high)``: an RSI start's base angular velocity is scaled by a factor drawn
-    uniformly from it, the whole body's CoM velocity kept; a start in flight is turned back towards the
-    orientation of its reference's next touchdown by the same factor (0: it arrives at the touchdown
-    upright without spin, having fallen as the reference falls), so that a dive's landing can be learnt
-    from easy, spin-free touchdowns up to the flip's own (``(1, 1)``, the default: the reference's state).
+    ``rsi_momentum_scale`` ``(low, high)``: an RSI start's base angular velocity and its CoM's horizontal
+    velocity are scaled by a factor drawn uniformly from it (the fall's vertical velocity kept); a start in
+    flight is turned back towards the orientation of its reference's next touchdown by the same factor.
+    0: the start drops straight down to the touchdown, upright and without spin; ``(1, 1)`` (the default)
+    is the reference's state. So a dive's landing can be learnt from easy drops up to the flip's own (the
+    reference itself, and its planned landing feet, stay the flip's).
 
     ``transition_grace`` ``(before, after)`` [control steps]: within that window around every planned
     contact change of the reference (a take-off, a touchdown), Eq. 12's reward and ρ rules do not end a
@@ -217,7 +218,7 @@ class TaskConfig:
     rsi_steps: int | None = None
     rsi_window: tuple[float, float] = (0.0, 1.0)
     rsi_reuse: int = 0
-    rsi_spin_scale: tuple[float, float] = (1.0, 1.0)
+    rsi_momentum_scale: tuple[float, float] = (1.0, 1.0)
     transition_grace: tuple[int, int] = (0, 0)
     action_offset: str = "none"
     action_lead: int = 0
@@ -278,16 +279,16 @@ class TaskConfig:
                 f"got {self.rsi_window!r}"
             )
         object.__setattr__(self, "rsi_window", (float(window[0]), float(window[1])))
-        scale = tuple(self.rsi_spin_scale) if isinstance(self.rsi_spin_scale, list | tuple) else ()
+        scale = tuple(self.rsi_momentum_scale) if isinstance(self.rsi_momentum_scale, list | tuple) else ()
         if (
             len(scale) != 2
             or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in scale)
             or not (0.0 <= scale[0] <= scale[1])
         ):
             raise ValueError(
-                f"rsi_spin_scale: expected (low, high) spin factors with 0 <= low <= high, got {self.rsi_spin_scale!r}"
+                f"rsi_momentum_scale: expected (low, high) with 0 <= low <= high, got {self.rsi_momentum_scale!r}"
             )
-        object.__setattr__(self, "rsi_spin_scale", (float(scale[0]), float(scale[1])))
+        object.__setattr__(self, "rsi_momentum_scale", (float(scale[0]), float(scale[1])))
         reuse = self.rsi_reuse
         if not (isinstance(reuse, int) and not isinstance(reuse, bool) and reuse >= 0):
             raise ValueError(f"rsi_reuse: must be a non-negative integer of episodes, got {self.rsi_reuse!r}")
@@ -485,12 +486,12 @@ class TaskCore:
             horizon = world.ref.horizon
             if not (isinstance(j, int | np.integer) and not isinstance(j, bool) and 0 <= j < horizon):
                 raise ValueError(f"options.reference_sample: expected an int in [0, {horizon}), got {j!r}")
-            spin = options.get("spin_scale")
-            if spin is not None and not (
-                isinstance(spin, int | float | np.floating) and not isinstance(spin, bool) and 0 <= spin < np.inf
+            scale = options.get("momentum_scale")
+            if scale is not None and not (
+                isinstance(scale, int | float | np.floating) and not isinstance(scale, bool) and 0 <= scale < np.inf
             ):
-                raise ValueError(f"options.spin_scale: expected a non-negative finite factor, got {spin!r}")
-            self._start_on_reference(i, int(j), None if spin is None else float(spin))
+                raise ValueError(f"options.momentum_scale: expected a non-negative finite factor, got {scale!r}")
+            self._start_on_reference(i, int(j), None if scale is None else float(scale))
         else:
             if not rsi_first:  # the coin after the draw (rsi_reuse 0)
                 rsi_now = not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options
@@ -501,7 +502,7 @@ class TaskCore:
             self._last_proprio[i] = self._proprioception(np.array([i]))[0]
             self._history[i] = np.concatenate([self._last_proprio[i], self.sim.ctrl[i]])[None, :]
 
-    def _start_on_reference(self, i: int, sample: int | None = None, spin_scale: float | None = None) -> None:
+    def _start_on_reference(self, i: int, sample: int | None = None, momentum_scale: float | None = None) -> None:
         """Reference state initialisation of world ``i`` (just reset at its true start, its first reference
         queried): draw a step ``j`` uniformly over the config's ``rsi_window`` of the first ``rsi_steps`` of
         the task's reference chain (the next reference queried from the end of the one before, as the env
@@ -511,8 +512,8 @@ class TaskCore:
         that holds the base at its height over the terrain (:func:`~ogmp.models.limits.force_profile`'s
         inverse kinematics; the robot then lowered until its lowest sole is on the terrain, which a tilted
         trunk lifts by up to about 2 cm), raise the robot out of any penetration, and continue the reference
-        from sample ``j`` (``sample``: that ``j``, no draw). The spin is scaled by ``spin_scale`` (``None``:
-        drawn from the config's ``rsi_spin_scale``; see :class:`TaskConfig`)."""
+        from sample ``j`` (``sample``: that ``j``, no draw). The spin and horizontal velocity are scaled by
+        ``momentum_scale`` (``None``: drawn from the config's ``rsi_momentum_scale``; see :class:`TaskConfig`)."""
         world = self.worlds[i]
         ref = world.ref
         assert ref is not None
@@ -526,11 +527,11 @@ class TaskCore:
             ref = world.ref
         pos, quat = ref.position[j], ref.quaternion[j]
         omega, velocity = ref.angular_velocity[j], ref.linear_velocity[j]
-        low_s, high_s = self.config.rsi_spin_scale
-        if spin_scale is None:
-            spin_scale = low_s if low_s == high_s else float(world.rng.uniform(low_s, high_s))
-        if spin_scale != 1.0:
-            quat, omega, velocity = self._scaled_spin(ref, j, spin_scale)
+        low_s, high_s = self.config.rsi_momentum_scale
+        if momentum_scale is None:
+            momentum_scale = low_s if low_s == high_s else float(world.rng.uniform(low_s, high_s))
+        if momentum_scale != 1.0:
+            quat, omega, velocity = self._scaled_momentum(ref, j, momentum_scale)
         qpos = self.nominal_q.copy()
         qpos[:3], qpos[3:7] = pos, quat
         offset = self.config.action_offset == "reference"  # the leg pose is kept per query only then
@@ -558,15 +559,16 @@ class TaskCore:
         self.ref_starts[i] = -j  # sample j is compared with the state now: steps - ref_starts = j
         axis = self._turn_axis[i]
         self._turned[i] = float(np.sum(rotation_about(ref.quaternion[:j], ref.quaternion[1 : j + 1], axis)))
-        if spin_scale != 1.0:  # and the turn the scaled start has already made beyond the sample's
+        if momentum_scale != 1.0:  # and the turn the scaled start has made beyond the sample's
             self._turned[i] += float(rotation_about(ref.quaternion[j][None], quat[None], axis)[0])
         self._last_quaternion[i] = self.sim.state[i, self.sim.qpos_columns][3:7]
 
-    def _scaled_spin(self, ref: Reference, j: int, scale: float) -> tuple[Array, Array, Array]:
-        """Sample ``j`` of ``ref`` with its spin scaled by ``scale``: the base quaternion ``(4,)`` (in flight,
-        the rotation still to come before the next touchdown scaled by ``scale``: ``q_td · exp(scale ·
-        log(q_td⁻¹ q_j))``), the world-frame base angular velocity ``(3,)`` [rad/s] × ``scale``, and the
-        base's linear velocity ``(3,)`` [m/s] that keeps the sample's CoM velocity with that spin."""
+    def _scaled_momentum(self, ref: Reference, j: int, scale: float) -> tuple[Array, Array, Array]:
+        """Sample ``j`` of ``ref`` with its spin and its CoM's horizontal velocity scaled by ``scale``: the
+        base quaternion ``(4,)`` (in flight, the rotation still to come before the next touchdown scaled:
+        ``q_td · exp(scale · log(q_td⁻¹ q_j))``), the world-frame base angular velocity ``(3,)`` [rad/s]
+        × ``scale``, and the base's linear velocity ``(3,)`` [m/s] that gives the CoM the sample's vertical
+        velocity and ``scale`` × its horizontal one with that spin."""
         quat = ref.quaternion[j]
         airborne = ~ref.contact.any(axis=1)
         ahead = np.flatnonzero(~airborne[j:])
@@ -575,9 +577,10 @@ class TaskCore:
             back = rotvec_from_quat(quat_multiply(quat_conjugate(q_td), quat))  # touchdown → sample, body frame
             quat = quat_normalize(quat_multiply(q_td, quat_from_rotvec(scale * back)))
         omega = scale * ref.angular_velocity[j]
-        # the base origin moves with the CoM plus ω × (base − CoM): keep the CoM's velocity
+        com_velocity = np.array([scale, scale, 1.0]) * ref.com_velocity[j]
+        # the base origin moves with the CoM plus ω × (base − CoM)
         to_base = -quat_to_matrix(quat) @ np.asarray(self.robot.com_offset_base, dtype=float)
-        return quat, omega, ref.com_velocity[j] + np.cross(omega, to_base)
+        return quat, omega, com_velocity + np.cross(omega, to_base)
 
     def reference_joints(self, ref: Reference, i: int) -> Array:
         """The leg pose ``(n+1, nu)`` [rad] of world ``i``'s reference ``ref`` at each sample.

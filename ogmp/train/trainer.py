@@ -74,7 +74,7 @@ class TrainConfig:
     the compute on padding); ``False`` gives rsl_rl's own ``RNNModel``.
 
     ``history`` (observation history, control steps), ``rsi_fraction``, ``rsi_steps``, ``rsi_window``,
-    ``rsi_reuse`` and ``rsi_spin_scale`` (reference state initialisation in the training env),
+    ``rsi_reuse`` and ``rsi_momentum_scale`` (reference state initialisation in the training env),
     ``transition_grace`` (no Eq. 12 episode end around a planned contact change), ``action_offset``,
     ``action_lead``, ``landing_pose`` and ``landing_hold`` are the :class:`~ogmp.envs.TaskConfig` fields of those names.
     ``symmetry`` uses the biped's left-right mirror (:mod:`ogmp.envs.symmetry`) through rsl_rl's symmetry
@@ -114,7 +114,7 @@ class TrainConfig:
     rsi_steps: int | None = None
     rsi_window: tuple[float, float] = (0.0, 1.0)
     rsi_reuse: int = 0
-    rsi_spin_scale: tuple[float, float] = (1.0, 1.0)
+    rsi_momentum_scale: tuple[float, float] = (1.0, 1.0)
     symmetry: str = "none"
     mirror_loss_coef: float = 1.0
     transition_grace: tuple[int, int] = (0, 0)
@@ -228,7 +228,7 @@ class TrainConfig:
         overrides: dict[str, Any] = {"oracle": self.oracle, "horizon": self.horizon, "history": self.history,
                                      "rsi_fraction": self.rsi_fraction, "rsi_steps": self.rsi_steps,
                                      "rsi_window": tuple(self.rsi_window), "rsi_reuse": self.rsi_reuse,
-                                     "rsi_spin_scale": tuple(self.rsi_spin_scale),
+                                     "rsi_momentum_scale": tuple(self.rsi_momentum_scale),
                                      "transition_grace": tuple(self.transition_grace),
                                      "action_offset": self.action_offset,
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,

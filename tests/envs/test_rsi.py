@@ -119,9 +119,9 @@ BAD_SETTINGS = [
     ("rsi_window", (0.5,)),
     ("rsi_reuse", -1),
     ("rsi_reuse", 1.5),
-    ("rsi_spin_scale", (1.0, 0.5)),
-    ("rsi_spin_scale", (-0.1, 1.0)),
-    ("rsi_spin_scale", (0.0, float("inf"))),
+    ("rsi_momentum_scale", (1.0, 0.5)),
+    ("rsi_momentum_scale", (-0.1, 1.0)),
+    ("rsi_momentum_scale", (0.0, float("inf"))),
 ]
 
 
@@ -231,22 +231,24 @@ def test_an_rsi_flight_start_with_the_action_offset_puts_the_joints_at_its_pose(
 
 
 @pytest.mark.parametrize("scale", [0.0, 0.5])
-def test_a_scaled_spin_start_keeps_the_com_velocity_and_turns_back_towards_the_touchdown(scale):
-    """A start 5 flight samples before a back flip's touchdown with its spin scaled: the whole robot's CoM
-    moves as the reference's (MuJoCo's subtree velocity, an independent computation), the angular velocity
-    is the reference's × the scale, and the orientation still to turn before the touchdown is scaled too
-    (0: the touchdown's own orientation); the turn counted so far is that of the scaled orientation."""
+def test_a_scaled_momentum_start_scales_spin_and_travel_and_turns_back_towards_the_touchdown(scale):
+    """A start 5 flight samples before a back flip's touchdown with its momentum scaled: the whole robot's
+    CoM falls as the reference's and travels at the scale × its horizontal velocity (MuJoCo's subtree
+    velocity, an independent computation), the angular velocity is the reference's × the scale, and the
+    orientation still to turn before the touchdown is scaled too (0: the touchdown's own orientation);
+    the turn counted so far is that of the scaled orientation."""
     core = TaskCore(TaskConfig.dive(), 1)
     options = {"direction": "back", "height": 1.2}
     core.reset_world(0, seed=0, options=options)
     ref = core.worlds[0].ref
     touchdown = ref.touchdown_sample()
     j = touchdown - 5
-    core.reset_world(0, seed=0, options={**options, "reference_sample": j, "spin_scale": scale})
+    core.reset_world(0, seed=0, options={**options, "reference_sample": j, "momentum_scale": scale})
     qpos, qvel = core.sim.qpos[0], core.sim.qvel[0]
     data = core.sim.data(0)
     mujoco.mj_subtreeVel(data.model, data)
-    np.testing.assert_allclose(data.subtree_linvel[1], ref.com_velocity[j], atol=1e-6)
+    np.testing.assert_allclose(data.subtree_linvel[1], [scale, scale, 1.0] * ref.com_velocity[j], atol=1e-6)
+    assert abs(ref.com_velocity[j, 0]) > 0.5  # a back flip travels: the scale shows
     R = quat_to_matrix(qpos[3:7])
     np.testing.assert_allclose(R @ qvel[3:6], scale * ref.angular_velocity[j], atol=1e-9)
     remaining = rotvec_from_quat(quat_multiply(quat_conjugate(ref.quaternion[touchdown]), qpos[3:7]))
