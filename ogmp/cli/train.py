@@ -207,6 +207,10 @@ def main(argv: list[str] | None = None) -> None:
         help="zero the actor's last layer: the untrained mean action is 0 (with --action-offset reference: the prior)",
     )  # fmt: skip
     parser.add_argument(
+        "--init-from", default=None, metavar="CHECKPOINT",
+        help="start from another run's checkpoint (actor, critic, normalisers, std; not its optimiser or count)",
+    )  # fmt: skip
+    parser.add_argument(
         "--platform-heights", type=positive_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
         help="dive: the training env's platform heights [m] (the test env keeps the paper's 1.0-1.75)",
     )  # fmt: skip
@@ -262,6 +266,7 @@ def main(argv: list[str] | None = None) -> None:
         angular_velocity_weight=args.angular_velocity_weight,
         timing=dict(args.timing),
         zero_init_actor=args.zero_init_actor,
+        init_from=args.init_from,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
     )
     if not args.paper:

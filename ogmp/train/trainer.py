@@ -131,6 +131,10 @@ class TrainConfig:
     # start the actor's mean action at exactly 0 (its last layer zeroed): with action_offset "reference"
     # the untrained policy is then the prior itself
     zero_init_actor: bool = False
+    # start a fresh run from another run's checkpoint (its actor and critic, their observation
+    # normalisers and the learned action std; not its optimiser or iteration count): a stage of a
+    # curriculum, or fine-tuning with other settings. The observation and action sizes must match
+    init_from: str | None = None
     # dive: the training env's platform heights [m] (None: the task's); the test env keeps the paper's
     platform_heights: tuple[float, float] | None = None
     device: str = "cpu"
@@ -173,6 +177,11 @@ class TrainConfig:
             raise ValueError(f"mirror_loss_coef: must be a finite non-negative number, got {self.mirror_loss_coef!r}")
         if not isinstance(self.obs_normalization, bool):
             raise ValueError(f"obs_normalization: expected True or False, got {self.obs_normalization!r}")
+        if self.init_from is not None:
+            if not pathlib.Path(self.init_from).is_file():
+                raise ValueError(f"init_from: no checkpoint file at {self.init_from!r}")
+            if self.zero_init_actor:
+                raise ValueError("init_from: given with zero_init_actor (the actor comes from the checkpoint)")
         for name in ("learning_rate", "init_std"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
@@ -458,7 +467,9 @@ def train(
     threads_before = torch.get_num_threads()
     try:
         _split_threads(runner, cfg.torch_threads)
-        if cfg.zero_init_actor and not resume:
+        if cfg.init_from is not None and not resume:
+            _load_checkpoint(runner, pathlib.Path(cfg.init_from), load_cfg={"actor": True, "critic": True})
+        elif cfg.zero_init_actor and not resume:
             last = [m for m in runner.alg.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
             with torch.no_grad():
                 last.weight.zero_()

@@ -206,3 +206,38 @@ def test_a_time_budget_ends_the_run_after_the_iteration_that_reaches_it_and_a_re
     for bad in (0.0, -5.0, float("nan"), True):
         with pytest.raises(ValueError, match="time_budget: must be a positive number of seconds"):
             TrainConfig(time_budget=bad)
+
+
+def test_init_from_starts_a_new_run_at_another_runs_policy(tmp_path, capsys):
+    """``--init-from CHECKPOINT``: a fresh run (its own settings: here another momentum scale and gamma)
+    whose actor and critic weights and std start as the checkpoint's and whose observation normaliser goes
+    on from its statistics; a checkpoint of another size is refused naming it, and --zero-init-actor with
+    it is refused."""
+    first = tmp_path / "first"
+    common = [*TINY, "--policy", "mlp", "--mlp-hidden", "8", "8", "--action-offset", "reference", "--rsi", "1"]
+    train_main([*common, "--learning-rate", "1e-2", "--iterations", "2", "--run-dir", str(first)])
+    second = tmp_path / "second"
+    train_main([*common, "--learning-rate", "1e-12", "--iterations", "1", "--rsi-momentum-scale", "0", "1",
+                "--gamma", "0.99", "--init-from", str(first / "last.pt"), "--run-dir", str(second)])  # fmt: skip
+    saved = json.loads((second / "config.json").read_text())
+    assert saved["init_from"] == str(first / "last.pt") and saved["gamma"] == 0.99
+    assert saved["rsi_momentum_scale"] == [0.0, 1.0]
+    start = torch.load(first / "last.pt", weights_only=False)
+    after = torch.load(second / "model_0.pt", weights_only=False)  # one iteration at a learning rate of 1e-12
+    for part in ("actor_state_dict", "critic_state_dict"):
+        for key, value in start[part].items():
+            if "obs_normalizer" in key:
+                continue
+            torch.testing.assert_close(after[part][key], value, atol=1e-6, rtol=0)
+    # the normaliser continued from the checkpoint's statistics (its count grew by this run's samples)
+    count = start["actor_state_dict"]["obs_normalizer.count"]
+    assert after["actor_state_dict"]["obs_normalizer.count"] > count > 0
+    assert np.abs(start["actor_state_dict"]["mlp.4.weight"].numpy()).max() > 1e-3  # not a zero policy
+    with pytest.raises(SystemExit):  # another hidden size: the checkpoint is named
+        train_main([*TINY, "--policy", "mlp", "--mlp-hidden", "16", "--action-offset", "reference", "--iterations",
+                    "1", "--init-from", str(first / "last.pt"), "--run-dir", str(tmp_path / "x")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert "checkpoint" in err and "last.pt" in err
+    with pytest.raises(SystemExit):
+        train_main([*common, "--iterations", "1", "--zero-init-actor", "--init-from", str(first / "last.pt"),
+                    "--run-dir", str(tmp_path / "y")])  # fmt: skip
