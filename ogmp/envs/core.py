@@ -137,10 +137,8 @@ class TaskConfig:
     velocity are scaled by a factor drawn uniformly from it (the fall's vertical velocity kept); a start in
     flight is turned back towards the orientation of its reference's next touchdown by the same factor.
     0: the start drops straight down to the touchdown, upright and without spin; ``(1, 1)`` (the default)
-    is the reference's state. The landing's planned feet move to the same factor × their offset from the
-    CoM at the touchdown (a flip's "momentum" feet are placed for its momentum; feet under the CoM stay),
-    the rest of the reference stays the flip's. So a dive's landing can be learnt from easy drops up to
-    the flip's own.
+    is the reference's state. So a dive's landing can be learnt from easy drops up to the flip's own (the
+    reference itself, and its planned landing feet, stay the flip's).
 
     ``transition_grace`` ``(before, after)`` [control steps]: within that window around every planned
     contact change of the reference (a take-off, a touchdown), Eq. 12's reward and ρ rules do not end a
@@ -534,10 +532,6 @@ class TaskCore:
             momentum_scale = low_s if low_s == high_s else float(world.rng.uniform(low_s, high_s))
         if momentum_scale != 1.0:
             quat, omega, velocity = self._scaled_momentum(ref, j, momentum_scale)
-            landing = self._scaled_landing_feet(ref, j, momentum_scale)
-            if landing is not ref:
-                self._install_reference(i, landing)
-                ref = landing
         qpos = self.nominal_q.copy()
         qpos[:3], qpos[3:7] = pos, quat
         offset = self.config.action_offset == "reference"  # the leg pose is kept per query only then
@@ -587,31 +581,6 @@ class TaskCore:
         # the base origin moves with the CoM plus ω × (base − CoM)
         to_base = -quat_to_matrix(quat) @ np.asarray(self.robot.com_offset_base, dtype=float)
         return quat, omega, com_velocity + np.cross(omega, to_base)
-
-    @staticmethod
-    def _scaled_landing_feet(ref: Reference, j: int, scale: float) -> Reference:
-        """``ref`` with the feet of the landing at or after sample ``j`` (its whole stance) moved
-        horizontally to ``scale`` × their offset from the CoM at that touchdown, for a start whose
-        momentum is scaled so (a flip's "momentum" landing feet, placed where the whole body's angular
-        momentum about them vanishes, sit about that much nearer the CoM for a scaled momentum; feet under
-        the CoM stay); ``ref`` itself if there is no landing there."""
-        airborne = ~ref.contact.any(axis=1)
-        if airborne[j]:
-            ahead = np.flatnonzero(~airborne[j:])
-            if not len(ahead):
-                return ref
-            touchdown = j + int(ahead[0])
-        else:
-            flights = np.flatnonzero(airborne[:j])
-            if not len(flights):  # still in the first stance: no landing yet
-                return ref
-            touchdown = int(flights[-1]) + 1
-        later = np.flatnonzero(airborne[touchdown:])
-        end = touchdown + int(later[0]) if len(later) else len(ref.t)
-        feet = ref.foot_positions.copy()
-        centre = ref.com_position[touchdown, :2]
-        feet[touchdown:end, :, :2] = centre + scale * (feet[touchdown:end, :, :2] - centre)
-        return replace(ref, foot_positions=feet)
 
     def reference_joints(self, ref: Reference, i: int) -> Array:
         """The leg pose ``(n+1, nu)`` [rad] of world ``i``'s reference ``ref`` at each sample.

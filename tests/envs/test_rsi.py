@@ -258,25 +258,3 @@ def test_a_scaled_momentum_start_scales_spin_and_travel_and_turns_back_towards_t
     turned = np.sum(rotation_about(ref.quaternion[:touchdown], ref.quaternion[1 : touchdown + 1], axis))
     still_to_turn = float((quat_to_matrix(ref.quaternion[touchdown]) @ full) @ axis)  # negative: the turn ahead
     assert abs(core._turned[0] - (turned + scale * still_to_turn)) < 1e-6
-
-
-def test_a_scaled_momentum_start_moves_the_momentum_landing_feet_towards_the_com():
-    """With the "momentum" landing feet (placed ahead of the CoM along a front flip's travel), a start at
-    the touchdown with its momentum halved plans the landing's feet at half their offset from the CoM,
-    over the whole landing stance, and the action offset's leg pose follows them; at 1 nothing moves."""
-    core = TaskCore(TaskConfig.dive(action_offset="reference", timing={"flip_landing_feet": "momentum"}), 1)
-    options = {"direction": "front", "height": 1.0}
-    core.reset_world(0, seed=0, options=options)
-    flip = core.worlds[0].ref
-    touchdown = flip.touchdown_sample()
-    centre = flip.com_position[touchdown, :2]
-    offset = flip.foot_positions[touchdown:, :, :2] - centre
-    assert offset[0, :, 0].min() > 0.03  # the momentum feet lie ahead of the CoM
-    core.reset_world(0, seed=0, options={**options, "reference_sample": touchdown, "momentum_scale": 0.5})
-    scaled = core.worlds[0].ref
-    np.testing.assert_allclose(scaled.foot_positions[touchdown:, :, :2] - centre, 0.5 * offset, atol=1e-12)
-    np.testing.assert_array_equal(scaled.foot_positions[:touchdown], flip.foot_positions[:touchdown])
-    joints_half = core._ref_joints[0, touchdown + 1].copy()
-    core.reset_world(0, seed=0, options={**options, "reference_sample": touchdown, "momentum_scale": 1.0})
-    np.testing.assert_array_equal(core.worlds[0].ref.foot_positions, flip.foot_positions)
-    assert np.abs(core._ref_joints[0, touchdown + 1] - joints_half).max() > 0.02  # the legs reach elsewhere
