@@ -487,10 +487,6 @@ class TaskCore:
             if not (isinstance(j, int | np.integer) and not isinstance(j, bool) and 0 <= j < horizon):
                 raise ValueError(f"options.reference_sample: expected an int in [0, {horizon}), got {j!r}")
             scale = options.get("momentum_scale")
-            if scale is not None and not (
-                isinstance(scale, int | float | np.floating) and not isinstance(scale, bool) and 0 <= scale < np.inf
-            ):
-                raise ValueError(f"options.momentum_scale: expected a non-negative finite factor, got {scale!r}")
             self._start_on_reference(i, int(j), None if scale is None else float(scale))
         else:
             if not rsi_first:  # the coin after the draw (rsi_reuse 0)
@@ -709,6 +705,12 @@ class TaskCore:
             raise ValueError(f"options.params: expected a dict of mode parameters, got {options['params']!r}")
         if "params" in options and "mode" not in options:
             raise ValueError("options.params: given without options.mode (the mode it parameterises)")
+        scale = options.get("momentum_scale")
+        if scale is not None:
+            if not (isinstance(scale, int | float | np.number) and not isinstance(scale, bool) and 0 <= scale < np.inf):
+                raise ValueError(f"options.momentum_scale: expected a non-negative finite factor, got {scale!r}")
+            if options.get("reference_sample") is None:
+                raise ValueError("options.momentum_scale: given without options.reference_sample (the start it scales)")
         return dict(options)
 
     def terrain_height(self, x: Array, y: Array, worlds: NDArray[np.int64] | None = None) -> Array:
