@@ -76,6 +76,8 @@ def main() -> None:
         header += "   touched: vs plan [m]  from CoM (plan) [m]  L about it [N·m·s]"
     print(header)
     landed = 0
+    landed_by: dict[str, int] = {}  # per direction and per height, over every offset
+    lasted_all: list[int] = []
     travel = np.array([[*FLIP_VECTORS[d], 0.0][:3] for d, _ in cases])
     for offset in args.offsets:
         planned = np.zeros((len(cases), 3))
@@ -120,9 +122,18 @@ def main() -> None:
                 )
             print(line)
         landed += int(flipped.sum())
+        lasted_all += lasted.tolist()
+        for (direction, height), ok in zip(cases, flipped, strict=True):
+            for key in (direction, f"{height:.2f} m"):
+                landed_by[key] = landed_by.get(key, 0) + int(ok)
         if args.repeats > 1:
             print(f"{offset:>+5d} landed {int(flipped.sum())} of {len(cases)}")
-    print(f"landed {landed} of {len(args.offsets) * len(cases)} (ran {args.steps} steps, fall-only)")
+    per_key = len(args.offsets) * len(cases) // len(FLIP_DIRECTIONS)
+    print("landed by direction: " + ", ".join(f"{d} {landed_by[d]}/{per_key}" for d in FLIP_DIRECTIONS))
+    per_key = len(args.offsets) * len(cases) // len(args.heights)
+    print("landed by height:    " + ", ".join(f"{h:.2f} m {landed_by[f'{h:.2f} m']}/{per_key}" for h in args.heights))
+    print(f"landed {landed} of {len(args.offsets) * len(cases)} (ran {args.steps} steps, fall-only; "
+          f"mean lasted {np.mean(lasted_all):.1f} steps)")  # fmt: skip
 
 
 def _foot_contacts(data: mujoco.MjData, foot_geoms: set[int]) -> list[np.ndarray]:
