@@ -75,9 +75,7 @@ def main() -> None:
     if args.contacts:
         header += "   touched: vs plan [m]  from CoM (plan) [m]  L about it [N·m·s]"
     print(header)
-    landed = 0
-    landed_by: dict[str, int] = {}  # per direction and per height, over every offset
-    lasted_all: list[int] = []
+    runs: list[tuple[str, float, bool, int]] = []  # (direction, height, landed, lasted) of every start
     travel = np.array([[*FLIP_VECTORS[d], 0.0][:3] for d, _ in cases])
     for offset in args.offsets:
         planned = np.zeros((len(cases), 3))
@@ -121,19 +119,20 @@ def main() -> None:
                     f"  {touched[i, 0]:>+16.3f}  {touched[i, 1]:>+8.3f} ({touched[i, 2]:+.3f})  {touched[i, 3]:>+14.2f}"
                 )
             print(line)
-        landed += int(flipped.sum())
-        lasted_all += lasted.tolist()
-        for (direction, height), ok in zip(cases, flipped, strict=True):
-            for key in (direction, f"{height:.2f} m"):
-                landed_by[key] = landed_by.get(key, 0) + int(ok)
+        runs += [(d, h, bool(ok), int(n)) for (d, h), ok, n in zip(cases, flipped, lasted, strict=True)]
         if args.repeats > 1:
             print(f"{offset:>+5d} landed {int(flipped.sum())} of {len(cases)}")
-    per_key = len(args.offsets) * len(cases) // len(FLIP_DIRECTIONS)
-    print("landed by direction: " + ", ".join(f"{d} {landed_by[d]}/{per_key}" for d in FLIP_DIRECTIONS))
-    per_key = len(args.offsets) * len(cases) // len(args.heights)
-    print("landed by height:    " + ", ".join(f"{h:.2f} m {landed_by[f'{h:.2f} m']}/{per_key}" for h in args.heights))
-    print(f"landed {landed} of {len(args.offsets) * len(cases)} (ran {args.steps} steps, fall-only; "
-          f"mean lasted {np.mean(lasted_all):.1f} steps)")  # fmt: skip
+    print("landed by direction: " + ", ".join(_count(runs, 0, d, d) for d in FLIP_DIRECTIONS))
+    print("landed by height:    " + ", ".join(_count(runs, 1, h, f"{h:.2f} m") for h in dict.fromkeys(args.heights)))
+    landed = sum(run[2] for run in runs)
+    print(f"landed {landed} of {len(runs)} (ran {args.steps} steps, fall-only; "
+          f"mean lasted {np.mean([run[3] for run in runs]):.1f} steps)")  # fmt: skip
+
+
+def _count(runs: list[tuple[str, float, bool, int]], field: int, value: object, label: str) -> str:
+    """``label landed/started`` over the starts whose ``field`` (0: direction, 1: height) is ``value``."""
+    chosen = [run[2] for run in runs if run[field] == value]
+    return f"{label} {sum(chosen)}/{len(chosen)}"
 
 
 def _foot_contacts(data: mujoco.MjData, foot_geoms: set[int]) -> list[np.ndarray]:
