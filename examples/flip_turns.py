@@ -1,10 +1,12 @@
 """Where a dive policy's flips go: per direction and platform height, one test episode each, its length, the
-turn about the commanded axis at its end (2π is a flip), the trunk's tilt then, and the reference's
-touchdown step.
+turn about the commanded axis at its end (2π is a flip), the trunk's tilt then, the reference's touchdown
+step, and the spin about the flip's axis that the robot and the reference have at the reference's take-off.
 
     python examples/flip_turns.py RUN_DIR [--checkpoint last.pt] [--heights 1.0 1.2 1.4] [--zero]
+        [--oracle li|lqr|prev|mpc]
 
-``--zero`` runs the action 0 instead of the policy (with the run's action offset: the untrained prior).
+``--zero`` runs the action 0 instead of the policy (with the run's action offset: the untrained prior);
+``--oracle`` swaps the run's oracle for another (with ``--zero``: that oracle's prior).
 """
 
 from __future__ import annotations
@@ -14,12 +16,15 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import dataclasses
 import pathlib
 
 import numpy as np
 
 from ogmp.envs import TaskCore
 from ogmp.oracles import FLIP_DIRECTIONS
+from ogmp.oracles.modes import FLIP_VECTORS
+from ogmp.rotations import quat_to_matrix
 from ogmp.train import load_policy
 from ogmp.train.policy import policy_actions, reset_policy
 
@@ -31,14 +36,21 @@ def main() -> None:
     parser.add_argument("--heights", type=float, nargs="+", default=[1.0, 1.2, 1.4])
     parser.add_argument("--zero", action="store_true", help="the action 0 instead of the policy")
     parser.add_argument("--seed", type=int, default=100)
+    parser.add_argument("--oracle", choices=["li", "lqr", "prev", "mpc"], help="instead of the run's oracle")
     args = parser.parse_args()
     policy, _, cfg = load_policy(args.run_dir, args.checkpoint, num_envs=1)
+    if args.oracle is not None:
+        cfg = dataclasses.replace(cfg, oracle=args.oracle)
     cases = [(d, h) for d in FLIP_DIRECTIONS for h in args.heights]
     core = TaskCore(cfg.task_config().as_test(), len(cases))
     for i, (direction, height) in enumerate(cases):
         core.reset_world(i, seed=args.seed + i, options={"direction": direction, "height": height})
     reset_policy(policy)
     touchdown = [w.ref.touchdown_sample() for w in core.worlds]
+    takeoff = [w.ref.takeoff_sample() for w in core.worlds]
+    # the flip's axis: horizontal, across the travel (a front flip's +y), so that every flip spins positive
+    axes = np.array([np.cross([0.0, 0.0, 1.0], [*FLIP_VECTORS[d], 0.0]) for d, _ in cases])
+    spin = np.full((len(cases), 2), np.nan)  # robot, reference [rad/s] at the reference's take-off sample
     alive = np.ones(len(cases), dtype=bool)
     length = np.zeros(len(cases), dtype=int)
     turn, tilt, flipped = np.zeros(len(cases)), np.zeros(len(cases)), np.zeros(len(cases), dtype=bool)
@@ -46,6 +58,10 @@ def main() -> None:
     for k in range(core.config.episode_steps):
         actions = np.zeros((len(cases), core.sim.nu)) if args.zero else policy_actions(policy, obs)
         obs, _, terminated, truncated, info = core.step(actions)
+        for i in np.flatnonzero(alive & (np.array(takeoff) == k + 1)):  # the state after step k is sample k + 1
+            qpos, qvel = core.sim.state[i, core.sim.qpos_columns], core.sim.state[i, core.sim.qvel_columns]
+            omega = quat_to_matrix(qpos[3:7]) @ qvel[3:6]  # the free joint's angular velocity is body-frame
+            spin[i] = omega @ axes[i], core.worlds[i].ref.angular_velocity[k + 1] @ axes[i]
         quat = core.sim.state[:, core.sim.qpos_columns][:, 3:7]
         now = np.degrees(np.arccos(np.clip(1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2), -1.0, 1.0)))
         length[alive] = k + 1
@@ -53,11 +69,15 @@ def main() -> None:
         alive &= ~(terminated | truncated)
         if not alive.any():
             break
-    print(f"{'direction':<9} {'height':>6} {'length':>6} {'touchdown':>9} {'turn':>6} {'tilt':>6}  flip")
+    print(f"{'direction':<9} {'height':>6} {'length':>6} {'touchdown':>9} {'turn':>6} {'tilt':>6}  flip"
+          "  take-off spin robot / reference [rad/s]")  # fmt: skip
     for i, (direction, height) in enumerate(cases):
         print(f"{direction:<9} {height:>6.2f} {length[i]:>6d} {touchdown[i]:>9d} {turn[i]:>6.2f} {tilt[i]:>6.1f}  "
-              f"{'yes' if flipped[i] else 'no'}")  # fmt: skip
-    print(f"mean |turn - 2π| {np.mean(np.abs(turn - 2 * np.pi)):.2f} rad")
+              f"{'yes' if flipped[i] else 'no ':<4}  {spin[i, 0]:>6.2f} / {spin[i, 1]:.2f}")  # fmt: skip
+    print(
+        f"mean |turn - 2π| {np.mean(np.abs(turn - 2 * np.pi)):.2f} rad; take-off spin robot / reference "
+        f"{np.nanmean(spin[:, 0]):.2f} / {np.nanmean(spin[:, 1]):.2f} rad/s"
+    )
 
 
 if __name__ == "__main__":

@@ -13,7 +13,8 @@ the MPC with 4-step input blocks and a normal force of 4 m·g):
 * parkour: receding-horizon runs along seeded training tracks, each query from the previous reference's
   end state: samples in contact per mode;
 * wrenches: the take-off and landing wrenches of every flip and jump against the friction cone and the
-  legs' actuator-derived force bound (the implied ones for Ξ_li).
+  legs' actuator-derived force bound (the implied ones for Ξ_li), and the feet's moments against the line
+  foot (the centre of pressure on the sole).
 
     python examples/reference_clearance.py [--tracks 50] [--oracles li lqr prev mpc] [--setup default paper]
 """
@@ -106,11 +107,13 @@ def wrench_rows(oracle) -> dict[str, dict[str, float]]:
         report = phase_wrenches(ref, oracle.robot)
         for phase in ("takeoff", "landing"):
             row = out.setdefault(f"{mode} {phase}", {"friction": 0.0, "negative_normal": 0.0, "normal_limit": 0.0,
-                                                      "limit_steps": 0.0, "cases": 0.0})  # fmt: skip
+                                                      "limit_steps": 0.0, "foot_moment": 0.0, "moment_steps": 0.0,
+                                                      "cases": 0.0})  # fmt: skip
             values = getattr(report, phase)
-            for key in ("friction", "negative_normal", "normal_limit"):
+            for key in ("friction", "negative_normal", "normal_limit", "foot_moment"):
                 row[key] = max(row[key], values[key])
             row["limit_steps"] += values["limit_steps"]
+            row["moment_steps"] += values["moment_steps"]
             row["cases"] += 1
     return out
 
@@ -146,13 +149,15 @@ def main() -> None:
             for mode, (c, n, fc, fn) in [*sorted(rows.items()), ("all", tuple(total))]:
                 print(f"{name:>7} {mode:>6} {c:>8d} of {n:<6d} ({c / max(n, 1):5.1%}) {fc:>11d} of {fn:<6d}")
         print("\nwrenches: worst excess [N] over the cone (μ 0.5), below 0, over the legs' bound; (step, foot)"
-              " pairs over the bound")  # fmt: skip
+              " pairs over the bound; worst moment [N·m] that no split over the soles delivers (steps over"
+              " 1 N·m)")  # fmt: skip
         for name in args.oracles:
             for phase, row in wrench_rows(oracle_for(name, setup)).items():
                 print(
                     f"{name:>7} {phase:>14}: friction {row['friction']:7.1f}  negative {row['negative_normal']:7.1f}"
                     f"  over bound {row['normal_limit']:7.1f} ({int(row['limit_steps'])} over "
-                    f"{int(row['cases'])} references)"
+                    f"{int(row['cases'])} references)  undelivered moment {row['foot_moment']:6.1f} N·m "
+                    f"({int(row['moment_steps'])})"
                 )
     print(f"\n({time.perf_counter() - start:.0f} s)")
 

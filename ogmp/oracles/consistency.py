@@ -53,6 +53,7 @@ __all__ = [
     "landing_spin",
     "phase_wrenches",
     "terrain_clearance",
+    "undeliverable_moment",
 ]
 
 
@@ -244,7 +245,12 @@ class PhaseWrenchReport:
     ``friction`` [N] the largest excess of a foot's tangential force over ``μ f_z`` (pyramid axes),
     ``negative_normal`` [N] of ``−f_z``, ``normal_limit`` [N] of ``f_z`` over the legs' bound at the
     extension the reference plans (its CoM height above the foot point, against standing; the bound of
-    :func:`ogmp.models.limits.force_profile`), and ``limit_steps`` how many (step, foot) pairs exceed it.
+    :func:`ogmp.models.limits.force_profile`), and ``limit_steps`` how many (step, foot) pairs exceed it;
+    ``foot_moment`` [N·m] the largest moment about the CoM, over the phase's steps, that no split of the
+    step's total wrench over its stance feet delivers (:func:`undeliverable_moment`: the friction pyramid,
+    and each line foot's moment within ``robot.foot_half_width · f_z`` about its length, ``robot.foot_half_length
+    · f_z`` across it, so that its centre of pressure stays on the sole; how the backend itself split the
+    wrench does not matter), and ``moment_steps`` how many steps leave more than 1 N·m undelivered.
     ``planned``: the reference's own wrenches (else those implied by its motion)."""
 
     takeoff: dict[str, float]
@@ -257,7 +263,7 @@ def phase_wrenches(ref: Reference, robot: RobotModel, *, mu: float = 0.5) -> Pha
     its flights."""
     from ogmp.models.limits import force_profile
 
-    forces, _, planned = implied_wrenches(ref, robot)
+    forces, moments, planned = implied_wrenches(ref, robot)
     n = ref.horizon
     stance = np.asarray(ref.contact[:n], dtype=bool).any(axis=1)
     flights = np.flatnonzero(~stance)
@@ -278,20 +284,86 @@ def phase_wrenches(ref: Reference, robot: RobotModel, *, mu: float = 0.5) -> Pha
     offset = com_mid[:, None, 2] - ref.foot_positions[:n, :, 2] - float(robot.nominal_com_height)
     bound = force_profile(robot).per_foot(offset)
     contact = np.asarray(ref.contact[:n], dtype=bool)
+    arms = ref.foot_positions[:n] - com_mid[:, None, :]  # (n, n_feet, 3) CoM → foot point
+    undelivered = np.zeros(n)
+    for k in np.flatnonzero((takeoff | landing) & contact.any(axis=1)):
+        feet = contact[k]
+        total_force = forces[k, feet].sum(axis=0)
+        total_moment = (cross(arms[k, feet], forces[k, feet]) + moments[k, feet]).sum(axis=0)
+        undelivered[k] = undeliverable_moment(total_force, total_moment, arms[k, feet], Rh, robot, mu=mu)
 
     def summary(phase: NDArray[np.bool_]) -> dict[str, float]:
         mask = contact & phase[:, None]
         fz = fF[..., 2]
         over = fz - bound
         tangential = np.maximum(np.abs(fF[..., 0]), np.abs(fF[..., 1])) - mu * fz
+        steps = phase & contact.any(axis=1)
         return {
             "friction": float(max(0.0, tangential[mask].max(initial=0.0))),
             "negative_normal": float(max(0.0, (-fz)[mask].max(initial=0.0))),
             "normal_limit": float(max(0.0, over[mask].max(initial=0.0))),
             "limit_steps": float((over[mask] > 1e-6).sum()),
+            "foot_moment": float(undelivered[steps].max(initial=0.0)),
+            "moment_steps": float((undelivered[steps] > 1.0).sum()),
         }
 
     return PhaseWrenchReport(summary(takeoff), summary(landing), planned)
+
+
+def undeliverable_moment(force: Array, moment: Array, arms: Array, heading: Array, robot: RobotModel, *,
+                         mu: float = 0.5) -> float:  # fmt: skip
+    """How much [N·m] of a total wrench on the body the stance feet cannot deliver: the smallest norm of
+    the moment left over when ``force (3,)`` [N] (world frame) and ``moment (3,)`` [N·m] about the CoM
+    are split over feet at ``arms (k, 3)`` [m] from the CoM, each foot's force in the friction pyramid
+    (axes of ``heading (3, 3)``, the feet's yaw frame, columns x, y, z) with ``f_z ≥ 0`` and its moment
+    (that frame) within ``foot_half_width · f_z`` about x, ``foot_half_length · f_z`` about y and
+    ``μ foot_half_length / 2 · f_z`` about z. A linear programme (:func:`scipy.optimize.linprog`): the
+    force is matched first (a force outside every split's reach is the friction report's business), the
+    L1 norm of the moment's remainder is minimised. 0 when some split delivers the wrench."""
+    from scipy.optimize import linprog
+
+    arms = np.atleast_2d(np.asarray(arms, dtype=float))
+    k = len(arms)
+    if k == 0:
+        return float(np.linalg.norm(moment))
+    l, w = float(robot.foot_half_length), float(robot.foot_half_width)
+    z = np.array([0.0, 0.0, 1.0])
+    n_var = 6 * k + 12  # per foot f (world), τ (heading frame); force slack ±, moment slack ±
+    A_eq = np.zeros((6, n_var))
+    A_ub, b_ub = [], []
+    for i, r in enumerate(arms):
+        c = 6 * i
+        A_eq[:3, c : c + 3] = np.eye(3)
+        A_eq[3:, c : c + 3] = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        A_eq[3:, c + 3 : c + 6] = heading
+        for axis in (heading[:, 0], heading[:, 1]):
+            for sign in (1.0, -1.0):
+                row = np.zeros(n_var)
+                row[c : c + 3] = sign * axis - mu * z
+                A_ub.append(row)
+                b_ub.append(0.0)
+        for j, lim in ((0, w), (1, l), (2, mu * l / 2)):
+            for sign in (1.0, -1.0):
+                row = np.zeros(n_var)
+                row[c + 3 + j] = sign
+                row[c + 2] = -lim
+                A_ub.append(row)
+                b_ub.append(0.0)
+    s = 6 * k
+    A_eq[:3, s : s + 3], A_eq[:3, s + 3 : s + 6] = np.eye(3), -np.eye(3)
+    A_eq[3:, s + 6 : s + 9], A_eq[3:, s + 9 : s + 12] = np.eye(3), -np.eye(3)
+    cost = np.zeros(n_var)
+    cost[s : s + 6] = 1e3  # match the force first
+    cost[s + 6 :] = 1.0
+    bounds = [(None, None), (None, None), (0.0, None), (None, None), (None, None), (None, None)] * k
+    bounds += [(0.0, None)] * 12
+    b_eq = np.concatenate([np.asarray(force, dtype=float), np.asarray(moment, dtype=float)])
+    result = linprog(cost, A_ub=np.array(A_ub), b_ub=np.zeros(len(b_ub)), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
+                     method="highs")  # fmt: skip
+    if not result.success:  # cannot happen (the slacks make every wrench feasible); report it all undelivered
+        return float(np.linalg.norm(moment))
+    slack = result.x[s + 6 : s + 9] - result.x[s + 9 : s + 12]
+    return float(np.linalg.norm(slack))
 
 
 @dataclass(frozen=True)

@@ -113,6 +113,40 @@ def test_take_off_and_landing_wrenches_are_checked_against_the_cone_and_the_legs
     assert report.landing == clean.landing
 
 
+def test_a_moment_no_split_over_the_soles_delivers_is_reported(oracles, robot):
+    """The MPC keeps its foot moments on the soles, so every take-off and landing wrench of its jump is
+    deliverable (within its SQP tolerance). With the two feet side by side (same x and z, heading +x), the
+    pitch moment about the CoM that any split delivers is ``r_z F_x − r_x F_z ± foot_half_length F_z``
+    (the forces' arms are common, each sole carries at most ``l f_z``): a total pitch moment 7 N·m beyond
+    that is reported as 7 N·m undelivered, in the take-off only."""
+    from ogmp.oracles.consistency import phase_wrenches, undeliverable_moment
+
+    ref = oracles["mpc"].query(standing(robot), "jump", {"w": 0.5, "h": 0.0})
+    clean = phase_wrenches(ref, robot)
+    tol = 2 * oracles["mpc"].moment_tol
+    assert clean.takeoff["foot_moment"] <= tol and clean.landing["foot_moment"] <= tol
+    k = int(np.flatnonzero(~ref.contact[:-1].any(axis=1))[0]) - 1  # the last take-off step
+    feet = ref.foot_positions[k]
+    assert ref.contact[k].all() and abs(feet[0, 0] - feet[1, 0]) < 1e-9 and abs(feet[0, 2] - feet[1, 2]) < 1e-9
+    com = 0.5 * (ref.com_position[k] + ref.com_position[k + 1])
+    r = feet[0] - com
+    F = ref.foot_forces[k].sum(axis=0)
+    reach = r[2] * F[0] - r[0] * F[2] + robot.foot_half_length * F[2]
+    ref.foot_moments = ref.foot_moments.copy()
+    fixed = np.cross(r, ref.foot_forces[k]).sum(axis=0)[1]  # both feet's (r × f)_y: r_z F_x − r_x F_z
+    ref.foot_moments[k, 0, 1] = reach + 7.0 - ref.foot_moments[k, 1, 1] - fixed
+    report = phase_wrenches(ref, robot)
+    assert report.takeoff["foot_moment"] == pytest.approx(7.0, abs=tol)
+    assert report.takeoff["moment_steps"] >= 1
+    assert report.landing == clean.landing
+    # one foot alone under the CoM, standing: its weight is deliverable, a pitch moment 5 N·m past its toe not
+    weight = np.array([0.0, 0.0, 140.0])
+    arm = np.array([[0.0, 0.0, -0.5]])
+    assert undeliverable_moment(weight, np.zeros(3), arm, np.eye(3), robot) == pytest.approx(0.0, abs=1e-9)
+    past_toe = np.array([0.0, robot.foot_half_length * 140.0 + 5.0, 0.0])
+    assert undeliverable_moment(weight, past_toe, arm, np.eye(3), robot) == pytest.approx(5.0, abs=1e-6)
+
+
 def test_the_landing_spin_bound_is_the_cone_and_line_feet_under_the_com(oracles, robot):
     """With both feet under the CoM (a back flip's landing stance, heading +x), the largest moment about
     the pitch axis is each foot's bound times (μ h + l): friction at the CoM's height h plus the line foot's
