@@ -119,6 +119,12 @@ class ModeTiming:
     # feet stops the spin and the travel together (see consistency.landing_momentum: with "com" every
     # oracle's landing keeps 5.3-9.6 N·m·s about its feet, the feet 0.06-0.15 m short of that point)
     flip_landing_feet: str = "com"
+    # how the clearance schedule's flip gains its travel along the direction before take-off: "push" (at a
+    # constant rate within the push only, the CoM over the feet until the spin-up) or "stance" (at a
+    # constant rate over the whole take-off stance from rest, so that the CoM is ahead of the feet when
+    # the flip spins up and the normal force's arm about the CoM turns the body: the soles alone carry
+    # about half the spin-up's moment, see consistency.undeliverable_moment)
+    flip_travel: str = "push"
 
     def __post_init__(self) -> None:
         if self.flip_schedule not in ("clearance", "fixed"):
@@ -127,8 +133,10 @@ class ModeTiming:
             raise ValueError(f"timing.hop_profile: expected 'ballistic' or 'linear', got {self.hop_profile!r}")
         if self.flip_landing_feet not in ("com", "momentum"):
             raise ValueError(f"timing.flip_landing_feet: expected 'com' or 'momentum', got {self.flip_landing_feet!r}")
+        if self.flip_travel not in ("push", "stance"):
+            raise ValueError(f"timing.flip_travel: expected 'push' or 'stance', got {self.flip_travel!r}")
         for name, value in self.__dict__.items():
-            if name in ("flip_schedule", "hop_profile", "flip_landing_feet"):
+            if name in ("flip_schedule", "hop_profile", "flip_landing_feet", "flip_travel"):
                 continue
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"timing.{name}: must be a finite non-negative number, got {value!r}")
@@ -321,6 +329,12 @@ def flip_push(timing: ModeTiming, takeoff_speed: float) -> FlipPush:
     return FlipPush(T, stroke, extension, min(timing.flip_spinup, T))
 
 
+def flip_travel_time(timing: ModeTiming, push: FlipPush) -> float:
+    """The time [s] before take-off over which the clearance schedule's flip accelerates along its
+    direction from rest (``timing.flip_travel``): the push's, or the whole take-off stance's."""
+    return push.time if timing.flip_travel == "push" else max(timing.flip_stance, push.time)
+
+
 def flip_rate(timing: ModeTiming, push: FlipPush, flight_time: float) -> float:
     """The clearance schedule's flip rate [rad/s] in flight: spun up from rest over ``push.spinup`` before
     take-off, held through the ``flight_time`` [s], stopped over ``timing.flip_spin_stop`` after touchdown,
@@ -383,7 +397,7 @@ def flip_flight(
         R = np.eye(3) + np.sin(theta)[:, None, None] * K + (1 - np.cos(theta))[:, None, None] * (K @ K)
         rel = (points - c_body) @ np.swapaxes(R, 1, 2)  # (nt, k, 3) envelope points from the CoM, world axes
         height = z_nom + push.extension + v * t - 0.5 * g * t * t  # the CoM above the platform top
-        travel = distances[:, None] * (0.5 * push.time / t_fl + tau[None, :])  # (nD, nt): push, then flight
+        travel = distances[:, None] * (0.5 * flip_travel_time(timing, push) / t_fl + tau[None, :])  # (nD, nt)
         along = travel[:, :, None] + (rel @ d)[None, :, :]  # (nD, nt, k)
         above = height[:, None] + rel[:, :, 2]  # (nt, k) each point above the top
         over = along <= edge + timing.flip_clearance  # over the platform, or within the margin of its edge
@@ -841,8 +855,8 @@ def build_plan(
         push = flip_push(timing, v_up)
         if timing.flip_schedule == "fixed":
             reach = D
-        else:  # the push travels too
-            reach = D + 0.5 * (D / t_fl) * push.time
+        else:  # the take-off travels too
+            reach = D + 0.5 * (D / t_fl) * min(flip_travel_time(timing, push), T_s)
         ground_land = _height(terrain, float(com0[0]) + reach * direction[0], float(com0[1]) + reach * direction[1])
         start_surface = ground_land + fall  # the platform top
         if not feet_down and z0 - (start_surface + z_nom) > timing.airborne_clearance:
@@ -866,11 +880,12 @@ def build_plan(
             # stroke, then back up to standing)
             T_p, e = push.time, push.extension
             v_h = D / t_fl
-            s_h = 0.5 * v_h * T_p  # travel along the direction in the push
+            T_h = min(flip_travel_time(timing, push), T_s)
+            s_h = 0.5 * v_h * T_h  # travel along the direction before take-off
             z_low = z_to - push.crouch
             z_knots += _eased(0.0, T_s - T_p, z_to, z_low, "smooth")
             z_knots += _eased(T_s - T_p, T_s, z_low, z_to + e, "accelerate")
-            along = [(T_s - T_p, 0.0), *_eased(T_s - T_p, T_s, 0.0, s_h, "accelerate")]
+            along = [(T_s - T_h, 0.0), *_eased(T_s - T_h, T_s, 0.0, s_h, "accelerate")]
             arc = np.linspace(0.0, t_fl, max(13, math.ceil(4.0 * t_fl / dt) + 1))[1:]
             z_arc = z_to + e + v_up * arc - 0.5 * g * arc * arc
             z_knots += [(T_s + float(a), float(z)) for a, z in zip(arc, z_arc, strict=True)]

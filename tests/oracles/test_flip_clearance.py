@@ -88,3 +88,35 @@ def test_take_off_and_touchdown_samples_bound_the_flight():
     assert in_contact[up - 1] and in_contact[down] and not in_contact[up:down].any()
     settle = oracle.query(task.start_state(oracle.robot, "settle", {}), "settle", {"v": 0.0}, horizon=20)
     assert settle.takeoff_sample() is None and settle.touchdown_sample() is None
+
+
+@pytest.mark.parametrize("name", ["prev", "mpc"])
+def test_a_take_off_that_travels_over_the_stance_is_one_the_soles_deliver(name):
+    """With the CoM over the feet until the push (``flip_travel="push"``), the flip's spin-up asks a moment
+    the soles cannot carry (Ξ_prev: 31 N·m undelivered); travelling from rest over a 0.5 s stance
+    (``"stance"``) puts the CoM ahead of the feet as the flip spins up, and the take-off's wrenches are
+    deliverable (within 1 N·m), still clear of the platform."""
+    from ogmp.oracles.consistency import phase_wrenches
+
+    task = get_task("dive")
+    worst = {}
+    for travel in ("push", "stance"):
+        timing = ModeTiming(flip_travel=travel, flip_stance=0.5)
+        oracle = make_oracle(name, timing=timing)
+        worst[travel] = 0.0
+        for direction in ("front", "left"):
+            params = {"direction": direction, "h": 1.3}
+            terrain = PlatformTerrain(1.3, FLIP_VECTORS[direction])
+            ref = oracle.query(task.start_state(oracle.robot, "flip", params), "flip", params, terrain, horizon=None)
+            worst[travel] = max(worst[travel], phase_wrenches(ref, oracle.robot).takeoff["foot_moment"])
+            report = replay_reference(ref, "dive", Platform(1.3, direction))
+            assert report.flight_contacts == 0
+            if travel == "stance":  # the CoM ahead of the feet along the travel at the last stance sample
+                j = ref.takeoff_sample() - 1
+                ahead = (ref.com_position[j, :2] - ref.foot_positions[j].mean(axis=0)[:2]) @ FLIP_VECTORS[direction]
+                assert ahead > 0.1
+    assert worst["stance"] <= 1.0
+    if name == "prev":
+        assert worst["push"] > 20.0
+    with pytest.raises(ValueError, match="flip_travel"):
+        ModeTiming(flip_travel="lean")
