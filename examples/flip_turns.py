@@ -1,6 +1,7 @@
 """Where a dive policy's flips go: per direction and platform height, one test episode each, its length, the
 turn about the commanded axis at its end (2π is a flip), the trunk's tilt then, the reference's touchdown
-step, and the spin about the flip's axis that the robot and the reference have at the reference's take-off.
+step, and the whole body's angular momentum about the flip's axis that the robot and the (SRB) reference
+have at the reference's take-off (the flip's spin: the trunk's rate there moves with the legs).
 
     python examples/flip_turns.py RUN_DIR [--checkpoint last.pt] [--heights 1.0 1.2 1.4] [--zero]
         [--oracle li|lqr|prev|mpc]
@@ -21,10 +22,10 @@ import pathlib
 
 import numpy as np
 
+from ogmp.analysis.landing import body_angular_momentum, reference_angular_momentum
 from ogmp.envs import TaskCore
 from ogmp.oracles import FLIP_DIRECTIONS
 from ogmp.oracles.modes import FLIP_VECTORS
-from ogmp.rotations import quat_to_matrix
 from ogmp.train import load_policy
 from ogmp.train.policy import policy_actions, reset_policy
 
@@ -50,7 +51,7 @@ def main() -> None:
     takeoff = [w.ref.takeoff_sample() for w in core.worlds]
     # the flip's axis: horizontal, across the travel (a front flip's +y), so that every flip spins positive
     axes = np.array([np.cross([0.0, 0.0, 1.0], [*FLIP_VECTORS[d], 0.0]) for d, _ in cases])
-    spin = np.full((len(cases), 2), np.nan)  # robot, reference [rad/s] at the reference's take-off sample
+    spin = np.full((len(cases), 2), np.nan)  # robot, reference [N·m·s] at the reference's take-off sample
     alive = np.ones(len(cases), dtype=bool)
     length = np.zeros(len(cases), dtype=int)
     turn, tilt, flipped = np.zeros(len(cases)), np.zeros(len(cases)), np.zeros(len(cases), dtype=bool)
@@ -59,9 +60,8 @@ def main() -> None:
         actions = np.zeros((len(cases), core.sim.nu)) if args.zero else policy_actions(policy, obs)
         obs, _, terminated, truncated, info = core.step(actions)
         for i in np.flatnonzero(alive & (np.array(takeoff) == k + 1)):  # the state after step k is sample k + 1
-            qpos, qvel = core.sim.state[i, core.sim.qpos_columns], core.sim.state[i, core.sim.qvel_columns]
-            omega = quat_to_matrix(qpos[3:7]) @ qvel[3:6]  # the free joint's angular velocity is body-frame
-            spin[i] = omega @ axes[i], core.worlds[i].ref.angular_velocity[k + 1] @ axes[i]
+            reference = reference_angular_momentum(core.worlds[i].ref, core, k + 1)
+            spin[i] = body_angular_momentum(core, int(i)) @ axes[i], reference @ axes[i]
         quat = core.sim.state[:, core.sim.qpos_columns][:, 3:7]
         now = np.degrees(np.arccos(np.clip(1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2), -1.0, 1.0)))
         length[alive] = k + 1
@@ -70,13 +70,13 @@ def main() -> None:
         if not alive.any():
             break
     print(f"{'direction':<9} {'height':>6} {'length':>6} {'touchdown':>9} {'turn':>6} {'tilt':>6}  flip"
-          "  take-off spin robot / reference [rad/s]")  # fmt: skip
+          "  take-off momentum robot / reference [N·m·s]")  # fmt: skip
     for i, (direction, height) in enumerate(cases):
         print(f"{direction:<9} {height:>6.2f} {length[i]:>6d} {touchdown[i]:>9d} {turn[i]:>6.2f} {tilt[i]:>6.1f}  "
               f"{'yes' if flipped[i] else 'no ':<4}  {spin[i, 0]:>6.2f} / {spin[i, 1]:.2f}")  # fmt: skip
     print(
-        f"mean |turn - 2π| {np.mean(np.abs(turn - 2 * np.pi)):.2f} rad; take-off spin robot / reference "
-        f"{np.nanmean(spin[:, 0]):.2f} / {np.nanmean(spin[:, 1]):.2f} rad/s"
+        f"mean |turn - 2π| {np.mean(np.abs(turn - 2 * np.pi)):.2f} rad; take-off momentum robot / reference "
+        f"{np.nanmean(spin[:, 0]):.2f} / {np.nanmean(spin[:, 1]):.2f} N·m·s"
     )
 
 

@@ -1,20 +1,28 @@
-"""What a robot's legs can stop: the drop test behind ``TaskConfig.landing_pose``.
+"""What a robot's legs can stop, and what a take-off gave it.
 
-The robot is dropped upright onto flat ground at a vertical speed, its PD targets held at one leg pose
-(the force profile's upright pose ``extension`` m over standing: :meth:`~ogmp.envs.TaskCore.stance_joints`),
-and the lowest base height that follows is read. A dive lands at 4-6 m/s; the paper's test env calls a
-base under 0.3 m a fall.
+The drop test behind ``TaskConfig.landing_pose``: the robot is dropped upright onto flat ground at a
+vertical speed, its PD targets held at one leg pose (the force profile's upright pose ``extension`` m over
+standing: :meth:`~ogmp.envs.TaskCore.stance_joints`), and the lowest base height that follows is read. A
+dive lands at 4-6 m/s; the paper's test env calls a base under 0.3 m a fall.
+
+A flip's spin is its whole body's angular momentum, not its trunk's angular velocity (in flight the legs'
+motion moves the trunk's rate, not the momentum): :func:`body_angular_momentum` reads it from MuJoCo,
+:func:`reference_angular_momentum` is the SRB reference's own (its Pinocchio-derived inertia).
 """
 
 from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 
 from ogmp.envs.core import TaskCore
+from ogmp.models.srb import SRBModel
+from ogmp.oracles import Reference
+from ogmp.rotations import quat_to_matrix
 
-__all__ = ["drop_lowest_base", "upright_leg_pose"]
+__all__ = ["body_angular_momentum", "drop_lowest_base", "reference_angular_momentum", "upright_leg_pose"]
 
 
 def upright_leg_pose(core: TaskCore, extension: float) -> np.ndarray:
@@ -50,3 +58,22 @@ def drop_lowest_base(core: TaskCore, joints: np.ndarray, speed: float, steps: in
         core.sim.step(targets)
         lowest = min(lowest, float(core.sim.state[world, core.sim.qpos_columns][2]))
     return lowest
+
+
+def body_angular_momentum(core: TaskCore, world: int) -> np.ndarray:
+    """World ``world``'s whole-body angular momentum ``(3,)`` [N·m·s] about its centre of mass, world
+    frame, at the current state (``mujoco.mj_subtreeVel`` over the floating base's subtree)."""
+    model, data = core.sim.models[world], core.sim.data(world)
+    mujoco.mj_subtreeVel(model, data)
+    return np.array(data.subtree_angmom[int(model.jnt_bodyid[0])], dtype=float)
+
+
+def reference_angular_momentum(ref: Reference, core: TaskCore, sample: int) -> np.ndarray:
+    """The SRB angular momentum ``(3,)`` [N·m·s] (world frame) of ``ref`` at ``sample``: its angular
+    velocity through the robot's single-rigid-body inertia (:meth:`SRBModel.from_robot`), turned to the
+    sample's orientation."""
+    if not 0 <= sample <= ref.horizon:
+        raise ValueError(f"sample: expected an int in [0, {ref.horizon}], got {sample!r}")
+    R = quat_to_matrix(ref.quaternion[sample])
+    inertia = R @ SRBModel.from_robot(core.robot).inertia_body @ R.T
+    return inertia @ np.asarray(ref.angular_velocity[sample], dtype=float)

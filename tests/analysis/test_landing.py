@@ -34,3 +34,30 @@ def test_bad_drop_inputs_are_named(core):
         drop_lowest_base(core, upright_leg_pose(core, 0.18)[:3], 4.0)
     with pytest.raises(ValueError, match="extension"):
         upright_leg_pose(core, float("nan"))
+
+
+def test_the_whole_body_momentum_of_a_rigid_spin_is_the_srb_inertia_times_the_rate(core):
+    """Spun rigidly at the nominal pose (base angular velocity only, joints still), MuJoCo's whole-body
+    angular momentum is the Pinocchio-derived SRB inertia times the rate (the same robot file, two
+    libraries: to 1e-4), and a flip reference's own momentum is its inertia times its rate."""
+    import numpy as np
+
+    from ogmp.analysis.landing import body_angular_momentum, reference_angular_momentum
+    from ogmp.models.srb import SRBModel
+
+    inertia = SRBModel.from_robot(core.robot).inertia_body
+    for omega in ([0.0, 9.0, 0.0], [-7.0, 0.0, 0.0], [2.0, -3.0, 1.0]):
+        qpos = core.nominal_q.copy()
+        qpos[:7] = [0.0, 0.0, 3.0, 1.0, 0.0, 0.0, 0.0]
+        qvel = np.zeros(core.sim.nv)
+        qvel[3:6] = omega  # body frame = world frame at the identity orientation
+        core.sim.reset(0, qpos=qpos, qvel=qvel)
+        expected = inertia @ np.array(omega)
+        np.testing.assert_allclose(body_angular_momentum(core, 0), expected, rtol=1e-4, atol=1e-6)
+    core.reset_world(0, seed=0, options={"direction": "back", "height": 1.2})
+    ref = core.worlds[0].ref
+    k = ref.takeoff_sample() + 2
+    L = reference_angular_momentum(ref, core, k)
+    assert np.dot(L, ref.angular_velocity[k]) > 0 and np.linalg.norm(L) > 2.0  # about 0.33 kg·m² × 9-10 rad/s
+    with pytest.raises(ValueError, match="sample"):
+        reference_angular_momentum(ref, core, ref.horizon + 1)
