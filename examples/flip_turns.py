@@ -48,10 +48,10 @@ def main() -> None:
         core.reset_world(i, seed=args.seed + i, options={"direction": direction, "height": height})
     reset_policy(policy)
     touchdown = [w.ref.touchdown_sample() for w in core.worlds]
-    takeoff = [w.ref.takeoff_sample() for w in core.worlds]
+    takeoff = np.array([w.ref.takeoff_sample() for w in core.worlds])
     # the flip's axis: horizontal, across the travel (a front flip's +y), so that every flip spins positive
     axes = np.array([np.cross([0.0, 0.0, 1.0], [*FLIP_VECTORS[d], 0.0]) for d, _ in cases])
-    spin = np.full((len(cases), 2), np.nan)  # robot, reference [N·m·s] at the reference's take-off sample
+    momentum = np.full((len(cases), 2), np.nan)  # robot, reference [N·m·s] at the reference's take-off sample
     alive = np.ones(len(cases), dtype=bool)
     length = np.zeros(len(cases), dtype=int)
     turn, tilt, flipped = np.zeros(len(cases)), np.zeros(len(cases)), np.zeros(len(cases), dtype=bool)
@@ -59,9 +59,9 @@ def main() -> None:
     for k in range(core.config.episode_steps):
         actions = np.zeros((len(cases), core.sim.nu)) if args.zero else policy_actions(policy, obs)
         obs, _, terminated, truncated, info = core.step(actions)
-        for i in np.flatnonzero(alive & (np.array(takeoff) == k + 1)):  # the state after step k is sample k + 1
+        for i in np.flatnonzero(alive & (takeoff == k + 1)):  # the state after step k is sample k + 1
             reference = reference_angular_momentum(core.worlds[i].ref, core, k + 1)
-            spin[i] = body_angular_momentum(core, int(i)) @ axes[i], reference @ axes[i]
+            momentum[i] = body_angular_momentum(core, int(i)) @ axes[i], reference @ axes[i]
         quat = core.sim.state[:, core.sim.qpos_columns][:, 3:7]
         now = np.degrees(np.arccos(np.clip(1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2), -1.0, 1.0)))
         length[alive] = k + 1
@@ -73,10 +73,10 @@ def main() -> None:
           "  take-off momentum robot / reference [N·m·s]")  # fmt: skip
     for i, (direction, height) in enumerate(cases):
         print(f"{direction:<9} {height:>6.2f} {length[i]:>6d} {touchdown[i]:>9d} {turn[i]:>6.2f} {tilt[i]:>6.1f}  "
-              f"{'yes' if flipped[i] else 'no ':<4}  {spin[i, 0]:>6.2f} / {spin[i, 1]:.2f}")  # fmt: skip
+              f"{'yes' if flipped[i] else 'no ':<4}  {momentum[i, 0]:>6.2f} / {momentum[i, 1]:.2f}")  # fmt: skip
     print(
         f"mean |turn - 2π| {np.mean(np.abs(turn - 2 * np.pi)):.2f} rad; take-off momentum robot / reference "
-        f"{np.nanmean(spin[:, 0]):.2f} / {np.nanmean(spin[:, 1]):.2f} N·m·s"
+        f"{np.nanmean(momentum[:, 0]):.2f} / {np.nanmean(momentum[:, 1]):.2f} N·m·s"
     )
 
 

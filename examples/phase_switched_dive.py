@@ -58,7 +58,7 @@ def main() -> None:
     reset_policy(landing)
     if takeoff is not None:
         reset_policy(takeoff)
-    spin = np.full((len(cases), 2), np.nan)  # robot, reference at the reference's take-off [N·m·s]
+    momentum = np.full((len(cases), 2), np.nan)  # robot, reference at the reference's take-off [N·m·s]
     gap = np.full(len(cases), np.nan)  # base to reference at the switch [m]
     alive = np.ones(len(cases), dtype=bool)
     lasted = np.zeros(len(cases), dtype=int)
@@ -71,7 +71,7 @@ def main() -> None:
         early = policy_actions(takeoff, obs) if takeoff is not None else np.zeros_like(late)
         obs, _, terminated, truncated, info = core.step(np.where((k < switch)[:, None], early, late))
         for i in np.flatnonzero(alive & (lift == k + 1)):  # the state after step k is sample k + 1
-            spin[i] = (
+            momentum[i] = (
                 body_angular_momentum(core, int(i)) @ axes[i],
                 reference_angular_momentum(refs[i], core, k + 1) @ axes[i],
             )
@@ -84,14 +84,14 @@ def main() -> None:
     header = f"{'direction':<9} {'height':>6} {'take-off L':>15} {'switch':>6} {'gap m':>6} {'lasted':>6}"
     print(f"{header} {'turn':>6}  flip")
     for i, (direction, height) in enumerate(cases):
-        print(f"{direction:<9} {height:>6.2f} {spin[i, 0]:>6.2f} / {spin[i, 1]:<5.2f} {switch[i]:>6d} {gap[i]:>6.3f} "
-              f"{lasted[i]:>6d} {turn[i]:>6.2f}  {'yes' if flipped[i] else 'no'}")  # fmt: skip
+        print(f"{direction:<9} {height:>6.2f} {momentum[i, 0]:>6.2f} / {momentum[i, 1]:<5.2f} {switch[i]:>6d} "
+              f"{gap[i]:>6.3f} {lasted[i]:>6d} {turn[i]:>6.2f}  {'yes' if flipped[i] else 'no'}")  # fmt: skip
     by_direction = ", ".join(
         f"{d} {sum(bool(flipped[i]) for i, (d2, _) in enumerate(cases) if d2 == d)}" for d in FLIP_DIRECTIONS
     )
-    mean_spin = f"{np.nanmean(spin[:, 0]):.2f} / {np.nanmean(spin[:, 1]):.2f}"
+    mean_momentum = f"{np.nanmean(momentum[:, 0]):.2f} / {np.nanmean(momentum[:, 1]):.2f}"
     print(f"landed {int(flipped.sum())} of {len(cases)} ({by_direction}); mean lasted {lasted.mean():.1f} steps; "
-          f"take-off momentum robot / reference {mean_spin} N·m·s")  # fmt: skip
+          f"take-off momentum robot / reference {mean_momentum} N·m·s")  # fmt: skip
 
 
 if __name__ == "__main__":

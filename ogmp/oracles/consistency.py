@@ -35,6 +35,7 @@ from ogmp.rotations import (
     quat_multiply,
     quat_to_matrix,
     rotvec_from_quat,
+    skew,
 )
 
 Array = NDArray[np.float64]
@@ -310,6 +311,28 @@ def phase_wrenches(ref: Reference, robot: RobotModel, *, mu: float = 0.5) -> Pha
     return PhaseWrenchReport(summary(takeoff), summary(landing), planned)
 
 
+def _line_foot_rows(n_var: int, col: int, heading: Array, mu: float, robot: RobotModel) -> list[Array]:
+    """Rows ``a`` of ``a · x ≤ 0`` (length ``n_var``) that keep one foot's wrench, variables ``x[col:col+3]``
+    its force (world frame) and ``x[col+3:col+6]`` its moment (``heading``'s axes), in the friction pyramid
+    along ``heading``'s x and y axes and its moment on the line foot: ``|τ_x| ≤ foot_half_width · f_z``,
+    ``|τ_y| ≤ foot_half_length · f_z``, ``|τ_z| ≤ μ foot_half_length / 2 · f_z``."""
+    l, w = float(robot.foot_half_length), float(robot.foot_half_width)
+    z = np.array([0.0, 0.0, 1.0])
+    rows = []
+    for axis in (heading[:, 0], heading[:, 1]):
+        for sign in (1.0, -1.0):
+            row = np.zeros(n_var)
+            row[col : col + 3] = sign * axis - mu * z
+            rows.append(row)
+    for j, lim in ((0, w), (1, l), (2, mu * l / 2)):
+        for sign in (1.0, -1.0):
+            row = np.zeros(n_var)
+            row[col + 3 + j] = sign
+            row[col + 2] = -lim
+            rows.append(row)
+    return rows
+
+
 def undeliverable_moment(force: Array, moment: Array, arms: Array, heading: Array, robot: RobotModel, *,
                          mu: float = 0.5) -> float:  # fmt: skip
     """How much [N·m] of a total wrench on the body the stance feet cannot deliver: the smallest norm of
@@ -326,29 +349,15 @@ def undeliverable_moment(force: Array, moment: Array, arms: Array, heading: Arra
     k = len(arms)
     if k == 0:
         return float(np.linalg.norm(moment))
-    l, w = float(robot.foot_half_length), float(robot.foot_half_width)
-    z = np.array([0.0, 0.0, 1.0])
     n_var = 6 * k + 12  # per foot f (world), τ (heading frame); force slack ±, moment slack ±
     A_eq = np.zeros((6, n_var))
-    A_ub, b_ub = [], []
+    A_ub: list[Array] = []
     for i, r in enumerate(arms):
         c = 6 * i
         A_eq[:3, c : c + 3] = np.eye(3)
-        A_eq[3:, c : c + 3] = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        A_eq[3:, c : c + 3] = skew(r)
         A_eq[3:, c + 3 : c + 6] = heading
-        for axis in (heading[:, 0], heading[:, 1]):
-            for sign in (1.0, -1.0):
-                row = np.zeros(n_var)
-                row[c : c + 3] = sign * axis - mu * z
-                A_ub.append(row)
-                b_ub.append(0.0)
-        for j, lim in ((0, w), (1, l), (2, mu * l / 2)):
-            for sign in (1.0, -1.0):
-                row = np.zeros(n_var)
-                row[c + 3 + j] = sign
-                row[c + 2] = -lim
-                A_ub.append(row)
-                b_ub.append(0.0)
+        A_ub += _line_foot_rows(n_var, c, heading, mu, robot)
     s = 6 * k
     A_eq[:3, s : s + 3], A_eq[:3, s + 3 : s + 6] = np.eye(3), -np.eye(3)
     A_eq[3:, s + 6 : s + 9], A_eq[3:, s + 9 : s + 12] = np.eye(3), -np.eye(3)
@@ -358,7 +367,7 @@ def undeliverable_moment(force: Array, moment: Array, arms: Array, heading: Arra
     bounds = [(None, None), (None, None), (0.0, None), (None, None), (None, None), (None, None)] * k
     bounds += [(0.0, None)] * 12
     b_eq = np.concatenate([np.asarray(force, dtype=float), np.asarray(moment, dtype=float)])
-    result = linprog(cost, A_ub=np.array(A_ub), b_ub=np.zeros(len(b_ub)), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
+    result = linprog(cost, A_ub=np.array(A_ub), b_ub=np.zeros(len(A_ub)), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
                      method="highs")  # fmt: skip
     if not result.success:  # cannot happen (the slacks make every wrench feasible); report it all undelivered
         return float(np.linalg.norm(moment))
@@ -412,34 +421,19 @@ def landing_spin(ref: Reference, robot: RobotModel, *, mu: float = 0.5, toleranc
     offset = com[2] - feet[:, 2] - float(robot.nominal_com_height)
     bounds_f = force_profile(robot).per_foot(offset)
     Rh = _heading_matrix(ref.quaternion[k_td])
-    l, w = float(robot.foot_half_length), float(robot.foot_half_width)
     # variables per foot: [f (3, world), τ (3, foot frame)]; maximise −axis · Σ (r × f + Rh τ)
-    cost, A_ub, b_ub, bounds = [], [], [], []
+    cost, A_ub, bounds = [], [], []
     n_var = 6 * int(in_contact.sum())
     col = 0
     for i in np.flatnonzero(in_contact):
         r = feet[i] - com
-        skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-        cost += list(axis @ skew) + list(axis @ Rh)  # the moment about the axis; minimised: it opposes ω
-        t1, t2 = Rh[:, 0], Rh[:, 1]
-        for row in (t1 - mu * np.array([0, 0, 1.0]), -t1 - mu * np.array([0, 0, 1.0]),
-                    t2 - mu * np.array([0, 0, 1.0]), -t2 - mu * np.array([0, 0, 1.0])):  # fmt: skip
-            a = np.zeros(n_var)
-            a[col : col + 3] = row
-            A_ub.append(a)
-            b_ub.append(0.0)
-        for j, lim in ((0, w), (1, l), (2, mu * l / 2)):  # |τ_j| ≤ lim f_z
-            for sign in (1.0, -1.0):
-                a = np.zeros(n_var)
-                a[col + 3 + j] = sign
-                a[col + 2] = -lim
-                A_ub.append(a)
-                b_ub.append(0.0)
+        cost += list(axis @ skew(r)) + list(axis @ Rh)  # the moment about the axis; minimised: it opposes ω
+        A_ub += _line_foot_rows(n_var, col, Rh, mu, robot)
         bounds += [(None, None), (None, None), (0.0, float(bounds_f[i])), (None, None), (None, None), (None, None)]
         col += 6
     if n_var == 0:
         return None
-    result = linprog(np.array(cost), A_ub=np.array(A_ub), b_ub=np.array(b_ub), bounds=bounds, method="highs")
+    result = linprog(np.array(cost), A_ub=np.array(A_ub), b_ub=np.zeros(len(A_ub)), bounds=bounds, method="highs")
     moment = -float(result.fun) if result.success else 0.0
     R = quat_to_matrix(ref.quaternion[k_td])
     inertia = float(axis @ (R @ SRBModel.from_robot(robot).inertia_body @ R.T) @ axis)

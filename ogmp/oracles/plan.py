@@ -332,7 +332,7 @@ def flip_push(timing: ModeTiming, takeoff_speed: float) -> FlipPush:
 def flip_travel_time(timing: ModeTiming, push: FlipPush) -> float:
     """The time [s] before take-off over which the clearance schedule's flip accelerates along its
     direction from rest (``timing.flip_travel``): the push's, or the whole take-off stance's."""
-    return push.time if timing.flip_travel == "push" else max(timing.flip_stance, push.time)
+    return push.time if timing.flip_travel == "push" else timing.flip_stance  # the push is within the stance
 
 
 def flip_rate(timing: ModeTiming, push: FlipPush, flight_time: float) -> float:
@@ -853,10 +853,11 @@ def build_plan(
             T_s = math.ceil(T_s / dt - 1e-9) * dt
         v_up, D = flip_v, flip_D
         push = flip_push(timing, v_up)
+        T_h = min(flip_travel_time(timing, push), T_s)  # the travel's acceleration before take-off (clearance)
         if timing.flip_schedule == "fixed":
             reach = D
         else:  # the take-off travels too
-            reach = D + 0.5 * (D / t_fl) * min(flip_travel_time(timing, push), T_s)
+            reach = D + 0.5 * (D / t_fl) * T_h
         ground_land = _height(terrain, float(com0[0]) + reach * direction[0], float(com0[1]) + reach * direction[1])
         start_surface = ground_land + fall  # the platform top
         if not feet_down and z0 - (start_surface + z_nom) > timing.airborne_clearance:
@@ -880,7 +881,6 @@ def build_plan(
             # stroke, then back up to standing)
             T_p, e = push.time, push.extension
             v_h = D / t_fl
-            T_h = min(flip_travel_time(timing, push), T_s)
             s_h = 0.5 * v_h * T_h  # travel along the direction before take-off
             z_low = z_to - push.crouch
             z_knots += _eased(0.0, T_s - T_p, z_to, z_low, "smooth")
