@@ -5,7 +5,8 @@ replays the same seeds and actions and requires bitwise-identical observations, 
 ends (on one machine: another CPU may round differently, and then the file is regenerated there).
 Re-recorded: when the flips began to clear the platform (ModeTiming.flip_schedule "clearance"), when
 lqr and prev moved to the time-varying law over the contact schedule (law="schedule"), and when the plans
-got their push-offs, ballistic hops and landings and the MPC the legs' force bound (the references issue).
+got their push-offs, ballistic hops and landings and the MPC the legs' force bound (the references issue),
+and when the joints got their armature (0.01 kg·m², the standing robot chattered at the 2 ms step).
 The file pins behaviour across refactors: a change that *means* to change what the environments
 compute (a new reference, a new reward) regenerates it with this script and says so in its commit.
 """

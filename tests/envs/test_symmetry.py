@@ -69,7 +69,11 @@ def test_a_mirrored_action_sequence_mirrors_the_rollout_exactly_on_the_symmetris
 
 def test_on_the_packaged_biped_the_mirror_holds_within_its_legs_asymmetry():
     """Its right hip bodies are 1-8 % off the left's inertia: over the first 10 steps (the stance on the
-    platform) the mirrored rollout stays within 0.05 of the other (measured: 0.011)."""
-    errors = [np.abs(m - o).max() for m, o in _mirrored_pair(None, steps=10)]
-    assert max(errors) < 0.05
+    platform) the mirrored rollout stays within 0.15 of the other (measured: 0.105, one joint velocity of
+    about 0.7 rad/s at step 4, then under 0.05; 0.011 before the joints had armature), and within 0.01 on
+    average (a sign error in the map would be of the size of the values themselves)."""
+    errors = [np.abs(m - o) for m, o in _mirrored_pair(None, steps=10)]
+    assert max(e.max() for e in errors) < 0.15
+    assert np.mean([e.mean() for e in errors]) < 0.01
+    errors = [e.max() for e in errors]
     assert max(errors) > 1e-6  # the asymmetry is real: not the symmetrised variant by accident

@@ -6,7 +6,8 @@ gave there, re-recorded when the references changed on purpose (the flip clearan
 linear backends' law over the contact schedule, the plans' push-offs, ballistic hops and landings, the
 flip landing's shorter stroke, its spin stopped over the landing stance, then again within the
 touchdown's step; re-plans told by the env that the feet touch the ground) and when evaluation began to
-stratify its dive episodes by direction and to count every episode it starts.
+stratify its dive episodes by direction and to count every episode it starts, and when the joints got
+their armature.
 """
 
 from __future__ import annotations

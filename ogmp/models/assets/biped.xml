@@ -19,7 +19,12 @@
   <option timestep="0.001" integrator="implicitfast" solver="Newton"/>
 
   <default>
-    <joint damping="0.1" frictionloss="0.1"/>
+    <!-- armature: the reflected rotor inertia of a geared actuator of the A1 class that HECTOR's legs use
+         (MuJoCo Menagerie's unitree_a1 gives its joints 0.01 kg·m²). Without it the ankle's effective
+         inertia is 0.4 g·m² and its PD servo (kp 200) chatters at the envs' 2 ms physics step: the standing
+         robot rocks by 14 degrees and walks backwards, where at a converged 0.5 ms step it stands still.
+         The free joint takes no armature. -->
+    <joint damping="0.1" frictionloss="0.1" armature="0.01"/>
     <!-- Robot geoms: contype 0 / conaffinity 1 collide with anything of contype 1 (floor, terrain)
          but never with each other. They never add mass. -->
     <geom contype="0" conaffinity="1" mass="0" rgba="0.55 0.6 0.7 1"/>
