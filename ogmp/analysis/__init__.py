@@ -6,6 +6,7 @@
   (:mod:`ogmp.analysis.grid`, any ``TrainConfig`` fields: the hyperparameter studies use it too);
 * figures and tables (:mod:`ogmp.analysis.plots`);
 * what the robot's legs can stop in a landing (:mod:`ogmp.analysis.landing`: the drop test).
+* whether the physics step is converged for a robot (:mod:`ogmp.analysis.physics`: the standing check).
 
 The paper's other analyses (agility table, mode-parameter heatmaps, latent reachability) belong here.
 """

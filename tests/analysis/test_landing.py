@@ -1,7 +1,9 @@
-"""The drop test behind the straight landing pose (``ogmp.analysis.landing``), in MuJoCo."""
+"""The drop test behind the straight landing pose (``ogmp.analysis.landing``) and the standing check
+(``ogmp.analysis.physics``), in MuJoCo."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from ogmp.analysis.landing import drop_lowest_base, upright_leg_pose
@@ -42,8 +44,6 @@ def test_the_whole_body_momentum_of_a_rigid_spin_is_the_srb_inertia_times_the_ra
     """Spun rigidly at the nominal pose (base angular velocity only, joints still), MuJoCo's whole-body
     angular momentum is the Pinocchio-derived SRB inertia times the rate (the same robot file, two
     libraries: to 1e-4), and a flip reference's own momentum is its inertia times its rate."""
-    import numpy as np
-
     from ogmp.analysis.landing import body_angular_momentum, reference_angular_momentum
     from ogmp.models.srb import SRBModel
 
@@ -63,3 +63,26 @@ def test_the_whole_body_momentum_of_a_rigid_spin_is_the_srb_inertia_times_the_ra
     assert np.dot(L, ref.angular_velocity[k]) > 0 and np.linalg.norm(L) > 2.0  # about 0.33 kg·m² × 9-10 rad/s
     with pytest.raises(ValueError, match="sample"):
         reference_angular_momentum(ref, core, ref.horizon + 1)
+
+
+def test_the_standing_robot_stands_still_at_the_envs_step_as_at_a_converged_one():
+    """At the envs' 2 ms physics step the standing robot does what it does at 0.5 ms (the paper's step):
+    it settles and stays. (Without the joints' armature the ankle servo chattered at 2 ms: the robot rocked
+    by 15 degrees and walked 0.3 m backwards in 5 s.)"""
+    from ogmp.analysis.physics import standing_still
+
+    config = TaskConfig.dive()
+    at_env_step = standing_still(timestep=config.timestep, kp=config.kp, kv=config.kv)
+    converged = standing_still(timestep=0.0005, kp=config.kp, kv=config.kv)
+    assert at_env_step.pitch_range_deg < 0.5  # still over the last second
+    np.testing.assert_allclose(at_env_step.base_position, converged.base_position, atol=0.01)
+    assert abs(at_env_step.pitch_mean_deg - converged.pitch_mean_deg) < 1.0
+
+
+def test_bad_standing_inputs_are_named():
+    from ogmp.analysis.physics import standing_still
+
+    for field, kwargs in (("timestep", {"timestep": 0.0}), ("kp", {"kp": float("nan")}), ("kv", {"kv": -1.0}),
+                          ("seconds", {"seconds": 0.5})):  # fmt: skip
+        with pytest.raises(ValueError, match=field):
+            standing_still(**kwargs)

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from ogmp.envs import Scene, TaskConfig, platform_boxes
+from ogmp.envs import Scene, platform_boxes
 from ogmp.envs.sim import BatchedSim
 from ogmp.rotations import quat_from_rotvec, quat_to_matrix
 
@@ -128,35 +128,3 @@ def test_one_base_state_equals_the_batch(scene):
     sim.step(np.random.default_rng(3).normal(0, 0.3, (3, 10)))
     for world in range(3):
         np.testing.assert_allclose(sim.base_state(world), sim.base_states()[world], atol=1e-14)
-
-
-def _stand(timestep: float, seconds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
-    """The packaged biped at its nominal crouch on flat ground, its joint servos at the envs' default gains
-    holding that pose: the base position ``(3,)`` at the end and its pitch [deg] over the last second."""
-    config = TaskConfig.dive()
-    model = Scene(max_boxes=1, timestep=timestep).model()
-    model.actuator_gainprm[:, 0] = config.kp
-    model.actuator_biasprm[:, 1] = -config.kp
-    model.actuator_biasprm[:, 2] = -config.kv
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, model.key("nominal").id)
-    data.ctrl[:] = data.qpos[7:]
-    steps = round(seconds / timestep)
-    pitch = []
-    for k in range(steps):
-        mujoco.mj_step(model, data)
-        if k >= steps - round(1.0 / timestep):
-            rotation = data.xmat[1].reshape(3, 3)
-            pitch.append(np.degrees(np.arctan2(rotation[0, 2], rotation[2, 2])))
-    return data.qpos[:3].copy(), np.array(pitch)
-
-
-def test_the_standing_robot_stands_still_at_the_envs_step_as_at_a_converged_one():
-    """At the envs' 2 ms physics step the standing robot does what it does at 0.5 ms (the paper's step):
-    it settles and stays. (Without the joints' armature the ankle servo chattered at 2 ms: the robot rocked
-    by 14 degrees and walked 0.3 m backwards in 5 s.)"""
-    base, pitch = _stand(TaskConfig.dive().timestep)
-    converged_base, converged_pitch = _stand(0.0005)
-    assert np.ptp(pitch) < 0.5  # still over the last second
-    np.testing.assert_allclose(base, converged_base, atol=0.01)
-    assert abs(pitch.mean() - converged_pitch.mean()) < 1.0
