@@ -1,6 +1,6 @@
 """Is MuJoCo's step small enough for this robot? Stand it at its nominal pose at several physics steps.
 
-    python examples/standing_check.py [--robot FILE.xml] [--timesteps 0.002 0.001 0.0005] [--kp 200 --kv 4]
+    python examples/standing_check.py [--robot FILE.xml] [--timesteps 0.002 0.001 0.0005] [--kp KP --kv KV]
 
 Per step: the trunk's pitch over the last second (range and mean) and where the base ended, against the
 smallest step given (taken as converged). A range of more than a fraction of a degree, or a base that
@@ -21,8 +21,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robot", default=None, help="the robot's MJCF (default: the packaged biped)")
     parser.add_argument("--timesteps", type=float, nargs="+", default=[0.002, 0.001, 0.0005])
-    parser.add_argument("--kp", type=float, default=200.0)
-    parser.add_argument("--kv", type=float, default=4.0)
+    parser.add_argument("--kp", type=float, default=None, help="servo gain [N·m/rad] (default: the envs')")
+    parser.add_argument("--kv", type=float, default=None, help="servo damping [N·m·s/rad] (default: the envs')")
     parser.add_argument("--seconds", type=float, default=3.0)
     args = parser.parse_args()
     results = [

@@ -6,7 +6,7 @@ without armature) the servos chatter instead: the robot rocks and walks. :func:`
 plain MuJoCo model (no task, no oracle) at a given step, so that the envs' step can be compared with a
 converged one (the paper's 0.5 ms)::
 
-    >>> at_env_step = standing_still(timestep=0.002)         # doctest: +SKIP
+    >>> at_env_step = standing_still()                       # doctest: +SKIP
     >>> converged = standing_still(timestep=0.0005)          # doctest: +SKIP
     >>> at_env_step.pitch_range_deg, converged.pitch_range_deg   # doctest: +SKIP
 """
@@ -20,7 +20,7 @@ import os
 import mujoco
 import numpy as np
 
-from ogmp.envs import Scene
+from ogmp.envs import Scene, TaskConfig
 
 __all__ = ["Standing", "standing_still"]
 
@@ -39,14 +39,19 @@ class Standing:
 def standing_still(
     robot_file: str | os.PathLike | None = None,
     *,
-    timestep: float = 0.002,
-    kp: float = 200.0,
-    kv: float = 4.0,
+    timestep: float | None = None,
+    kp: float | None = None,
+    kv: float | None = None,
     seconds: float = 3.0,
 ) -> Standing:
     """Stand the robot of ``robot_file`` (default: the packaged biped) at its ``nominal`` keyframe on flat
     ground for ``seconds`` [s] of MuJoCo at ``timestep`` [s], its position servos at gains ``kp``
-    [N·m/rad] and ``kv`` [N·m·s/rad] (the envs' defaults) holding the keyframe's joint pose."""
+    [N·m/rad] and ``kv`` [N·m·s/rad] holding the keyframe's joint pose (``None``: the envs' defaults,
+    :class:`~ogmp.envs.TaskConfig`'s)."""
+    envs = TaskConfig.dive()
+    timestep = envs.timestep if timestep is None else timestep
+    kp = envs.kp if kp is None else kp
+    kv = envs.kv if kv is None else kv
     for name, value in (("timestep", timestep), ("kp", kp), ("seconds", seconds)):
         if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
             raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
@@ -54,10 +59,9 @@ def standing_still(
         raise ValueError(f"kv: must be a non-negative finite number, got {kv!r}")
     if seconds < 1.0 + timestep:
         raise ValueError(f"seconds: must exceed the last second that is measured, got {seconds!r}")
-    model = Scene(max_boxes=1, timestep=timestep, robot_file=robot_file).model()
-    model.actuator_gainprm[:, 0] = kp
-    model.actuator_biasprm[:, 1] = -kp
-    model.actuator_biasprm[:, 2] = -kv
+    scene = Scene(max_boxes=1, timestep=timestep, robot_file=robot_file)
+    scene.set_servo_gains(kp, kv)
+    model = scene.model()
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("nominal").id)
     data.ctrl[:] = data.qpos[7:]

@@ -369,10 +369,7 @@ class TaskCore:
         self.config = config
         self.task = get_task(config.task)
         scene = Scene(max_boxes=self.task.max_boxes, timestep=config.timestep, robot_file=config.robot_file)
-        model = scene.template
-        model.actuator_gainprm[:, 0] = config.kp
-        model.actuator_biasprm[:, 1] = -config.kp
-        model.actuator_biasprm[:, 2] = -config.kv
+        scene.set_servo_gains(config.kp, config.kv)
         self.sim = BatchedSim(n_worlds, scene, control_dt=config.control_dt, nthread=nthread)
         self.n_worlds = n_worlds
         robot = None if config.robot_file is None else RobotModel.from_file(config.robot_file)

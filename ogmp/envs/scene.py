@@ -130,6 +130,13 @@ class Scene:
         """A fresh copy of the scene's model (every box parked, the ground plane at 0)."""
         return copy.deepcopy(self.template)
 
+    def set_servo_gains(self, kp: float, kv: float) -> None:
+        """Make every actuator of the template (and of the models copied from it afterwards) a position servo
+        ``kp (q_target − q) − kv q̇`` [N·m], gains ``kp`` [N·m/rad] and ``kv`` [N·m·s/rad]."""
+        self.template.actuator_gainprm[:, 0] = kp
+        self.template.actuator_biasprm[:, 1] = -kp
+        self.template.actuator_biasprm[:, 2] = -kv
+
     def set_terrain(self, model: mujoco.MjModel, boxes: ArrayLike, ground: float = 0.0) -> None:
         """Place ``boxes (k, 6)`` = ``[cx, cy, cz, hx, hy, hz]`` (centre and half-sizes, m) in ``model``
         and the ground plane at height ``ground``; the remaining boxes are parked."""

@@ -71,9 +71,9 @@ def test_the_standing_robot_stands_still_at_the_envs_step_as_at_a_converged_one(
     by 15 degrees and walked 0.3 m backwards in 5 s.)"""
     from ogmp.analysis.physics import standing_still
 
-    config = TaskConfig.dive()
-    at_env_step = standing_still(timestep=config.timestep, kp=config.kp, kv=config.kv)
-    converged = standing_still(timestep=0.0005, kp=config.kp, kv=config.kv)
+    at_env_step = standing_still()  # the envs' step and servo gains
+    assert at_env_step.timestep == TaskConfig.dive().timestep
+    converged = standing_still(timestep=0.0005)
     assert at_env_step.pitch_range_deg < 0.5  # still over the last second
     np.testing.assert_allclose(at_env_step.base_position, converged.base_position, atol=0.01)
     assert abs(at_env_step.pitch_mean_deg - converged.pitch_mean_deg) < 1.0
