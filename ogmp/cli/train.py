@@ -195,6 +195,10 @@ def main(argv: list[str] | None = None) -> None:
         help="--landing-pose straight: samples the straight legs are held after the touchdown",
     )  # fmt: skip
     parser.add_argument(
+        "--action-prior", default=defaults.action_prior, metavar="FILE",
+        help="dive: an open-loop prior (.npz, examples/open_loop_prior.py) added to the action; the run keeps a copy",
+    )  # fmt: skip
+    parser.add_argument(
         "--angular-velocity-weight", type=non_negative_float, default=defaults.angular_velocity_weight,
         help="add w·exp(-0.1·‖ω − ω_ref‖) to the reward (the base's angular velocity; 0: the paper's reward)",
     )  # fmt: skip
@@ -263,6 +267,7 @@ def main(argv: list[str] | None = None) -> None:
         action_lead=args.action_lead,
         landing_pose=args.landing_pose,
         landing_hold=args.landing_hold,
+        action_prior=args.action_prior,
         angular_velocity_weight=args.angular_velocity_weight,
         timing=dict(args.timing),
         zero_init_actor=args.zero_init_actor,

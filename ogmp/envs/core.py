@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.envs import kernels
+from ogmp.envs.prior import OpenLoopPrior
 from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
 from ogmp.models import RobotModel
@@ -164,6 +165,11 @@ class TaskConfig:
     legs stops with its base at 0.63-0.65 m; holding the take-off's pose (0.15 m over standing) its base
     sinks to 0.19-0.53 m, holding 0.10 m to 0.10-0.38 m (``examples/landing_drop.py``): a dive's landing
     at 4-6 m/s is stopped by straight legs and the contact, not by the knees' 50 N·m.
+
+    ``action_prior``: the path of an open-loop prior (:class:`~ogmp.envs.prior.OpenLoopPrior`, a dive's
+    joint-target offsets per direction and platform height from the true start), added to the action
+    on top of ``action_offset``, so that a zero action replays the prior (a direction it does not hold
+    gets none); ``None`` (the paper's) adds none.
     """
 
     task: str = "dive"
@@ -224,6 +230,7 @@ class TaskConfig:
     action_lead: int = 0
     landing_pose: str = "stance"
     landing_hold: int = 4
+    action_prior: str | None = None
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -318,6 +325,11 @@ class TaskConfig:
             raise ValueError(f"landing_hold: must be a non-negative integer of samples, got {self.landing_hold!r}")
         if self.action_offset not in ACTION_OFFSETS:
             raise ValueError(f"action_offset: expected one of {ACTION_OFFSETS}, got {self.action_offset!r}")
+        if self.action_prior is not None:
+            if self.task != "dive":
+                raise ValueError(f"action_prior: open-loop priors are per dive variant; task is {self.task!r}")
+            if not pathlib.Path(self.action_prior).is_file():
+                raise ValueError(f"action_prior: no prior file at {self.action_prior!r}")
 
     @classmethod
     def for_task(cls, task: str, **overrides: Any) -> TaskConfig:
@@ -419,6 +431,15 @@ class TaskCore:
         self._history = np.zeros((N, config.history, n_prop + self.sim.nu), dtype=np.float32)
         self._last_proprio = np.zeros((N, n_prop), dtype=np.float32)
         self._stance_pose = None  # joint positions over the legs' extension, for RSI in stance (lazy)
+        # the open-loop prior: each world's offsets per step from its true start, and that start's step
+        self.prior = None if config.action_prior is None else OpenLoopPrior.load(config.action_prior)
+        if self.prior is not None and self.prior.n_actions != self.sim.nu:
+            raise ValueError(
+                f"action_prior: the prior has {self.prior.n_actions} joint targets, the robot {self.sim.nu}"
+            )
+        span = 0 if self.prior is None else self.prior.span
+        self._prior_actions = np.zeros((N, span + 1, self.sim.nu))
+        self._prior_origin = np.zeros(N, dtype=np.int64)
         self._legs = None  # each leg's actuators and geometry at the nominal pose, the control ranges (lazy)
 
     def _mode_size(self) -> int:
@@ -455,6 +476,10 @@ class TaskCore:
         qpos = options.get("qpos", qpos)
         self.sim.reset(i, qpos=qpos, qvel=options.get("qvel"))
         self.steps[i] = 0
+        self._prior_origin[i] = 0
+        if self.prior is not None:  # a direction the prior does not hold gets no offset
+            held = world.variant.direction in self.prior.directions
+            self._prior_actions[i] = self.prior.sequence(world.variant.direction, world.variant.height) if held else 0.0
         self._start_x[i] = self.sim.state[i, self.sim.qpos_columns][0]
         axis = self.task.commanded_turn_axis(world.variant)
         self._turn_axis[i] = 0.0 if axis is None else axis
@@ -514,6 +539,7 @@ class TaskCore:
         low, high = self.config.rsi_window
         first = min(math.floor(low * span), span - 1)
         j = int(world.rng.integers(first, max(math.ceil(high * span), first + 1))) if sample is None else sample
+        self._prior_origin[i] = -j  # the open-loop prior runs on as from the true start
         while j >= ref.horizon:  # further along the chain: query from the reference's end, as a re-plan would
             j -= ref.horizon
             self._replan(i, state=ref.states()[-1])
@@ -530,6 +556,8 @@ class TaskCore:
         offset = self.config.action_offset == "reference"  # the leg pose is kept per query only then
         if offset:  # the joints where the zero action holds them (in flight too: no swing at the start)
             qpos[7:] = self._ref_joints[i, j]
+        if self.prior is not None:  # with the prior's offset at that step
+            qpos[7:] += self._prior_actions[i, min(j, self._prior_actions.shape[1] - 1)]
         elif ref.contact[j].any():
             qpos[7:] = self.reference_joints(ref, i)[j]
         qvel = np.zeros(self.sim.nv)
@@ -784,9 +812,13 @@ class TaskCore:
             raise ValueError("action: joint targets must be finite")
         if self.config.action_offset == "reference":  # the pose of the sample this step heads for
             j = np.minimum(self.steps + 1 + self.config.action_lead - self.ref_starts, self._ref_horizon)
-            self.sim.step(actions + self._ref_joints[self._rows, j])
+            targets = actions + self._ref_joints[self._rows, j]
         else:
-            self.sim.step(actions)
+            targets = actions
+        if self.prior is not None:
+            k = np.minimum(self.steps - self._prior_origin, self._prior_actions.shape[1] - 1)
+            targets = targets + self._prior_actions[self._rows, k]
+        self.sim.step(targets)
         self.steps += 1
         rewards, terms = self.reward(actions)
         terminated = self.terminated(rewards, terms)

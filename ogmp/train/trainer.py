@@ -31,6 +31,9 @@ from ogmp.tasks import get_task
 from ogmp.train.rollout import Controller, Episode, collect_episodes, policy_controller
 from ogmp.train.rsl_env import RslVecEnv
 
+#: the name of a run's own copy of its open-loop prior (TrainConfig.action_prior)
+PRIOR_FILE = "action_prior.npz"
+
 __all__ = [
     "EvalResult",
     "RunSetupError",
@@ -124,6 +127,9 @@ class TrainConfig:
     # the action offset's leg pose around touchdowns (TaskConfig.landing_pose: "stance" or "straight")
     landing_pose: str = "stance"
     landing_hold: int = 4
+    # TaskConfig.action_prior: an open-loop prior file (ogmp.train.open_loop) added to the action; the run
+    # keeps its own copy (action_prior.npz, named relative to the run directory in config.json)
+    action_prior: str | None = None
     # TaskConfig.angular_velocity_weight: a reward term on the base's angular velocity (0: the paper's)
     angular_velocity_weight: float = 0.0
     # TaskConfig.timing: the oracle plan's ModeTiming fields changed by name
@@ -241,7 +247,7 @@ class TrainConfig:
                                      "transition_grace": tuple(self.transition_grace),
                                      "action_offset": self.action_offset,
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,
-                                     "landing_hold": self.landing_hold,
+                                     "landing_hold": self.landing_hold, "action_prior": self.action_prior,
                                      "angular_velocity_weight": self.angular_velocity_weight,
                                      "timing": dict(self.timing),
                                      **self.env_overrides}  # fmt: skip
@@ -420,6 +426,9 @@ def _read_config(run_dir: pathlib.Path, **overrides: Any) -> TrainConfig:
         encoder = (saved.get("env_overrides") or {}).get("encoder")
         if isinstance(encoder, str) and not pathlib.Path(encoder).is_absolute() and (run_dir / encoder).is_file():
             saved["env_overrides"] = {**saved["env_overrides"], "encoder": str(run_dir / encoder)}  # a shipped one
+        prior = saved.get("action_prior")
+        if isinstance(prior, str) and not pathlib.Path(prior).is_absolute() and (run_dir / prior).is_file():
+            saved["action_prior"] = str(run_dir / prior)  # the run's own copy
         if saved.get("observations"):
             saved["observations"] = tuple(saved["observations"])  # JSON gave a list
         return TrainConfig(**saved)
@@ -457,7 +466,13 @@ def train(
         raise RunSetupError(f"environment: {exc}") from exc
     run_dir.mkdir(parents=True, exist_ok=True)
     if not resume:
-        write_json(run_dir / "config.json", asdict(cfg))
+        saved = asdict(cfg)
+        if cfg.action_prior is not None:  # the run keeps its own copy of the prior
+            copy = run_dir / PRIOR_FILE
+            if pathlib.Path(cfg.action_prior).resolve() != copy.resolve():
+                write_atomic(copy, lambda tmp: shutil.copyfile(cfg.action_prior, tmp))
+            saved["action_prior"] = PRIOR_FILE
+        write_json(run_dir / "config.json", saved)
     if command:
         before = (run_dir / "command.txt").read_text() if resume and (run_dir / "command.txt").is_file() else ""
         write_text(run_dir / "command.txt", before + command + "\n")

@@ -1,0 +1,124 @@
+"""Search an open-loop prior for the dive (``ogmp.train.open_loop``) and replay it in the test env.
+
+    python examples/open_loop_prior.py --heights 1.0 1.25 1.5 1.75 --out out/prior.npz
+    python examples/open_loop_prior.py --replay out/prior.npz       # replay a prior only
+
+For every direction searched (a right flip is the left one mirrored) and every grid height, the cross-entropy
+search rolls candidates out in MuJoCo in the test scene (the config's oracle, ``--action-offset reference``
+and ``--landing-pose``); then the prior alone (a zero policy action) is replayed from the true start at each
+height of ``--replay-heights`` (by default the grid and the midpoints between its heights) for the test
+episode's 150 steps: landed flips, turn about the commanded axis, steps before a fall. Train on it with
+``ogmp-train --task dive --action-offset reference --action-prior out/prior.npz ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ogmp.envs.core import LANDING_POSES, TaskConfig, TaskCore
+from ogmp.envs.prior import OpenLoopPrior
+from ogmp.io import write_json
+from ogmp.train.open_loop import PriorSearch, build_prior
+
+
+def replay(config: TaskConfig, path: str, directions: list[str], heights: list[float]) -> list[dict]:
+    """The prior alone from the true start in the test env: one row per direction × height."""
+    test = replace(config.as_test(), action_prior=path)
+    cases = [(d, h) for d in directions for h in heights]
+    core = TaskCore(test, len(cases))
+    for i, (d, h) in enumerate(cases):
+        core.reset_world(i, seed=0, options={"height": h, "direction": d})
+    alive = np.ones(len(cases), dtype=bool)
+    length, turn, flipped = np.zeros(len(cases), dtype=int), np.zeros(len(cases)), np.zeros(len(cases), dtype=bool)
+    for _ in range(test.episode_steps):
+        _, _, terminated, _, info = core.step(np.zeros((len(cases), core.sim.nu)))
+        length += alive
+        turn = np.where(alive, info["flip_turn"], turn)
+        flipped = np.where(alive, info["flipped"], flipped)
+        alive &= ~terminated
+    return [
+        {"direction": d, "height": h, "flipped": bool(flipped[i]), "turn": float(turn[i]), "length": int(length[i])}
+        for i, (d, h) in enumerate(cases)
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--heights", type=float, nargs="+", default=[1.0, 1.25, 1.5, 1.75])
+    parser.add_argument("--directions", nargs="+", default=["front", "back", "left"])
+    parser.add_argument("--oracle", default="prev")
+    parser.add_argument("--landing-pose", choices=LANDING_POSES, default="straight")
+    parser.add_argument("--samples", type=int, default=PriorSearch.samples)
+    parser.add_argument("--elites", type=int, default=PriorSearch.elites)
+    parser.add_argument("--iterations", type=int, default=PriorSearch.iterations)
+    parser.add_argument("--knot-steps", type=int, default=PriorSearch.knot_steps)
+    parser.add_argument("--span", type=int, default=PriorSearch.span)
+    parser.add_argument("--height-spread", type=float, default=PriorSearch.height_spread)
+    parser.add_argument("--n-heights", type=int, default=PriorSearch.n_heights)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="out/open_loop_prior/prior.npz")
+    parser.add_argument("--replay", metavar="FILE", help="replay this prior only (no search)")
+    parser.add_argument("--replay-heights", type=float, nargs="+")
+    args = parser.parse_args()
+    config = TaskConfig.dive(oracle=args.oracle, action_offset="reference", landing_pose=args.landing_pose)
+    path = args.replay or args.out
+    if args.replay is None:
+        search = PriorSearch(
+            samples=args.samples, elites=args.elites, iterations=args.iterations, knot_steps=args.knot_steps,
+            span=args.span, height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed,
+        )  # fmt: skip
+        started = time.monotonic()
+
+        def progress(direction: str, height: float, result) -> None:
+            print(
+                f"{direction:5s} {height:.3f} m: score {result.score:7.2f}, flips landed {result.flipped:.2f} of the"
+                f" {search.n_heights} heights, turn {result.turn:.2f} rad, {result.length:.0f} steps"
+                f" ({time.monotonic() - started:.0f} s)",
+                flush=True,
+            )
+
+        prior, results = build_prior(config, args.heights, args.directions, search, progress=progress)
+        prior.save(path)
+        write_json(
+            str(path).removesuffix(".npz") + ".json",
+            {
+                "search": search.__dict__,
+                "oracle": args.oracle,
+                "landing_pose": args.landing_pose,
+                "seconds": time.monotonic() - started,
+                "results": [
+                    {
+                        "direction": d,
+                        "height": h,
+                        "score": r.score,
+                        "flipped": r.flipped,
+                        "turn": r.turn,
+                        "length": r.length,
+                        "history": r.history,
+                    }
+                    for (d, h), r in results.items()
+                ],
+            },
+        )
+        print(f"wrote {path}")
+    prior = OpenLoopPrior.load(path)
+    grid = list(prior.heights)
+    heights = args.replay_heights or sorted(grid + [0.5 * (a + b) for a, b in itertools.pairwise(grid)])
+    rows = replay(config, str(path), list(prior.directions), heights)
+    print("direction  height  flipped  turn [rad]  |turn-2pi|  steps")
+    for row in rows:
+        print(
+            f"{row['direction']:9s}  {row['height']:.3f}  {int(row['flipped']):7d}  {row['turn']:10.2f}"
+            f"  {abs(row['turn'] - 2 * math.pi):10.2f}  {row['length']:5d}"
+        )
+    print(f"flips landed by the prior alone: {sum(r['flipped'] for r in rows)} of {len(rows)}")
+
+
+if __name__ == "__main__":
+    main()

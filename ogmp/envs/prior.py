@@ -1,0 +1,111 @@
+"""Open-loop action priors: joint-target sequences, per dive variant, added to the policy's action.
+
+A prior holds, for each flip direction and each platform height of a grid, a sequence of joint-target
+offsets [rad] at knots every ``knot_steps`` control steps from the episode's true start; between knots the
+offset is interpolated linearly, after the last knot it is zero. For a height between two grid heights the
+two sequences are interpolated linearly in the height; outside the grid the nearest is taken. A world
+that starts at sample ``j`` of its first reference (reference state initialisation) takes the prior from
+its step ``j``, as if it had run from the true start.
+
+The file is a NumPy ``.npz``: ``directions (D,)`` strings, ``heights (H,)`` [m] increasing, ``knot_steps``
+(int), ``knots (D, H, K, nu)`` [rad]. :func:`ogmp.train.open_loop.optimise_prior` makes one by
+sampling-based trajectory optimisation in the task's test scene.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ogmp.io import write_atomic
+
+Array = NDArray[np.float64]
+
+__all__ = ["OpenLoopPrior"]
+
+
+@dataclass(frozen=True)
+class OpenLoopPrior:
+    """Joint-target offsets ``knots (D, H, K, nu)`` [rad] for ``directions`` × ``heights`` [m], one knot
+    every ``knot_steps`` control steps from the true start (see the module docstring)."""
+
+    directions: tuple[str, ...]
+    heights: Array
+    knot_steps: int
+    knots: Array
+
+    def __post_init__(self) -> None:
+        heights = np.asarray(self.heights, dtype=float)
+        knots = np.asarray(self.knots, dtype=float)
+        if heights.ndim != 1 or len(heights) < 1 or not np.all(np.isfinite(heights)) or np.any(np.diff(heights) <= 0):
+            raise ValueError(f"heights: expected increasing finite platform heights [m], got {self.heights!r}")
+        if knots.ndim != 4 or knots.shape[:2] != (len(self.directions), len(heights)) or knots.shape[2] < 2:
+            raise ValueError(
+                f"knots: expected shape (directions {len(self.directions)}, heights {len(heights)}, K >= 2, nu), "
+                f"got {knots.shape}"
+            )
+        if not np.all(np.isfinite(knots)):
+            raise ValueError("knots: joint-target offsets must be finite")
+        if not (isinstance(self.knot_steps, int | np.integer) and self.knot_steps >= 1):
+            raise ValueError(f"knot_steps: must be a positive integer of control steps, got {self.knot_steps!r}")
+        object.__setattr__(self, "heights", heights)
+        object.__setattr__(self, "knots", knots)
+        object.__setattr__(self, "knot_steps", int(self.knot_steps))
+        object.__setattr__(self, "directions", tuple(str(d) for d in self.directions))
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.knots.shape[3])
+
+    @property
+    def span(self) -> int:
+        """Control steps from the true start to the last knot (the offset is zero from there on)."""
+        return (self.knots.shape[2] - 1) * self.knot_steps
+
+    def sequence(self, direction: str, height: float) -> Array:
+        """The offsets ``(span + 1, nu)`` [rad] at each control step from the true start (the last row 0)."""
+        if direction not in self.directions:
+            raise ValueError(f"direction: the prior has no {direction!r} (it has {list(self.directions)})")
+        knots = self.knots[self.directions.index(direction)]
+        h = float(np.clip(height, self.heights[0], self.heights[-1]))
+        upper = int(np.clip(np.searchsorted(self.heights, h), 1, max(len(self.heights) - 1, 1)))
+        if len(self.heights) == 1:
+            at_height = knots[0]
+        else:
+            w = (h - self.heights[upper - 1]) / (self.heights[upper] - self.heights[upper - 1])
+            at_height = (1.0 - w) * knots[upper - 1] + w * knots[upper]
+        t_knots = np.arange(at_height.shape[0]) * self.knot_steps
+        t = np.arange(self.span + 1)
+        out = np.stack([np.interp(t, t_knots, at_height[:, k]) for k in range(self.n_actions)], axis=1)
+        out[-1] = 0.0
+        return out
+
+    def save(self, path: str | os.PathLike) -> pathlib.Path:
+        """Write the prior as ``.npz`` atomically (``path`` must end in ``.npz``)."""
+        if not str(path).endswith(".npz"):
+            raise ValueError(f"path: an open-loop prior is an .npz file, got {str(path)!r}")
+        arrays = {
+            "directions": np.array(self.directions),
+            "heights": self.heights,
+            "knot_steps": np.array(self.knot_steps),
+            "knots": self.knots,
+        }
+        return write_atomic(path, lambda tmp: np.savez(tmp, **arrays))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> OpenLoopPrior:
+        """Read a prior written by :meth:`save`; a missing or malformed file is a ``ValueError`` naming it."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return cls(
+                    directions=tuple(str(d) for d in data["directions"]),
+                    heights=data["heights"],
+                    knot_steps=int(data["knot_steps"]),
+                    knots=data["knots"],
+                )
+        except (OSError, KeyError, ValueError) as exc:
+            raise ValueError(f"action_prior: cannot read an open-loop prior from {str(path)!r}: {exc}") from exc

@@ -1,0 +1,243 @@
+"""Open-loop priors for the dive by sampling-based trajectory optimisation in the test scene.
+
+For one flip direction and platform height, the cross-entropy method searches the joint-target offsets
+added to the policy's action (on top of the config's ``action_offset``) at knots every ``knot_steps``
+control steps, linearly interpolated, zero after ``span`` steps. Each candidate is rolled out in MuJoCo in
+the task's test environment (the true start, ended by a fall only) at ``n_heights`` platform heights
+``height ± height_spread``, so that the sequence does not hinge on one exact fall time; its score is the
+mean over those heights of
+
+    return + length_weight · steps survived − turn_weight · |turn − 2π| + flip_bonus · [flip landed]
+    + alive_bonus · [not fallen at the end]
+
+(the turn about the commanded axis as the env sums it, ``info["flip_turn"]``). For a front or back flip
+the offsets can be kept left-right symmetric (``symmetric``: every candidate projected onto the mirror's
+fixed points, ``(a + mirror(a)) / 2``), which halves the dimensions searched. The search is
+deterministic for a seed. :func:`build_prior` runs it over a grid of directions and heights (a right flip
+as the mirror image of a left one) and returns an :class:`~ogmp.envs.prior.OpenLoopPrior` for
+``TaskConfig.action_prior``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ogmp.envs.core import TaskConfig, TaskCore
+from ogmp.envs.prior import OpenLoopPrior
+from ogmp.envs.symmetry import mirror_map
+
+Array = NDArray[np.float64]
+
+__all__ = ["PriorSearch", "SearchResult", "build_prior", "optimise_open_loop", "rollout_scores"]
+
+
+@dataclass(frozen=True)
+class PriorSearch:
+    """Settings of the cross-entropy search (see the module docstring); times in control steps."""
+
+    samples: int = 64
+    elites: int = 8
+    iterations: int = 80
+    knot_steps: int = 3
+    span: int = 60
+    rollout_steps: int = 100
+    sigma: float = 0.3  # initial std of the offsets [rad]
+    std_floor: float = 0.01  # [rad]
+    keep: float = 0.3  # weight of the old mean and std in each update
+    height_spread: float = 0.03  # [m]
+    n_heights: int = 3
+    length_weight: float = 0.3
+    turn_weight: float = 15.0  # a flip not turned costs more than standing still earns
+    flip_bonus: float = 30.0
+    alive_bonus: float = 10.0
+    # left-right symmetric offsets (each leg's the other's mirrored): None = for front and back flips
+    symmetric: bool | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("samples", "elites", "iterations", "knot_steps", "span", "rollout_steps", "n_heights"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+        if self.elites > self.samples:
+            raise ValueError(f"elites: {self.elites} exceeds samples {self.samples}")
+        if self.span % self.knot_steps:
+            raise ValueError(f"span: {self.span} is not a multiple of knot_steps {self.knot_steps}")
+        if self.samples < 2:
+            raise ValueError(f"samples: the search needs at least 2 (the mean and one draw), got {self.samples}")
+        for name in ("sigma", "std_floor", "height_spread", "length_weight", "turn_weight", "flip_bonus",
+                     "alive_bonus"):  # fmt: skip
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: must be a finite non-negative number, got {value!r}")
+        if not 0.0 <= self.keep < 1.0:
+            raise ValueError(f"keep: must lie in [0, 1), got {self.keep!r}")
+
+    @property
+    def n_knots(self) -> int:
+        return self.span // self.knot_steps + 1
+
+
+@dataclass
+class SearchResult:
+    """The best knots ``(K, nu)`` [rad] found, its score and rollout figures (means over the heights), and
+    the per-iteration best score."""
+
+    knots: Array
+    score: float
+    flipped: float
+    alive: float
+    turn: float
+    length: float
+    history: list[float] = field(default_factory=list)
+
+
+def _sequences(knots: Array, search: PriorSearch) -> Array:
+    """``(S, K, nu)`` knots → ``(S, rollout_steps, nu)`` offsets (zero from ``span`` on)."""
+    t_knots = np.arange(knots.shape[1]) * search.knot_steps
+    t = np.minimum(np.arange(search.rollout_steps), search.span)
+    index = np.minimum(np.searchsorted(t_knots, t, side="right") - 1, knots.shape[1] - 2)
+    w = ((t - t_knots[index]) / search.knot_steps)[None, :, None]
+    out = (1.0 - w) * knots[:, index] + w * knots[:, index + 1]
+    out[:, search.span :] = 0.0
+    return out
+
+
+def rollout_scores(
+    core: TaskCore, knots: Array, direction: str, heights: Sequence[float], search: PriorSearch
+) -> dict[str, Array]:
+    """Roll out every candidate ``knots (S, K, nu)`` at every height in ``core`` (``S · len(heights)``
+    worlds, a test-env config) from the true start; per candidate, the means over the heights of
+    ``score``, ``return``, ``length``, ``turn`` [rad], ``flipped`` and ``alive`` ``(S,)``."""
+    n_candidates, n_heights = knots.shape[0], len(heights)
+    n = n_candidates * n_heights
+    if core.n_worlds != n:
+        raise ValueError(f"core: expected {n} worlds (candidates × heights), it has {core.n_worlds}")
+    actions = np.repeat(_sequences(knots, search), n_heights, axis=0)
+    for i in range(n):
+        core.reset_world(i, seed=0, options={"height": float(heights[i % n_heights]), "direction": direction})
+    ret, length, turn = np.zeros(n), np.zeros(n), np.zeros(n)
+    flipped, alive = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
+    for t in range(search.rollout_steps):
+        _, reward, terminated, _, info = core.step(actions[:, t])
+        ret += np.where(alive, reward, 0.0)
+        length += alive
+        turn = np.where(alive, info["flip_turn"], turn)
+        flipped = np.where(alive, info["flipped"], flipped)
+        alive &= ~terminated
+    score = (
+        ret
+        + search.length_weight * length
+        - search.turn_weight * np.abs(turn - 2.0 * math.pi)
+        + search.flip_bonus * flipped
+        + search.alive_bonus * alive
+    )
+
+    def mean(values: Array) -> Array:
+        return np.asarray(values, dtype=float).reshape(n_candidates, n_heights).mean(axis=1)
+
+    return {
+        "score": mean(score),
+        "return": mean(ret),
+        "length": mean(length),
+        "turn": mean(turn),
+        "flipped": mean(flipped),
+        "alive": mean(alive),
+    }
+
+
+def _search_config(config: TaskConfig) -> TaskConfig:
+    if config.task != "dive":
+        raise ValueError(f"config.task: open-loop priors are searched for the dive, got {config.task!r}")
+    return replace(config.as_test(), action_prior=None)
+
+
+def optimise_open_loop(
+    config: TaskConfig,
+    direction: str,
+    height: float,
+    search: PriorSearch | None = None,
+    *,
+    initial: Array | None = None,
+    progress: Callable[[int, float], None] | None = None,
+) -> SearchResult:
+    """The cross-entropy search for one ``direction`` and platform ``height`` [m] in ``config``'s test
+    scene (its oracle, action offset and landing pose); ``initial (K, nu)``: the starting mean (zeros)."""
+    search = search or PriorSearch()
+    config = _search_config(config)
+    spread = search.height_spread * np.linspace(-1.0, 1.0, search.n_heights) if search.n_heights > 1 else [0.0]
+    heights = [height + float(s) for s in spread]
+    if min(heights) <= 0:
+        raise ValueError(f"height: {height!r} less the spread leaves a non-positive platform height")
+    core = TaskCore(config, search.samples * len(heights))
+    shape = (search.n_knots, core.sim.nu)
+    mean = np.zeros(shape) if initial is None else np.array(initial, dtype=float)
+    if mean.shape != shape:
+        raise ValueError(f"initial: expected knots of shape {shape}, got {mean.shape}")
+    std = np.full(shape, search.sigma)
+    symmetric = direction in ("front", "back") if search.symmetric is None else search.symmetric
+    mirror = mirror_map(core) if symmetric else None
+    rng = np.random.default_rng(search.seed)
+    best: SearchResult | None = None
+    history: list[float] = []
+    for iteration in range(search.iterations):
+        candidates = mean + std * rng.standard_normal((search.samples, *shape))
+        if mirror is not None:
+            candidates = 0.5 * (candidates + mirror.actions(candidates))
+        candidates[0] = mean  # the mean itself is always scored
+        figures = rollout_scores(core, candidates, direction, heights, search)
+        order = np.argsort(-figures["score"], kind="stable")
+        top = int(order[0])
+        if best is None or figures["score"][top] > best.score:
+            best = SearchResult(
+                candidates[top].copy(),
+                float(figures["score"][top]),
+                float(figures["flipped"][top]),
+                float(figures["alive"][top]),
+                float(figures["turn"][top]),
+                float(figures["length"][top]),
+            )
+        history.append(best.score)
+        elite = candidates[order[: search.elites]]
+        mean = search.keep * mean + (1.0 - search.keep) * elite.mean(axis=0)
+        std = search.keep * std + (1.0 - search.keep) * elite.std(axis=0) + search.std_floor
+        if progress is not None:
+            progress(iteration, best.score)
+    assert best is not None
+    best.history = history
+    return best
+
+
+def build_prior(
+    config: TaskConfig,
+    heights: Sequence[float],
+    directions: Sequence[str] = ("front", "back", "left"),
+    search: PriorSearch | None = None,
+    *,
+    mirror_right: bool = True,
+    progress: Callable[[str, float, SearchResult], None] | None = None,
+) -> tuple[OpenLoopPrior, dict[tuple[str, float], SearchResult]]:
+    """Search every direction × height; with ``mirror_right`` (and ``left`` searched, ``right`` not), the
+    right flip's offsets are the left's mirrored (:func:`~ogmp.envs.symmetry.mirror_map`). Returns the
+    prior over front, back, left, right (those present) and each search's result."""
+    search = search or PriorSearch()
+    heights = sorted(float(h) for h in heights)
+    results: dict[tuple[str, float], SearchResult] = {}
+    for direction in directions:
+        for h in heights:
+            results[(direction, h)] = optimise_open_loop(config, direction, h, search)
+            if progress is not None:
+                progress(direction, h, results[(direction, h)])
+    names = list(directions)
+    knots = [[results[(d, h)].knots for h in heights] for d in names]
+    if mirror_right and "left" in names and "right" not in names:
+        mirror = mirror_map(TaskCore(_search_config(config), 1))
+        knots.append([mirror.actions(results[("left", h)].knots) for h in heights])
+        names.append("right")
+    prior = OpenLoopPrior(tuple(names), np.array(heights), search.knot_steps, np.array(knots))
+    return prior, results

@@ -1,0 +1,164 @@
+"""Open-loop action priors (``TaskConfig.action_prior``) and their search (``ogmp.train.open_loop``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ogmp.envs.core import TaskConfig, TaskCore
+from ogmp.envs.prior import OpenLoopPrior
+from ogmp.envs.symmetry import mirror_map
+from ogmp.train.open_loop import PriorSearch, build_prior, optimise_open_loop, rollout_scores
+
+
+def _prior(nu: int = 3, k: int = 4, knot_steps: int = 2, seed: int = 0) -> OpenLoopPrior:
+    rng = np.random.default_rng(seed)
+    return OpenLoopPrior(("back", "left"), np.array([1.0, 1.5]), knot_steps, rng.normal(size=(2, 2, k, nu)))
+
+
+@settings(max_examples=30, deadline=None)
+@given(height=st.floats(0.5, 2.0), step=st.integers(0, 6), seed=st.integers(0, 100))
+def test_the_sequence_interpolates_knots_in_time_and_height(height, step, seed):
+    """Against a direct evaluation: linear in time between knots, linear in height between grid heights
+    (clipped outside), zero at the span's end."""
+    prior = _prior(seed=seed)
+    seq = prior.sequence("left", height)
+    assert seq.shape == (prior.span + 1, 3)
+    h = min(max(height, 1.0), 1.5)
+    w = (h - 1.0) / 0.5
+    knots = (1 - w) * prior.knots[1, 0] + w * prior.knots[1, 1]
+    if step >= prior.span:
+        expected = np.zeros(3)
+    else:
+        k, frac = divmod(step, prior.knot_steps)
+        expected = knots[k] + (frac / prior.knot_steps) * (knots[k + 1] - knots[k])
+    np.testing.assert_allclose(seq[min(step, prior.span)], expected, atol=1e-12)
+
+
+def test_a_prior_round_trips_through_its_file_and_bad_files_are_named(tmp_path):
+    prior = _prior()
+    path = prior.save(tmp_path / "prior.npz")
+    back = OpenLoopPrior.load(path)
+    assert back.directions == prior.directions and back.knot_steps == prior.knot_steps
+    np.testing.assert_array_equal(back.knots, prior.knots)
+    np.testing.assert_array_equal(back.heights, prior.heights)
+    with pytest.raises(ValueError, match="path"):
+        prior.save(tmp_path / "prior.bin")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="action_prior"):
+        OpenLoopPrior.load(tmp_path / "junk.npz")
+    with pytest.raises(ValueError, match="knots"):
+        OpenLoopPrior(("back",), np.array([1.0]), 2, np.zeros((2, 1, 3, 3)))
+    with pytest.raises(ValueError, match="heights"):
+        OpenLoopPrior(("back",), np.array([1.5, 1.0]), 2, np.zeros((1, 2, 3, 3)))
+    with pytest.raises(ValueError, match="direction"):
+        prior.sequence("front", 1.2)
+    with pytest.raises(ValueError, match="action_prior"):
+        TaskConfig.dive(action_prior=str(tmp_path / "missing.npz"))
+    with pytest.raises(ValueError, match="action_prior"):
+        TaskConfig.parkour(action_prior=str(path))
+
+
+@pytest.fixture(scope="module")
+def prior_file(tmp_path_factory):
+    nu = TaskCore(TaskConfig.dive().as_test(), 1).sim.nu
+    rng = np.random.default_rng(7)
+    knots = 0.15 * rng.normal(size=(1, 2, 6, nu))
+    path = tmp_path_factory.mktemp("prior") / "back.npz"
+    return OpenLoopPrior(("back",), np.array([1.1, 1.4]), 3, knots).save(path)
+
+
+def test_a_zero_action_on_the_prior_replays_the_prior_as_actions(prior_file):
+    """The env with the prior and a zero action steps exactly as the env without it given the prior's
+    offsets as its actions (both on the reference's leg pose), step for step."""
+    base = TaskConfig.dive(action_offset="reference").as_test()
+    with_prior = TaskCore(TaskConfig(**{**base.__dict__, "action_prior": str(prior_file)}), 1)
+    without = TaskCore(base, 1)
+    options = {"height": 1.3, "direction": "back"}
+    with_prior.reset_world(0, seed=0, options=options)
+    without.reset_world(0, seed=0, options=options)
+    offsets = OpenLoopPrior.load(prior_file).sequence("back", 1.3)
+    for t in range(20):
+        _, r1, *_ = with_prior.step(np.zeros((1, with_prior.sim.nu)))
+        _, r2, *_ = without.step(offsets[min(t, len(offsets) - 1)][None])
+        np.testing.assert_array_equal(with_prior.sim.state, without.sim.state)
+        np.testing.assert_array_equal(r1, r2)
+
+
+def test_a_reference_start_takes_the_prior_from_its_sample(prior_file):
+    """An RSI start at sample j adds the prior's offset of step j (and j + 1 at the next step)."""
+    config = TaskConfig.dive(action_offset="reference", action_prior=str(prior_file))
+    core = TaskCore(config, 1)
+    j = 7
+    core.reset_world(0, seed=0, options={"height": 1.3, "direction": "back", "reference_sample": j})
+    offsets = OpenLoopPrior.load(prior_file).sequence("back", 1.3)
+    for k in (j, j + 1):
+        joints = core._ref_joints[0, core.steps[0] + 1 - core.ref_starts[0]]
+        core.step(np.zeros((1, core.sim.nu)))
+        np.testing.assert_allclose(core.sim.ctrl[0], joints + offsets[k], atol=1e-12)
+
+
+def test_the_search_scores_the_zero_prior_first_and_never_loses_it():
+    """The search's best is at least the zero prior's score (its first mean), computed independently by
+    rolling the zeros out; the best-so-far history never decreases; the same seed gives the same knots."""
+    search = PriorSearch(samples=4, elites=2, iterations=2, knot_steps=5, span=10, rollout_steps=15, n_heights=2)
+    config = TaskConfig.dive(action_offset="reference")
+    result = optimise_open_loop(config, "back", 1.2, search)
+    again = optimise_open_loop(config, "back", 1.2, search)
+    np.testing.assert_array_equal(result.knots, again.knots)
+    core = TaskCore(config.as_test(), 2)
+    zero = rollout_scores(core, np.zeros((1, search.n_knots, core.sim.nu)), "back", [1.17, 1.23], search)
+    assert result.score >= zero["score"][0] - 1e-9
+    assert all(b >= a for a, b in zip(result.history, result.history[1:], strict=False))
+    with pytest.raises(ValueError, match="elites"):
+        PriorSearch(samples=2, elites=3)
+    with pytest.raises(ValueError, match="task"):
+        optimise_open_loop(TaskConfig.parkour(), "back", 1.2, search)
+
+
+def test_the_right_flip_is_the_left_one_mirrored():
+    search = PriorSearch(samples=2, elites=1, iterations=1, knot_steps=5, span=5, rollout_steps=6, n_heights=1)
+    config = TaskConfig.dive(action_offset="reference")
+    prior, results = build_prior(config, [1.2], directions=("left",), search=search)
+    assert prior.directions == ("left", "right")
+    mirror = mirror_map(TaskCore(config.as_test(), 1))
+    np.testing.assert_array_equal(prior.knots[1, 0], mirror.actions(results[("left", 1.2)].knots))
+    np.testing.assert_array_equal(mirror.actions(prior.knots[1, 0]), prior.knots[0, 0])
+
+
+def test_a_symmetric_search_keeps_the_legs_mirrored():
+    """A back flip's offsets are their own mirror image (each leg the other's)."""
+    search = PriorSearch(samples=3, elites=1, iterations=2, knot_steps=5, span=5, rollout_steps=6, n_heights=1)
+    config = TaskConfig.dive(action_offset="reference")
+    mirror = mirror_map(TaskCore(config.as_test(), 1))
+    back = optimise_open_loop(config, "back", 1.2, search).knots
+    np.testing.assert_allclose(mirror.actions(back), back, atol=1e-12)
+    assert np.abs(back).max() > 0  # a drawn candidate beat the zero mean (not only the zeros kept)
+
+
+def test_a_run_keeps_its_own_copy_of_the_prior_and_evaluates_with_it(tmp_path, prior_file):
+    """``ogmp-train --action-prior`` copies the file into the run (config.json names it relative to the run),
+    so the run's test env still has it after the original is gone; the eval reads it from there."""
+    import json
+    import shutil
+
+    from ogmp.cli import eval_main, train_main
+    from ogmp.train.trainer import PRIOR_FILE, _read_config
+
+    original = tmp_path / "elsewhere.npz"
+    shutil.copyfile(prior_file, original)
+    run = tmp_path / "run"
+    train_main([
+        *("--task", "dive", "--num-envs", "2", "--mini-batches", "1", "--steps-per-env", "4", "--iterations", "1"),
+        *("--action-offset", "reference", "--action-prior", str(original), "--eval-episodes", "0"),
+        *("--run-dir", str(run)),
+    ])  # fmt: skip
+    original.unlink()
+    assert json.loads((run / "config.json").read_text())["action_prior"] == PRIOR_FILE
+    cfg = _read_config(run)
+    assert cfg.action_prior == str(run / PRIOR_FILE)
+    np.testing.assert_array_equal(OpenLoopPrior.load(cfg.action_prior).knots, OpenLoopPrior.load(prior_file).knots)
+    eval_main(["--run-dir", str(run), "--episodes", "2", "--num-envs", "2"])
+    assert json.loads((run / "eval_last.json").read_text())["episodes"] == 2
