@@ -59,6 +59,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=PriorSearch.iterations)
     parser.add_argument("--knot-steps", type=int, default=PriorSearch.knot_steps)
     parser.add_argument("--span", type=int, default=PriorSearch.span)
+    parser.add_argument("--rollout-steps", type=int, default=PriorSearch.rollout_steps)
+    parser.add_argument("--symmetric", action="store_true", help="front and back flips: the legs' offsets mirrored")
     parser.add_argument("--height-spread", type=float, default=PriorSearch.height_spread)
     parser.add_argument("--n-heights", type=int, default=PriorSearch.n_heights)
     parser.add_argument("--seed", type=int, default=0)
@@ -71,7 +73,8 @@ def main() -> None:
     if args.replay is None:
         search = PriorSearch(
             samples=args.samples, elites=args.elites, iterations=args.iterations, knot_steps=args.knot_steps,
-            span=args.span, height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed,
+            span=args.span, rollout_steps=args.rollout_steps, symmetric=None if args.symmetric else False,
+            height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed,
         )  # fmt: skip
         started = time.monotonic()
 

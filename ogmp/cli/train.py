@@ -63,6 +63,10 @@ def main(argv: list[str] | None = None) -> None:
         help="exploration bound [m] (task default), or 'auto': predicted from the oracle's ε̂ by --alpha-fit",
     )
     parser.add_argument(
+        "--min-reward", type=float, default=None,
+        help="Eq. 12: a training step's reward under this ends the episode (task default 0.5, the paper's)",
+    )  # fmt: skip
+    parser.add_argument(
         "--alpha-fit",
         type=pathlib.Path,
         default=None,
@@ -238,6 +242,7 @@ def main(argv: list[str] | None = None) -> None:
         task=args.task,
         oracle=args.oracle,
         rho=args.rho,
+        min_reward=args.min_reward,
         horizon=args.horizon,
         observations=args.obs,
         iterations=args.iterations,

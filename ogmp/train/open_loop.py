@@ -44,8 +44,8 @@ class PriorSearch:
     elites: int = 8
     iterations: int = 80
     knot_steps: int = 3
-    span: int = 60
-    rollout_steps: int = 100
+    span: int = 30
+    rollout_steps: int = 60
     sigma: float = 0.3  # initial std of the offsets [rad]
     std_floor: float = 0.01  # [rad]
     keep: float = 0.3  # weight of the old mean and std in each update
@@ -56,7 +56,7 @@ class PriorSearch:
     flip_bonus: float = 30.0
     alive_bonus: float = 10.0
     # left-right symmetric offsets (each leg's the other's mirrored): None = for front and back flips
-    symmetric: bool | None = None
+    symmetric: bool | None = False
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -222,15 +222,19 @@ def build_prior(
     mirror_right: bool = True,
     progress: Callable[[str, float, SearchResult], None] | None = None,
 ) -> tuple[OpenLoopPrior, dict[tuple[str, float], SearchResult]]:
-    """Search every direction × height; with ``mirror_right`` (and ``left`` searched, ``right`` not), the
-    right flip's offsets are the left's mirrored (:func:`~ogmp.envs.symmetry.mirror_map`). Returns the
-    prior over front, back, left, right (those present) and each search's result."""
+    """Search every direction × height, each height of a direction from the best knots of the height below
+    (neighbouring sequences stay alike, so that the prior interpolates between them). With ``mirror_right``
+    (and ``left`` searched, ``right`` not) the right flip's offsets are the left's mirrored
+    (:func:`~ogmp.envs.symmetry.mirror_map`). Returns the prior over the directions (right appended) and
+    each search's result."""
     search = search or PriorSearch()
     heights = sorted(float(h) for h in heights)
     results: dict[tuple[str, float], SearchResult] = {}
     for direction in directions:
-        for h in heights:
-            results[(direction, h)] = optimise_open_loop(config, direction, h, search)
+        previous = None
+        for h in heights:  # each height starts from the one below, so that neighbours interpolate
+            results[(direction, h)] = optimise_open_loop(config, direction, h, search, initial=previous)
+            previous = results[(direction, h)].knots
             if progress is not None:
                 progress(direction, h, results[(direction, h)])
     names = list(directions)

@@ -130,6 +130,8 @@ class TrainConfig:
     # TaskConfig.action_prior: an open-loop prior file (ogmp.train.open_loop) added to the action; the run
     # keeps its own copy (action_prior.npz, named relative to the run directory in config.json)
     action_prior: str | None = None
+    # TaskConfig.min_reward: Eq. 12's reward bound that ends a training episode (None: the paper's 0.5)
+    min_reward: float | None = None
     # TaskConfig.angular_velocity_weight: a reward term on the base's angular velocity (0: the paper's)
     angular_velocity_weight: float = 0.0
     # TaskConfig.timing: the oracle plan's ModeTiming fields changed by name
@@ -255,6 +257,8 @@ class TrainConfig:
             overrides["platform_heights"] = tuple(self.platform_heights)
         if self.rho is not None:
             overrides["rho"] = self.rho
+        if self.min_reward is not None:
+            overrides["min_reward"] = self.min_reward
         if self.observations is not None:
             overrides["observations"] = tuple(self.observations)
         return TaskConfig(**{**base.__dict__, **overrides})

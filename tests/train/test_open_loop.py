@@ -130,7 +130,9 @@ def test_the_right_flip_is_the_left_one_mirrored():
 
 def test_a_symmetric_search_keeps_the_legs_mirrored():
     """A back flip's offsets are their own mirror image (each leg the other's)."""
-    search = PriorSearch(samples=3, elites=1, iterations=2, knot_steps=5, span=5, rollout_steps=6, n_heights=1)
+    search = PriorSearch(
+        samples=3, elites=1, iterations=2, knot_steps=5, span=5, rollout_steps=6, n_heights=1, symmetric=None
+    )
     config = TaskConfig.dive(action_offset="reference")
     mirror = mirror_map(TaskCore(config.as_test(), 1))
     back = optimise_open_loop(config, "back", 1.2, search).knots

@@ -241,3 +241,14 @@ def test_init_from_starts_a_new_run_at_another_runs_policy(tmp_path, capsys):
     with pytest.raises(SystemExit):
         train_main([*common, "--iterations", "1", "--zero-init-actor", "--init-from", str(first / "last.pt"),
                     "--run-dir", str(tmp_path / "y")])  # fmt: skip
+
+
+def test_the_reward_bound_of_eq12_is_an_option_and_the_papers_by_default():
+    """``--min-reward`` sets Eq. 12's reward bound (the task default, the paper's 0.5, when not given); a
+    non-finite bound is refused naming the field."""
+    from ogmp.train.trainer import TrainConfig
+
+    assert TrainConfig().task_config().min_reward == 0.5
+    assert TrainConfig(min_reward=-100.0).task_config().min_reward == -100.0
+    with pytest.raises(ValueError, match="min_reward"):
+        TrainConfig(min_reward=float("nan")).task_config()
