@@ -3,7 +3,8 @@
 :func:`ship_policy` evaluates the run's checkpoint in the paper's test environment, then writes the
 policy folder: ``config.json`` (the run's, its encoder path made relative to the folder), ``last.pt`` (the
 actor and critic weights, observation normaliser included; the optimiser state is dropped to keep it
-small), ``encoder.pt`` if the policy observes a trained latent, ``eval.json`` and ``MODEL_CARD.md``
+small), ``encoder.pt`` if the policy observes a trained latent, ``action_prior.npz`` if it has an open-loop
+prior, ``eval.json`` and ``MODEL_CARD.md``
 (command, seed, oracle, samples, wall clock, measured metrics). Each file is written atomically.
 """
 
@@ -20,7 +21,7 @@ import torch
 
 from ogmp.io import write_atomic, write_json, write_text
 from ogmp.policies import policies_root
-from ogmp.train.trainer import RunSetupError, _read_config, evaluate
+from ogmp.train.trainer import PRIOR_FILE, RunSetupError, _read_config, evaluate
 
 __all__ = ["ship_policy"]
 
@@ -60,6 +61,9 @@ def ship_policy(
     if encoder:
         write_atomic(folder / "encoder.pt", lambda tmp: shutil.copyfile(encoder, tmp))
         config["env_overrides"]["encoder"] = "encoder.pt"  # relative to the policy folder
+    if cfg.action_prior:  # the open-loop prior travels with the policy
+        write_atomic(folder / PRIOR_FILE, lambda tmp: shutil.copyfile(cfg.action_prior, tmp))
+        config["action_prior"] = PRIOR_FILE
     write_json(folder / "config.json", config)
     write_json(folder / "eval.json", summary)
     progress_file = run_dir / "progress.json"

@@ -142,7 +142,8 @@ def test_a_symmetric_search_keeps_the_legs_mirrored():
 
 def test_a_run_keeps_its_own_copy_of_the_prior_and_evaluates_with_it(tmp_path, prior_file):
     """``ogmp-train --action-prior`` copies the file into the run (config.json names it relative to the run),
-    so the run's test env still has it after the original is gone; the eval reads it from there."""
+    so the run's test env still has it after the original is gone; the eval reads it from there, and a
+    shipped policy carries its own copy."""
     import json
     import shutil
 
@@ -164,3 +165,9 @@ def test_a_run_keeps_its_own_copy_of_the_prior_and_evaluates_with_it(tmp_path, p
     np.testing.assert_array_equal(OpenLoopPrior.load(cfg.action_prior).knots, OpenLoopPrior.load(prior_file).knots)
     eval_main(["--run-dir", str(run), "--episodes", "2", "--num-envs", "2"])
     assert json.loads((run / "eval_last.json").read_text())["episodes"] == 2
+    from ogmp.train.shipping import ship_policy
+
+    shipped = ship_policy(run, "tiny", episodes=2, root=tmp_path / "policies")
+    assert json.loads((shipped / "config.json").read_text())["action_prior"] == PRIOR_FILE
+    np.testing.assert_array_equal(OpenLoopPrior.load(shipped / PRIOR_FILE).knots, OpenLoopPrior.load(prior_file).knots)
+    assert _read_config(shipped).action_prior == str(shipped / PRIOR_FILE)
