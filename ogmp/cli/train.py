@@ -67,6 +67,10 @@ def main(argv: list[str] | None = None) -> None:
         help="Eq. 12: a training step's reward under this ends the episode (task default 0.5, the paper's)",
     )  # fmt: skip
     parser.add_argument(
+        "--end-on-platform", action="store_true",
+        help="dive: a training episode ends when its flip is over and the robot never left the platform",
+    )  # fmt: skip
+    parser.add_argument(
         "--alpha-fit",
         type=pathlib.Path,
         default=None,
@@ -243,6 +247,7 @@ def main(argv: list[str] | None = None) -> None:
         oracle=args.oracle,
         rho=args.rho,
         min_reward=args.min_reward,
+        end_on_platform=args.end_on_platform,
         horizon=args.horizon,
         observations=args.obs,
         iterations=args.iterations,

@@ -170,6 +170,11 @@ class TaskConfig:
     joint-target offsets per direction and platform height from the true start), added to the action
     on top of ``action_offset``, so that a zero action replays the prior (a direction it does not hold
     gets none); ``None`` (the paper's) adds none.
+
+    ``end_on_platform`` (dive, training env only): an episode whose flip reference is used up with the
+    base still over the platform ends there (``False``, the paper's: Eq. 12 alone; with a long
+    ``transition_grace`` after the take-off a robot that never jumped would otherwise go on to a settle
+    re-planned where it stands, and earn it).
     """
 
     task: str = "dive"
@@ -231,6 +236,7 @@ class TaskConfig:
     landing_pose: str = "stance"
     landing_hold: int = 4
     action_prior: str | None = None
+    end_on_platform: bool = False
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -325,6 +331,8 @@ class TaskConfig:
             raise ValueError(f"landing_hold: must be a non-negative integer of samples, got {self.landing_hold!r}")
         if self.action_offset not in ACTION_OFFSETS:
             raise ValueError(f"action_offset: expected one of {ACTION_OFFSETS}, got {self.action_offset!r}")
+        if not isinstance(self.end_on_platform, bool) or (self.end_on_platform and self.task != "dive"):
+            raise ValueError(f"end_on_platform: a dive's option (True or False), got {self.end_on_platform!r}")
         if self.action_prior is not None:
             if self.task != "dive":
                 raise ValueError(f"action_prior: open-loop priors are per dive variant; task is {self.task!r}")
@@ -847,6 +855,11 @@ class TaskCore:
         turned_once = np.abs(self._turned - 2.0 * math.pi) <= self.config.flip_turn_tolerance
         info["flipped"] = info["landed"] & commanded & turned_once
         info["ref_position"], info["ref_quaternion"] = self._last_ref
+        if self.config.end_on_platform and not self.config.test:  # the flip is over and it never left
+            flip_over = (self.steps - self.ref_starts >= self._ref_horizon) & (np.array(info["mode"]) == "flip")
+            stayed = flip_over & ~off_platform & ~terminated
+            terminated = terminated | stayed
+            truncated = truncated & ~stayed
         # a new reference once the current one is used up (parkour every Δt; dive: flip, then settle)
         used_up = (self.steps - self.ref_starts >= self._ref_horizon) & ~(terminated | truncated)
         for i in np.flatnonzero(used_up):

@@ -132,6 +132,8 @@ class TrainConfig:
     action_prior: str | None = None
     # TaskConfig.min_reward: Eq. 12's reward bound that ends a training episode (None: the paper's 0.5)
     min_reward: float | None = None
+    # TaskConfig.end_on_platform: a dive episode ends when its flip is over and the base never left the platform
+    end_on_platform: bool = False
     # TaskConfig.angular_velocity_weight: a reward term on the base's angular velocity (0: the paper's)
     angular_velocity_weight: float = 0.0
     # TaskConfig.timing: the oracle plan's ModeTiming fields changed by name
@@ -250,6 +252,7 @@ class TrainConfig:
                                      "action_offset": self.action_offset,
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,
                                      "landing_hold": self.landing_hold, "action_prior": self.action_prior,
+                                     "end_on_platform": self.end_on_platform,
                                      "angular_velocity_weight": self.angular_velocity_weight,
                                      "timing": dict(self.timing),
                                      **self.env_overrides}  # fmt: skip

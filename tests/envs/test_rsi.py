@@ -258,3 +258,27 @@ def test_a_scaled_momentum_start_scales_spin_and_travel_and_turns_back_towards_t
     turned = np.sum(rotation_about(ref.quaternion[:touchdown], ref.quaternion[1 : touchdown + 1], axis))
     still_to_turn = float((quat_to_matrix(ref.quaternion[touchdown]) @ full) @ axis)  # negative: the turn ahead
     assert abs(core._turned[0] - (turned + scale * still_to_turn)) < 1e-6
+
+
+def test_a_dive_that_never_leaves_the_platform_ends_when_its_flip_is_over():
+    """With ``end_on_platform``, a robot holding its standing pose on the platform (the transition grace
+    covering the whole flight) ends its training episode at the step its flip reference is used up;
+    without it, the episode goes on into the settle re-planned where it stands. The test env ignores it."""
+    runs = {}
+    for end, test in ((True, False), (False, False), (True, True)):
+        config = TaskConfig.dive(transition_grace=(6, 60), end_on_platform=end, platform_heights=(1.2, 1.2))
+        core = TaskCore(config.as_test() if test else config, 1)
+        core.reset_world(0, seed=0, options={"direction": "back"})
+        horizon = int(core._ref_horizon[0])
+        hold = core.nominal_q[7:][None]
+        for step in range(1, horizon + 10):
+            _, _, terminated, truncated, info = core.step(hold)
+            if terminated[0] or truncated[0]:
+                break
+        runs[(end, test)] = (step, bool(terminated[0]), horizon, info["base_height"][0])
+    step, terminated, horizon, height = runs[(True, False)]
+    assert terminated and step == horizon and height > 0.3  # ended standing, not fallen
+    assert runs[(False, False)][0] == horizon + 9  # went on
+    assert runs[(True, True)][0] == runs[(True, True)][2] + 9
+    with pytest.raises(ValueError, match="end_on_platform"):
+        TaskConfig.parkour(end_on_platform=True)
