@@ -271,11 +271,13 @@ def test_a_dive_that_never_leaves_the_platform_ends_when_its_flip_is_over():
         core.reset_world(0, seed=0, options={"direction": "back"})
         horizon = int(core._ref_horizon[0])
         hold = core.nominal_q[7:][None]
-        for step in range(1, horizon + 10):
+        steps = 0
+        while steps < horizon + 9:
             _, _, terminated, truncated, info = core.step(hold)
+            steps += 1
             if terminated[0] or truncated[0]:
                 break
-        runs[(end, test)] = (step, bool(terminated[0]), horizon, info["base_height"][0])
+        runs[(end, test)] = (steps, bool(terminated[0]), horizon, info["base_height"][0])
     step, terminated, horizon, height = runs[(True, False)]
     assert terminated and step == horizon and height > 0.3  # ended standing, not fallen
     assert runs[(False, False)][0] == horizon + 9  # went on
