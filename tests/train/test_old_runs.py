@@ -27,13 +27,17 @@ OLD_RUN = pathlib.Path(__file__).resolve().parents[1] / "data" / "run_dive_befor
 
 
 def test_an_old_run_evaluates_to_the_numbers_it_gave():
-    """The same episodes, lengths and displacements; returns to float32 rounding (the old evaluation summed
-    rewards after rsl_rl's float32 tensors, the rollout engine sums the environment's float64 rewards)."""
+    """The same episodes and lengths exactly; returns and displacements to 1e-6 relative (the old evaluation
+    summed rewards after rsl_rl's float32 tensors, the rollout engine sums the environment's float64 rewards;
+    and on another CPU MuJoCo's and Numba's floating point differ in the last digits: on the machine of
+    2026-12-22 the displacement came out 2e-8 m off the one recorded on the machine before)."""
     baseline = json.loads((OLD_RUN / "eval_baseline.json").read_text())
     summary = evaluate(OLD_RUN, episodes=4, num_envs=2).summary()
     for key, value in baseline.items():
-        rel = 1e-6 if key.startswith("return") else 1e-12
-        assert summary[key] == pytest.approx(value, rel=rel, abs=1e-12), key
+        if key.startswith(("episodes", "length", "flips")):
+            assert summary[key] == value, key
+        else:
+            assert summary[key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
 
 
 def test_an_old_run_resumes_and_its_pipeline_runs(tmp_path):
