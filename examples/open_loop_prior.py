@@ -2,6 +2,7 @@
 
     python examples/open_loop_prior.py --heights 1.0 1.25 1.5 1.75 --out out/prior.npz
     python examples/open_loop_prior.py --replay out/prior.npz       # replay a prior only
+    python examples/open_loop_prior.py --replay out/prior.npz --record out/states.npz   # and record its states
 
 For every direction searched (a right flip is the left one mirrored) and every grid height, the cross-entropy
 search rolls candidates out in MuJoCo in the test scene (the config's oracle, ``--action-offset reference``
@@ -24,7 +25,7 @@ import numpy as np
 from ogmp.envs.core import LANDING_POSES, TaskConfig, TaskCore
 from ogmp.envs.prior import OpenLoopPrior
 from ogmp.io import write_json
-from ogmp.train.open_loop import PriorSearch, build_prior
+from ogmp.train.open_loop import PriorSearch, build_prior, record_states, save_states
 
 
 def replay(config: TaskConfig, path: str, directions: list[str], heights: list[float]) -> list[dict]:
@@ -67,6 +68,9 @@ def main() -> None:
     parser.add_argument("--out", default="out/open_loop_prior/prior.npz")
     parser.add_argument("--replay", metavar="FILE", help="replay this prior only (no search)")
     parser.add_argument("--replay-heights", type=float, nargs="+")
+    parser.add_argument("--record", metavar="FILE", help="also record the prior's states for --rsi-states here")
+    parser.add_argument("--record-episodes", type=int, default=64)
+    parser.add_argument("--record-steps", type=int, nargs=2, default=[15, 45], metavar=("LOW", "HIGH"))
     args = parser.parse_args()
     config = TaskConfig.dive(oracle=args.oracle, action_offset="reference", landing_pose=args.landing_pose)
     path = args.replay or args.out
@@ -121,6 +125,12 @@ def main() -> None:
             f"  {abs(row['turn'] - 2 * math.pi):10.2f}  {row['length']:5d}"
         )
     print(f"flips landed by the prior alone: {sum(r['flipped'] for r in rows)} of {len(rows)}")
+    if args.record:
+        states = record_states(
+            replace(config, action_prior=str(path)), args.record_episodes, tuple(args.record_steps), seed=args.seed
+        )
+        save_states(args.record, states)
+        print(f"wrote {len(states['step'])} states of {args.record_episodes} episodes to {args.record}")
 
 
 if __name__ == "__main__":

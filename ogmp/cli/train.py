@@ -71,6 +71,10 @@ def main(argv: list[str] | None = None) -> None:
         help="dive: a training episode ends when its flip is over and the robot never left the platform",
     )  # fmt: skip
     parser.add_argument(
+        "--rsi-states", default=None, metavar="FILE",
+        help="dive: RSI episodes start at recorded robot states (.npz of ogmp.train.open_loop.record_states)",
+    )  # fmt: skip
+    parser.add_argument(
         "--alpha-fit",
         type=pathlib.Path,
         default=None,
@@ -248,6 +252,7 @@ def main(argv: list[str] | None = None) -> None:
         rho=args.rho,
         min_reward=args.min_reward,
         end_on_platform=args.end_on_platform,
+        rsi_states=args.rsi_states,
         horizon=args.horizon,
         observations=args.obs,
         iterations=args.iterations,

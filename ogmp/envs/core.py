@@ -175,6 +175,13 @@ class TaskConfig:
     base still over the platform ends there (``False``, the paper's: Eq. 12 alone; with a long
     ``transition_grace`` after the take-off a robot that never jumped would otherwise go on to a settle
     re-planned where it stands, and earn it).
+
+    ``rsi_states`` (dive, training env only): the path of recorded robot states (an ``.npz`` of
+    :func:`ogmp.train.open_loop.record_states`: per record the platform ``height`` and ``direction``, the
+    control ``step`` since the true start, MuJoCo's ``qpos`` and ``qvel`` and the ``turn`` made so far). An
+    RSI episode (``rsi_fraction``) then starts at a record drawn uniformly, on its variant: the whole robot
+    in that state, the reference (and an ``action_prior``) continuing from that step, so that a landing is
+    practised from the states a take-off actually produces rather than from the reference's.
     """
 
     task: str = "dive"
@@ -237,6 +244,7 @@ class TaskConfig:
     landing_hold: int = 4
     action_prior: str | None = None
     end_on_platform: bool = False
+    rsi_states: str | None = None
 
     def __post_init__(self) -> None:
         defaults = get_task(self.task).config_defaults()  # ValueError naming an unknown task
@@ -331,6 +339,8 @@ class TaskConfig:
             raise ValueError(f"landing_hold: must be a non-negative integer of samples, got {self.landing_hold!r}")
         if self.action_offset not in ACTION_OFFSETS:
             raise ValueError(f"action_offset: expected one of {ACTION_OFFSETS}, got {self.action_offset!r}")
+        if self.rsi_states is not None and (self.task != "dive" or not pathlib.Path(self.rsi_states).is_file()):
+            raise ValueError(f"rsi_states: a dive's file of recorded states, no such file {self.rsi_states!r}")
         if not isinstance(self.end_on_platform, bool) or (self.end_on_platform and self.task != "dive"):
             raise ValueError(f"end_on_platform: a dive's option (True or False), got {self.end_on_platform!r}")
         if self.action_prior is not None:
@@ -358,6 +368,20 @@ class TaskConfig:
         """The paper's test environment (:meth:`ogmp.tasks.Task.test_overrides`: 10 m tracks, 400 parkour
         / 150 dive steps), ended by falls only."""
         return replace(self, test=True, **get_task(self.task).test_overrides())
+
+
+def _load_states(path: str, sim: BatchedSim) -> dict[str, Any]:
+    """The recorded states of ``TaskConfig.rsi_states``; ``ValueError`` naming the file if malformed."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            states = {key: data[key] for key in ("height", "direction", "step", "qpos", "qvel", "turn")}
+    except (OSError, KeyError, ValueError) as exc:
+        raise ValueError(f"rsi_states: cannot read recorded states from {path!r}: {exc}") from exc
+    n = len(states["step"])
+    shapes = {"qpos": (n, sim.nq), "qvel": (n, sim.nv)}
+    if n == 0 or any(states[k].shape != shape for k, shape in shapes.items()):
+        raise ValueError(f"rsi_states: {path!r} holds no states of this robot (qpos {states['qpos'].shape})")
+    return states
 
 
 @dataclass
@@ -446,6 +470,7 @@ class TaskCore:
                 f"action_prior: the prior has {self.prior.n_actions} joint targets, the robot {self.sim.nu}"
             )
         span = 0 if self.prior is None else self.prior.span
+        self._rsi_records = None if config.rsi_states is None else _load_states(config.rsi_states, self.sim)
         self._prior_actions = np.zeros((N, span + 1, self.sim.nu))
         self._prior_origin = np.zeros(N, dtype=np.int64)
         self._legs = None  # each leg's actuators and geometry at the nominal pose, the control ranges (lazy)
@@ -469,6 +494,11 @@ class TaskCore:
         if seed is not None:
             world.rng = np.random.default_rng(seed)
         cfg = self.config
+        record = None
+        if self._rsi_records is not None and not cfg.test and not options and world.rng.random() < cfg.rsi_fraction:
+            record = int(world.rng.integers(len(self._rsi_records["step"])))  # a recorded state, on its variant
+            options = {"height": float(self._rsi_records["height"][record]),
+                       "direction": str(self._rsi_records["direction"][record])}  # fmt: skip
         # with rsi_reuse, an unconstrained reset (no option given) flips the RSI coin before the draw
         rsi_first = cfg.rsi_reuse > 0 and not cfg.test and cfg.rsi_fraction > 0 and not options
         rsi_now = rsi_first and world.rng.random() < cfg.rsi_fraction
@@ -518,9 +548,11 @@ class TaskCore:
                 raise ValueError(f"options.reference_sample: expected an int in [0, {horizon}), got {j!r}")
             scale = options.get("momentum_scale")
             self._start_on_reference(i, int(j), None if scale is None else float(scale))
+        elif record is not None:
+            self._start_on_record(i, record)
         else:
             if not rsi_first:  # the coin after the draw (rsi_reuse 0)
-                rsi_now = not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options
+                rsi_now = self._rsi_records is None and not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options
                 rsi_now = rsi_now and world.rng.random() < cfg.rsi_fraction
             if rsi_now:
                 self._start_on_reference(i)
@@ -590,6 +622,18 @@ class TaskCore:
         self._turned[i] = float(np.sum(rotation_about(ref.quaternion[:j], ref.quaternion[1 : j + 1], axis)))
         if momentum_scale != 1.0:  # and the turn the scaled start has made beyond the sample's
             self._turned[i] += float(rotation_about(ref.quaternion[j][None], quat[None], axis)[0])
+        self._last_quaternion[i] = self.sim.state[i, self.sim.qpos_columns][3:7]
+
+    def _start_on_record(self, i: int, record: int) -> None:
+        """Put world ``i`` (just reset on the record's variant) in recorded state ``record`` of
+        ``rsi_states``, its reference and prior continuing from the record's step."""
+        states = self._rsi_records
+        assert states is not None
+        j = int(states["step"][record])
+        self.sim.reset(i, qpos=states["qpos"][record], qvel=states["qvel"][record])
+        self.ref_starts[i] = -j
+        self._prior_origin[i] = -j
+        self._turned[i] = float(states["turn"][record])
         self._last_quaternion[i] = self.sim.state[i, self.sim.qpos_columns][3:7]
 
     def _scaled_momentum(self, ref: Reference, j: int, scale: float) -> tuple[Array, Array, Array]:

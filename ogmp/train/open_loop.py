@@ -21,8 +21,11 @@ as the mirror image of a left one) and returns an :class:`~ogmp.envs.prior.OpenL
 from __future__ import annotations
 
 import math
+import os
+import pathlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,10 +33,20 @@ from numpy.typing import NDArray
 from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.envs.prior import OpenLoopPrior
 from ogmp.envs.symmetry import mirror_map
+from ogmp.io import write_atomic
+from ogmp.oracles import FLIP_DIRECTIONS
 
 Array = NDArray[np.float64]
 
-__all__ = ["PriorSearch", "SearchResult", "build_prior", "optimise_open_loop", "rollout_scores"]
+__all__ = [
+    "PriorSearch",
+    "SearchResult",
+    "build_prior",
+    "optimise_open_loop",
+    "record_states",
+    "rollout_scores",
+    "save_states",
+]
 
 
 @dataclass(frozen=True)
@@ -245,3 +258,49 @@ def build_prior(
         names.append("right")
     prior = OpenLoopPrior(tuple(names), np.array(heights), search.knot_steps, np.array(knots))
     return prior, results
+
+
+def record_states(
+    config: TaskConfig, n_episodes: int, steps: tuple[int, int], *, seed: int = 0
+) -> dict[str, NDArray[Any]]:
+    """States of the zero action (on ``config``'s action offset and prior) from the true start in the test
+    scene: ``n_episodes`` variants (the directions in turn, heights uniform over ``config.platform_heights``
+    drawn with ``seed``), every state at control steps ``low <= t < high`` before a fall. Returns the
+    arrays of ``TaskConfig.rsi_states``: ``height``, ``direction``, ``step``, ``qpos``, ``qvel``, ``turn``."""
+    low, high = steps
+    if not (isinstance(n_episodes, int) and n_episodes >= 1):
+        raise ValueError(f"n_episodes: must be a positive integer, got {n_episodes!r}")
+    if not (0 <= low < high):
+        raise ValueError(f"steps: expected (low, high) control steps with 0 <= low < high, got {steps!r}")
+    test = replace(config.as_test(), platform_heights=config.platform_heights)
+    core = TaskCore(test, n_episodes)
+    rng = np.random.default_rng(seed)
+    directions = [FLIP_DIRECTIONS[k % len(FLIP_DIRECTIONS)] for k in range(n_episodes)]
+    heights = rng.uniform(*config.platform_heights, size=n_episodes)
+    for i in range(n_episodes):
+        core.reset_world(i, seed=0, options={"height": float(heights[i]), "direction": directions[i]})
+    rows: dict[str, list[Any]] = {k: [] for k in ("height", "direction", "step", "qpos", "qvel", "turn")}
+    alive = np.ones(n_episodes, dtype=bool)
+    turn = np.zeros(n_episodes)
+    for t in range(high):
+        if t >= low:
+            for i in np.flatnonzero(alive):
+                rows["height"].append(heights[i])
+                rows["direction"].append(directions[i])
+                rows["step"].append(t)
+                rows["qpos"].append(core.sim.state[i, core.sim.qpos_columns].copy())
+                rows["qvel"].append(core.sim.state[i, core.sim.qvel_columns].copy())
+                rows["turn"].append(turn[i])
+        _, _, terminated, _, info = core.step(np.zeros((n_episodes, core.sim.nu)))
+        turn = info["flip_turn"].copy()
+        alive &= ~terminated
+    if not rows["step"]:
+        raise ValueError(f"steps: every episode fell before step {low}; nothing recorded")
+    return {k: np.array(v) for k, v in rows.items()}
+
+
+def save_states(path: str | os.PathLike, states: dict[str, NDArray[Any]]) -> pathlib.Path:
+    """Write :func:`record_states`' arrays as ``.npz`` atomically (``path`` must end in ``.npz``)."""
+    if not str(path).endswith(".npz"):
+        raise ValueError(f"path: recorded states are an .npz file, got {str(path)!r}")
+    return write_atomic(path, lambda tmp: np.savez(tmp, **states))

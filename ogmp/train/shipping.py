@@ -61,6 +61,7 @@ def ship_policy(
     if encoder:
         write_atomic(folder / "encoder.pt", lambda tmp: shutil.copyfile(encoder, tmp))
         config["env_overrides"]["encoder"] = "encoder.pt"  # relative to the policy folder
+    config["rsi_states"] = None  # training starts only; the test env does not use them
     if cfg.action_prior:  # the open-loop prior travels with the policy
         write_atomic(folder / PRIOR_FILE, lambda tmp: shutil.copyfile(cfg.action_prior, tmp))
         config["action_prior"] = PRIOR_FILE

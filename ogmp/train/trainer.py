@@ -33,6 +33,8 @@ from ogmp.train.rsl_env import RslVecEnv
 
 #: the name of a run's own copy of its open-loop prior (TrainConfig.action_prior)
 PRIOR_FILE = "action_prior.npz"
+#: the name of a run's own copy of its recorded RSI states (TrainConfig.rsi_states)
+STATES_FILE = "rsi_states.npz"
 
 __all__ = [
     "EvalResult",
@@ -134,6 +136,9 @@ class TrainConfig:
     min_reward: float | None = None
     # TaskConfig.end_on_platform: a dive episode ends when its flip is over and the base never left the platform
     end_on_platform: bool = False
+    # TaskConfig.rsi_states: recorded states for RSI (ogmp.train.open_loop.record_states); the run keeps a
+    # copy (rsi_states.npz)
+    rsi_states: str | None = None
     # TaskConfig.angular_velocity_weight: a reward term on the base's angular velocity (0: the paper's)
     angular_velocity_weight: float = 0.0
     # TaskConfig.timing: the oracle plan's ModeTiming fields changed by name
@@ -252,7 +257,7 @@ class TrainConfig:
                                      "action_offset": self.action_offset,
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,
                                      "landing_hold": self.landing_hold, "action_prior": self.action_prior,
-                                     "end_on_platform": self.end_on_platform,
+                                     "end_on_platform": self.end_on_platform, "rsi_states": self.rsi_states,
                                      "angular_velocity_weight": self.angular_velocity_weight,
                                      "timing": dict(self.timing),
                                      **self.env_overrides}  # fmt: skip
@@ -433,9 +438,10 @@ def _read_config(run_dir: pathlib.Path, **overrides: Any) -> TrainConfig:
         encoder = (saved.get("env_overrides") or {}).get("encoder")
         if isinstance(encoder, str) and not pathlib.Path(encoder).is_absolute() and (run_dir / encoder).is_file():
             saved["env_overrides"] = {**saved["env_overrides"], "encoder": str(run_dir / encoder)}  # a shipped one
-        prior = saved.get("action_prior")
-        if isinstance(prior, str) and not pathlib.Path(prior).is_absolute() and (run_dir / prior).is_file():
-            saved["action_prior"] = str(run_dir / prior)  # the run's own copy
+        for key in ("action_prior", "rsi_states"):  # the run's own copies
+            name = saved.get(key)
+            if isinstance(name, str) and not pathlib.Path(name).is_absolute() and (run_dir / name).is_file():
+                saved[key] = str(run_dir / name)
         if saved.get("observations"):
             saved["observations"] = tuple(saved["observations"])  # JSON gave a list
         return TrainConfig(**saved)
@@ -474,11 +480,13 @@ def train(
     run_dir.mkdir(parents=True, exist_ok=True)
     if not resume:
         saved = asdict(cfg)
-        if cfg.action_prior is not None:  # the run keeps its own copy of the prior
-            copy = run_dir / PRIOR_FILE
-            if pathlib.Path(cfg.action_prior).resolve() != copy.resolve():
-                write_atomic(copy, lambda tmp: shutil.copyfile(cfg.action_prior, tmp))
-            saved["action_prior"] = PRIOR_FILE
+        for key, name in (("action_prior", PRIOR_FILE), ("rsi_states", STATES_FILE)):  # the run keeps copies
+            source = getattr(cfg, key)
+            if source is not None:
+                copy = run_dir / name
+                if pathlib.Path(source).resolve() != copy.resolve():
+                    write_atomic(copy, lambda tmp, source=source: shutil.copyfile(source, tmp))
+                saved[key] = name
         write_json(run_dir / "config.json", saved)
     if command:
         before = (run_dir / "command.txt").read_text() if resume and (run_dir / "command.txt").is_file() else ""

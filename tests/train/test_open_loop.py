@@ -171,3 +171,35 @@ def test_a_run_keeps_its_own_copy_of_the_prior_and_evaluates_with_it(tmp_path, p
     assert json.loads((shipped / "config.json").read_text())["action_prior"] == PRIOR_FILE
     np.testing.assert_array_equal(OpenLoopPrior.load(shipped / PRIOR_FILE).knots, OpenLoopPrior.load(prior_file).knots)
     assert _read_config(shipped).action_prior == str(shipped / PRIOR_FILE)
+
+
+def test_recorded_states_start_rsi_episodes_in_the_whole_robot_state(tmp_path, prior_file):
+    """States recorded from the prior's own rollouts (test env, zero action) restart training episodes: the
+    MuJoCo state is the record's exactly, the reference and prior continue from its step, the turn so far is
+    kept; the step after equals the recording's next step (same state, targets and reference sample)."""
+    from ogmp.train.open_loop import record_states, save_states
+
+    config = TaskConfig.dive(action_offset="reference", action_prior=str(prior_file), platform_heights=(1.2, 1.3))
+    states = record_states(config, 2, (5, 8), seed=1)
+    assert set(states["step"]) == {5, 6, 7} and len(states["step"]) == 6
+    path = save_states(tmp_path / "states.npz", states)
+    core = TaskCore(TaskConfig(**{**config.__dict__, "rsi_states": str(path), "rsi_fraction": 1.0}), 1)
+    compared = 0
+    for seed in range(8):
+        core.reset_world(0, seed=seed)
+        q = core.sim.state[0, core.sim.qpos_columns]
+        match = [r for r in range(6) if np.array_equal(states["qpos"][r], q)]
+        assert len(match) == 1
+        r = match[0]
+        np.testing.assert_array_equal(core.sim.state[0, core.sim.qvel_columns], states["qvel"][r])
+        assert core.ref_starts[0] == -states["step"][r] and core._turned[0] == states["turn"][r]
+        variant = core.worlds[0].variant
+        assert (variant.height, variant.direction) == (states["height"][r], states["direction"][r])
+        core.step(np.zeros((1, core.sim.nu)))
+        same_episode = (states["height"] == variant.height) & (states["step"] == states["step"][r] + 1)
+        for k in np.flatnonzero(same_episode):  # the recording went on from that state: so does the world
+            np.testing.assert_allclose(core.sim.state[0, core.sim.qpos_columns], states["qpos"][k], atol=1e-9)
+            compared += 1
+    assert compared > 0
+    with pytest.raises(ValueError, match="rsi_states"):
+        TaskConfig.dive(rsi_states=str(tmp_path / "none.npz"))
