@@ -181,7 +181,8 @@ class TaskConfig:
     control ``step`` since the true start, MuJoCo's ``qpos`` and ``qvel`` and the ``turn`` made so far). An
     RSI episode (``rsi_fraction``) then starts at a record drawn uniformly, on its variant: the whole robot
     in that state, the reference (and an ``action_prior``) continuing from that step, so that a landing is
-    practised from the states a take-off actually produces rather than from the reference's.
+    practised from the states a take-off actually produces rather than from the reference's (no reference
+    sample is drawn then, and ``rsi_reuse`` does not apply).
     """
 
     task: str = "dive"
@@ -501,6 +502,7 @@ class TaskCore:
                        "direction": str(self._rsi_records["direction"][record])}  # fmt: skip
         # with rsi_reuse, an unconstrained reset (no option given) flips the RSI coin before the draw
         rsi_first = cfg.rsi_reuse > 0 and not cfg.test and cfg.rsi_fraction > 0 and not options
+        rsi_first = rsi_first and self._rsi_records is None  # recorded states replace the reference's
         rsi_now = rsi_first and world.rng.random() < cfg.rsi_fraction
         reuse = rsi_now and seed is None and world.first is not None and world.reused < cfg.rsi_reuse
         if reuse:

@@ -201,5 +201,11 @@ def test_recorded_states_start_rsi_episodes_in_the_whole_robot_state(tmp_path, p
             np.testing.assert_allclose(core.sim.state[0, core.sim.qpos_columns], states["qpos"][k], atol=1e-9)
             compared += 1
     assert compared > 0
+    reusing = TaskCore(TaskConfig(**{**core.config.__dict__, "rsi_reuse": 3, "rsi_fraction": 0.5}), 1)
+    for seed in range(6):  # with rsi_reuse too, an RSI start is a recorded state or the true start, never both
+        reusing.reset_world(0, seed=seed)
+        q = reusing.sim.state[0, reusing.sim.qpos_columns]
+        recorded = any(np.array_equal(states["qpos"][r], q) for r in range(6))
+        assert recorded or reusing.ref_starts[0] == 0
     with pytest.raises(ValueError, match="rsi_states"):
         TaskConfig.dive(rsi_states=str(tmp_path / "none.npz"))
