@@ -340,8 +340,11 @@ class TaskConfig:
             raise ValueError(f"landing_hold: must be a non-negative integer of samples, got {self.landing_hold!r}")
         if self.action_offset not in ACTION_OFFSETS:
             raise ValueError(f"action_offset: expected one of {ACTION_OFFSETS}, got {self.action_offset!r}")
-        if self.rsi_states is not None and (self.task != "dive" or not pathlib.Path(self.rsi_states).is_file()):
-            raise ValueError(f"rsi_states: a dive's file of recorded states, no such file {self.rsi_states!r}")
+        if self.rsi_states is not None:
+            if self.task != "dive":
+                raise ValueError(f"rsi_states: recorded states are a dive's; task is {self.task!r}")
+            if not pathlib.Path(self.rsi_states).is_file():
+                raise ValueError(f"rsi_states: no file of recorded states at {self.rsi_states!r}")
         if not isinstance(self.end_on_platform, bool) or (self.end_on_platform and self.task != "dive"):
             raise ValueError(f"end_on_platform: a dive's option (True or False), got {self.end_on_platform!r}")
         if self.action_prior is not None:
@@ -501,8 +504,9 @@ class TaskCore:
             options = {"height": float(self._rsi_records["height"][record]),
                        "direction": str(self._rsi_records["direction"][record])}  # fmt: skip
         # with rsi_reuse, an unconstrained reset (no option given) flips the RSI coin before the draw
+        # (recorded states, if any, replace the reference's samples: no reuse then)
         rsi_first = cfg.rsi_reuse > 0 and not cfg.test and cfg.rsi_fraction > 0 and not options
-        rsi_first = rsi_first and self._rsi_records is None  # recorded states replace the reference's
+        rsi_first = rsi_first and self._rsi_records is None
         rsi_now = rsi_first and world.rng.random() < cfg.rsi_fraction
         reuse = rsi_now and seed is None and world.first is not None and world.reused < cfg.rsi_reuse
         if reuse:
@@ -598,10 +602,10 @@ class TaskCore:
         offset = self.config.action_offset == "reference"  # the leg pose is kept per query only then
         if offset:  # the joints where the zero action holds them (in flight too: no swing at the start)
             qpos[7:] = self._ref_joints[i, j]
-        if self.prior is not None:  # with the prior's offset at that step
-            qpos[7:] += self._prior_actions[i, min(j, self._prior_actions.shape[1] - 1)]
         elif ref.contact[j].any():
             qpos[7:] = self.reference_joints(ref, i)[j]
+        if self.prior is not None:  # with the prior's offset at that step
+            qpos[7:] += self._prior_actions[i, min(j, self._prior_actions.shape[1] - 1)]
         qvel = np.zeros(self.sim.nv)
         qvel[:3] = velocity
         qvel[3:6] = quat_to_matrix(quat).T @ omega  # MuJoCo's free joint: body-frame ω

@@ -8,7 +8,7 @@ that starts at sample ``j`` of its first reference (reference state initialisati
 its step ``j``, as if it had run from the true start.
 
 The file is a NumPy ``.npz``: ``directions (D,)`` strings, ``heights (H,)`` [m] increasing, ``knot_steps``
-(int), ``knots (D, H, K, nu)`` [rad]. :func:`ogmp.train.open_loop.optimise_prior` makes one by
+(int), ``knots (D, H, K, nu)`` [rad]. :func:`ogmp.train.open_loop.build_prior` makes one by
 sampling-based trajectory optimisation in the task's test scene.
 """
 
@@ -25,7 +25,21 @@ from ogmp.io import write_atomic
 
 Array = NDArray[np.float64]
 
-__all__ = ["OpenLoopPrior"]
+__all__ = ["OpenLoopPrior", "interpolate_knots"]
+
+
+def interpolate_knots(knots: Array, knot_steps: int, steps: int) -> Array:
+    """Offsets at control steps ``0 … steps − 1`` from ``knots (..., K, nu)`` one every ``knot_steps``:
+    linear between knots, zero from the last knot's step on; ``(..., steps, nu)``. The one interpolation of
+    a prior, as the env applies it and as the search scores it."""
+    span = (knots.shape[-2] - 1) * knot_steps
+    t_knots = np.arange(knots.shape[-2]) * knot_steps
+    t = np.minimum(np.arange(steps), span)
+    index = np.minimum(np.searchsorted(t_knots, t, side="right") - 1, knots.shape[-2] - 2)
+    w = ((t - t_knots[index]) / knot_steps)[:, None]
+    out = (1.0 - w) * knots[..., index, :] + w * knots[..., index + 1, :]
+    out[..., span:, :] = 0.0
+    return out
 
 
 @dataclass(frozen=True)
@@ -78,11 +92,7 @@ class OpenLoopPrior:
         else:
             w = (h - self.heights[upper - 1]) / (self.heights[upper] - self.heights[upper - 1])
             at_height = (1.0 - w) * knots[upper - 1] + w * knots[upper]
-        t_knots = np.arange(at_height.shape[0]) * self.knot_steps
-        t = np.arange(self.span + 1)
-        out = np.stack([np.interp(t, t_knots, at_height[:, k]) for k in range(self.n_actions)], axis=1)
-        out[-1] = 0.0
-        return out
+        return interpolate_knots(at_height, self.knot_steps, self.span + 1)
 
     def save(self, path: str | os.PathLike) -> pathlib.Path:
         """Write the prior as ``.npz`` atomically (``path`` must end in ``.npz``)."""

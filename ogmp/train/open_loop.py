@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.envs.core import TaskConfig, TaskCore
-from ogmp.envs.prior import OpenLoopPrior
+from ogmp.envs.prior import OpenLoopPrior, interpolate_knots
 from ogmp.envs.symmetry import mirror_map
 from ogmp.io import write_atomic
 from ogmp.oracles import FLIP_DIRECTIONS
@@ -110,17 +110,6 @@ class SearchResult:
     history: list[float] = field(default_factory=list)
 
 
-def _sequences(knots: Array, search: PriorSearch) -> Array:
-    """``(S, K, nu)`` knots → ``(S, rollout_steps, nu)`` offsets (zero from ``span`` on)."""
-    t_knots = np.arange(knots.shape[1]) * search.knot_steps
-    t = np.minimum(np.arange(search.rollout_steps), search.span)
-    index = np.minimum(np.searchsorted(t_knots, t, side="right") - 1, knots.shape[1] - 2)
-    w = ((t - t_knots[index]) / search.knot_steps)[None, :, None]
-    out = (1.0 - w) * knots[:, index] + w * knots[:, index + 1]
-    out[:, search.span :] = 0.0
-    return out
-
-
 def rollout_scores(
     core: TaskCore, knots: Array, direction: str, heights: Sequence[float], search: PriorSearch
 ) -> dict[str, Array]:
@@ -131,7 +120,7 @@ def rollout_scores(
     n = n_candidates * n_heights
     if core.n_worlds != n:
         raise ValueError(f"core: expected {n} worlds (candidates × heights), it has {core.n_worlds}")
-    actions = np.repeat(_sequences(knots, search), n_heights, axis=0)
+    actions = np.repeat(interpolate_knots(knots, search.knot_steps, search.rollout_steps), n_heights, axis=0)
     for i in range(n):
         core.reset_world(i, seed=0, options={"height": float(heights[i % n_heights]), "direction": direction})
     ret, length, turn = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -272,8 +261,7 @@ def record_states(
         raise ValueError(f"n_episodes: must be a positive integer, got {n_episodes!r}")
     if not (0 <= low < high):
         raise ValueError(f"steps: expected (low, high) control steps with 0 <= low < high, got {steps!r}")
-    test = replace(config.as_test(), platform_heights=config.platform_heights)
-    core = TaskCore(test, n_episodes)
+    core = TaskCore(config.as_test(), n_episodes)  # each world's height is given at its reset
     rng = np.random.default_rng(seed)
     directions = [FLIP_DIRECTIONS[k % len(FLIP_DIRECTIONS)] for k in range(n_episodes)]
     heights = rng.uniform(*config.platform_heights, size=n_episodes)
