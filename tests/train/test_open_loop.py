@@ -209,3 +209,15 @@ def test_recorded_states_start_rsi_episodes_in_the_whole_robot_state(tmp_path, p
         assert recorded or reusing.ref_starts[0] == 0
     with pytest.raises(ValueError, match="rsi_states"):
         TaskConfig.dive(rsi_states=str(tmp_path / "none.npz"))
+
+
+def test_a_stance_start_without_the_action_offset_takes_the_stance_pose_plus_the_prior(prior_file):
+    """An RSI start in planned contact puts the legs at the stance pose (no action offset) and the prior's
+    offset of that step on top of it, not the prior on the nominal pose."""
+    core = TaskCore(TaskConfig.dive(action_prior=str(prior_file)), 1)
+    core.reset_world(0, seed=0, options={"height": 1.3, "direction": "back", "reference_sample": 2})
+    ref = core.worlds[0].ref
+    assert ref.contact[2].any()
+    offsets = OpenLoopPrior.load(prior_file).sequence("back", 1.3)
+    expected = core.reference_joints(ref, 0)[2] + offsets[2]
+    np.testing.assert_allclose(core.sim.state[0, core.sim.qpos_columns][7:], expected, atol=1e-12)
