@@ -10,6 +10,7 @@ Python in a step except for the worlds that re-plan or reset).
 
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 import pathlib
@@ -565,6 +566,51 @@ class TaskCore:
         if cfg.history:  # the past before the episode: its first state, held with its joint targets
             self._last_proprio[i] = self._proprioception(np.array([i]))[0]
             self._history[i] = np.concatenate([self._last_proprio[i], self.sim.ctrl[i]])[None, :]
+
+    #: per-world arrays of the task state, copied whole by :meth:`copy_world` (padded reference arrays too)
+    _WORLD_ARRAYS = (
+        "steps", "ref_starts", "_ref_horizon", "_ref_position", "_ref_quaternion", "_ref_angular_velocity",
+        "_ref_phase", "_ref_grace", "_ref_joints", "_mode_codes", "_start_x", "_turned", "_turn_axis",
+        "_last_quaternion", "_history", "_last_proprio", "_prior_actions", "_prior_origin",
+    )  # fmt: skip
+
+    def copy_world(self, source: TaskCore, world: int, targets: Any) -> None:
+        """Make worlds ``targets`` of this core exact copies of world ``world`` of ``source`` (a core of the
+        same config): its physical state, task variant, reference, step counts, turn, observation history
+        and random generator. Stepping a copy with the same actions then reproduces the source bitwise
+        (rewards, observations, re-plans), which is what a sampling-based planner needs to branch from a
+        state mid-episode."""
+        if source.config != self.config:
+            raise ValueError("source: a core of another config cannot be copied from")
+        if not (isinstance(world, int | np.integer) and 0 <= world < source.n_worlds):
+            raise ValueError(f"world: expected an index in [0, {source.n_worlds}), got {world!r}")
+        rows = np.atleast_1d(np.asarray(targets, dtype=np.int64))
+        if rows.size and (rows.min() < 0 or rows.max() >= self.n_worlds):
+            raise ValueError(f"targets: world indices must lie in [0, {self.n_worlds}), got {rows.tolist()}")
+        src = source.worlds[world]
+        for j in rows:
+            dst = self.worlds[j]
+            if dst.variant is not src.variant:  # the terrain is the variant's
+                self.sim.set_terrain(int(j), *self.task.scene_boxes(src.variant, self.config))
+                self.terrain.set(int(j), src.variant)
+            dst.variant, dst.ref, dst.command, dst.latent = src.variant, src.ref, src.command, src.latent
+            dst.first, dst.reused = src.first, src.reused
+            dst.rng = copy.deepcopy(src.rng)
+        self.sim.copy_world(source.sim, int(world), rows)
+        for name in self._WORLD_ARRAYS:
+            mine, theirs = getattr(self, name), getattr(source, name)
+            if mine.ndim >= 2 and name.startswith("_ref_") and mine.shape[1] != theirs.shape[1]:
+                width = max(mine.shape[1], theirs.shape[1])  # padded over the samples: widen to the longer
+                if mine.shape[1] < width:
+                    mine = np.pad(mine, ((0, 0), (0, width - mine.shape[1]), *[(0, 0)] * (mine.ndim - 2)))
+                    setattr(self, name, mine)
+                row = np.zeros(mine.shape[1:], dtype=mine.dtype)
+                row[: theirs.shape[1]] = theirs[world]
+                mine[rows] = row
+            else:
+                mine[rows] = theirs[world]
+        for mine, theirs in zip(self._last_ref, source._last_ref, strict=True):
+            mine[rows] = theirs[world]
 
     def _start_on_reference(self, i: int, sample: int | None = None, momentum_scale: float | None = None) -> None:
         """Reference state initialisation of world ``i`` (just reset at its true start, its first reference

@@ -193,6 +193,23 @@ class BatchedSim:
             self.sensordata[world] = data.sensordata
             self._sensors_stale[world] = False
 
+    def copy_world(self, source: BatchedSim, world: int, targets: ArrayLike) -> None:
+        """Give worlds ``targets`` of this batch the physical state of ``source``'s ``world``: its state
+        array, held joint targets, solver warm start and last sensor data (the terrain is the caller's:
+        :meth:`set_terrain`). Stepping the copies then reproduces the source bitwise."""
+        world = source._check(world)
+        rows = np.atleast_1d(np.asarray(targets, dtype=np.int64))
+        if rows.size and (rows.min() < 0 or rows.max() >= self.n_worlds):
+            raise ValueError(f"targets: world indices must lie in [0, {self.n_worlds}), got {rows.tolist()}")
+        if source.state.shape[1] != self.state.shape[1] or source.substeps != self.substeps:
+            raise ValueError("source: a batch of another scene or control period cannot be copied from")
+        self.state[rows] = source.state[world]
+        self.ctrl[rows] = source.ctrl[world]
+        self._warmstart[rows] = source._warmstart[world]
+        self.sensordata[rows] = source.sensordata[world]
+        self._stale[rows] = True
+        self._sensors_stale[rows] = source._sensors_stale[world]
+
     # ------------------------------------------------------------------- step
     def step(self, ctrl: ArrayLike) -> None:
         """Hold joint targets ``ctrl (N, nu)`` [rad] for one control period in every world."""

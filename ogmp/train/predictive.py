@@ -1,0 +1,243 @@
+"""Predictive sampling in MuJoCo: a closed-loop expert for the dive, and its episodes for distillation.
+
+A receding-horizon planner over the env's own actions (joint-target offsets on the config's action
+offset and prior). Every ``replan_every`` control steps it copies each episode's world into ``samples``
+planning worlds (:meth:`~ogmp.envs.core.TaskCore.copy_world`: bitwise the same future for the same
+actions), rolls out the nominal plan (the last best, shifted) and ``samples − 1`` perturbations of it
+for ``horizon`` steps, and keeps the best by
+
+    Σ_t alive_t · (reward_t + alive_weight) + terminal_alive · [alive at the end]
+    − turn_weight · |turn − 2π| · [landed, or the flip's reference used up] + flip_bonus · [flipped at the end]
+
+(``turn`` the base's rotation about the commanded axis, ``info["flip_turn"]``). The perturbations are
+Gaussian offsets at knots every ``knot_steps`` steps, linearly interpolated (smooth in time). Because the
+nominal is one of the candidates and the copies are exact, the planned score never falls from one
+re-plan to the next but for what the horizon's end newly reveals. It is the sampling-based MPC of
+MuJoCo MPC's predictive sampling (Howell et al. 2022), with the task's reward as its objective.
+
+:func:`expert_episodes` runs it over dive variants from the test env's true start and returns what the
+robot observed and the actions it took: the data that :mod:`ogmp.train.distill` fits a policy to.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ogmp.envs.core import TaskConfig, TaskCore
+from ogmp.envs.prior import interpolate_knots
+
+Array = NDArray[np.float64]
+
+__all__ = ["ExpertEpisode", "PredictivePlanner", "PredictiveSampling", "expert_episodes"]
+
+
+@dataclass(frozen=True)
+class PredictiveSampling:
+    """Settings of the planner (see the module docstring); times in control steps, offsets in rad."""
+
+    samples: int = 32
+    horizon: int = 24
+    replan_every: int = 2
+    sigma: float = 0.15
+    knot_steps: int = 3
+    alive_weight: float = 0.5
+    terminal_alive: float = 5.0
+    turn_weight: float = 5.0
+    flip_bonus: float = 10.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("samples", "horizon", "replan_every", "knot_steps"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+        if self.samples < 2:
+            raise ValueError(f"samples: the planner needs the nominal and at least one draw, got {self.samples}")
+        if self.replan_every > self.horizon:
+            raise ValueError(f"replan_every: {self.replan_every} exceeds the horizon {self.horizon}")
+        for name in ("sigma", "alive_weight", "terminal_alive", "turn_weight", "flip_bonus"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: must be a finite non-negative number, got {value!r}")
+
+
+class PredictivePlanner:
+    """Plans for up to ``n_episodes`` worlds of a :class:`TaskCore` of ``config`` at once (``samples``
+    planning worlds each)."""
+
+    def __init__(self, config: TaskConfig, settings: PredictiveSampling | None = None, n_episodes: int = 1) -> None:
+        self.settings = settings or PredictiveSampling()
+        if not (isinstance(n_episodes, int) and n_episodes >= 1):
+            raise ValueError(f"n_episodes: must be a positive integer, got {n_episodes!r}")
+        self.config = config
+        self.n_episodes = n_episodes
+        self.core = TaskCore(config, self.settings.samples * n_episodes)
+        self.rng = np.random.default_rng(self.settings.seed)
+        self.nu = self.core.sim.nu
+
+    def plan(self, source: TaskCore, worlds: Sequence[int], nominal: Array) -> tuple[Array, Array]:
+        """The best of the nominal ``(E, horizon, nu)`` and its perturbations for each of ``source``'s
+        ``worlds`` (E of them, at most ``n_episodes``), from their current states. Returns the best plans
+        ``(E, horizon, nu)`` and their scores ``(E,)``."""
+        s = self.settings
+        worlds = list(worlds)
+        n_ep = len(worlds)
+        if not 1 <= n_ep <= self.n_episodes:
+            raise ValueError(f"worlds: expected 1 to {self.n_episodes} worlds, got {n_ep}")
+        nominal = np.asarray(nominal, dtype=float)
+        if nominal.shape != (n_ep, s.horizon, self.nu):
+            raise ValueError(f"nominal: expected shape {(n_ep, s.horizon, self.nu)}, got {nominal.shape}")
+        S = s.samples
+        for e, w in enumerate(worlds):
+            self.core.copy_world(source, int(w), np.arange(e * S, (e + 1) * S))
+        n_knots = s.horizon // s.knot_steps + 2
+        noise = interpolate_knots(
+            s.sigma * self.rng.standard_normal((n_ep * S, n_knots, self.nu)), s.knot_steps, s.horizon
+        )
+        candidates = np.repeat(nominal, S, axis=0) + noise
+        candidates[::S] = nominal  # each episode's nominal is its first candidate
+        n = self.core.n_worlds
+        actions = np.zeros((n, self.nu))
+        used = n_ep * S
+        total, alive = np.zeros(used), np.ones(used, dtype=bool)
+        turn, flipped = np.zeros(used), np.zeros(used, dtype=bool)
+        landed = np.zeros(used, dtype=bool)
+        modes = np.array([""] * used, dtype=object)
+        for h in range(s.horizon):
+            actions[:used] = candidates[:, h]
+            _, reward, terminated, truncated, info = self.core.step(actions)
+            total += np.where(alive, reward[:used] + s.alive_weight, 0.0)
+            turn = np.where(alive, info["flip_turn"][:used], turn)
+            flipped = np.where(alive, info["flipped"][:used], flipped)
+            landed = np.where(alive, info["landed"][:used], landed)
+            modes = np.where(alive, np.array(info["mode"][:used], dtype=object), modes)
+            alive &= ~(terminated[:used] | truncated[:used])
+            # an episode whose time limit comes within the horizon is scored up to it
+            if not alive.any():
+                break
+        flip_over = (modes != "flip") | landed
+        finished = np.array([self.core.steps[i] >= self.config.episode_steps for i in range(used)])
+        standing = alive | finished
+        score = (
+            total
+            + s.terminal_alive * standing
+            - s.turn_weight * np.where(flip_over, np.abs(turn - 2.0 * math.pi), 0.0)
+            + s.flip_bonus * flipped
+        )
+        score = score.reshape(n_ep, S)
+        best = np.argmax(score, axis=1)  # ties: the nominal (index 0) first
+        plans = candidates.reshape(n_ep, S, s.horizon, self.nu)[np.arange(n_ep), best]
+        return plans, score[np.arange(n_ep), best]
+
+
+@dataclass
+class ExpertEpisode:
+    """One planned episode: its variant, the observations ``(T, obs)`` the robot had before each action,
+    the actions ``(T, nu)`` [rad], and its figures (length, return, turn [rad], flipped at the end)."""
+
+    direction: str
+    height: float
+    observations: NDArray[np.float32]
+    actions: Array
+    length: int
+    total_reward: float
+    turn: float
+    flipped: bool
+    seconds: float
+    scores: list[float] = field(default_factory=list)
+
+
+def expert_episodes(
+    config: TaskConfig,
+    variants: Sequence[tuple[str, float]],
+    settings: PredictiveSampling | None = None,
+    *,
+    batch: int = 4,
+    controller: Callable[[NDArray[np.float32]], Array] | None = None,
+    progress: Callable[[ExpertEpisode], None] | None = None,
+) -> list[ExpertEpisode]:
+    """Run the planner over dive ``variants`` ``(direction, platform height [m])`` in ``config``'s test
+    env from the true start, ``batch`` episodes at a time, each to its end (a fall or the time limit).
+
+    With ``controller`` (observations ``(E, obs)`` in, actions ``(E, nu)`` out, e.g. a policy being
+    distilled) the robot follows the controller while the planner labels every state it visits (the
+    DAgger scheme: the expert's action is recorded, the controller's is taken), the planner's nominal
+    warm-started by its own last plan."""
+    settings = settings or PredictiveSampling()
+    config = config.as_test()
+    if config.task != "dive":
+        raise ValueError(f"config.task: the expert episodes are dive flips, got {config.task!r}")
+    if not (isinstance(batch, int) and batch >= 1):
+        raise ValueError(f"batch: must be a positive integer, got {batch!r}")
+    variants = [(str(d), float(h)) for d, h in variants]
+    planner = PredictivePlanner(config, settings, n_episodes=min(batch, len(variants)))
+    out: list[ExpertEpisode] = []
+    for start in range(0, len(variants), batch):
+        chunk = variants[start : start + batch]
+        out.extend(_run_chunk(config, chunk, planner, controller, progress))
+    return out
+
+
+def _run_chunk(
+    config: TaskConfig,
+    chunk: list[tuple[str, float]],
+    planner: PredictivePlanner,
+    controller: Callable[[NDArray[np.float32]], Array] | None,
+    progress: Callable[[ExpertEpisode], None] | None,
+) -> list[ExpertEpisode]:
+    s = planner.settings
+    n = len(chunk)
+    began = time.monotonic()
+    core = TaskCore(config, n)
+    for i, (direction, height) in enumerate(chunk):
+        core.reset_world(i, seed=0, options={"height": height, "direction": direction})
+    obs = core.observations()
+    nominal = np.zeros((n, s.horizon, planner.nu))
+    running = np.ones(n, dtype=bool)
+    record_obs: list[list[Any]] = [[] for _ in range(n)]
+    record_act: list[list[Any]] = [[] for _ in range(n)]
+    scores: list[list[float]] = [[] for _ in range(n)]
+    total, turn = np.zeros(n), np.zeros(n)
+    flipped, length = np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64)
+    t = 0
+    while running.any():
+        live = np.flatnonzero(running)
+        label_now = controller is not None or t % s.replan_every == 0
+        if label_now:
+            plans, best = planner.plan(core, live, nominal[live])
+            nominal[live] = plans
+            for k, i in enumerate(live):
+                scores[i].append(float(best[k]))
+        expert = nominal[:, 0].copy()
+        taken = expert if controller is None else np.asarray(controller(obs), dtype=float)
+        for i in live:
+            record_obs[i].append(obs[i].copy())
+            record_act[i].append(expert[i].copy())
+        actions = np.where(running[:, None], taken, 0.0)
+        obs, reward, terminated, truncated, info = core.step(actions)
+        nominal = np.concatenate([nominal[:, 1:], nominal[:, -1:]], axis=1)  # the plan moves on a step
+        for i in live:
+            total[i] += reward[i]
+            length[i] += 1
+            turn[i] = info["flip_turn"][i]
+            flipped[i] = bool(info["flipped"][i]) and not terminated[i]
+        running &= ~(terminated | truncated)
+        t += 1
+    seconds = time.monotonic() - began
+    episodes = []
+    for i, (direction, height) in enumerate(chunk):
+        episode = ExpertEpisode(
+            direction, height, np.array(record_obs[i], dtype=np.float32), np.array(record_act[i]),
+            int(length[i]), float(total[i]), float(turn[i]), bool(flipped[i]), seconds, scores[i],
+        )  # fmt: skip
+        episodes.append(episode)
+        if progress is not None:
+            progress(episode)
+    return episodes
