@@ -449,6 +449,27 @@ def _read_config(run_dir: pathlib.Path, **overrides: Any) -> TrainConfig:
         raise RunSetupError(f"config: {str(path)!r} is not a readable training configuration: {exc}") from None
 
 
+def write_run_setup(
+    cfg: TrainConfig, run_dir: pathlib.Path, *, resume: bool = False, command: str | None = None
+) -> None:
+    """Create ``run_dir`` with the run's ``config.json`` (and its copies of the action prior and recorded
+    states) unless ``resume``, and its ``command.txt`` (a resume appends its command)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        saved = asdict(cfg)
+        for key, name in (("action_prior", PRIOR_FILE), ("rsi_states", STATES_FILE)):  # the run keeps copies
+            source = getattr(cfg, key)
+            if source is not None:
+                copy = run_dir / name
+                if pathlib.Path(source).resolve() != copy.resolve():
+                    write_atomic(copy, lambda tmp, source=source: shutil.copyfile(source, tmp))
+                saved[key] = name
+        write_json(run_dir / "config.json", saved)
+    if command:
+        before = (run_dir / "command.txt").read_text() if resume and (run_dir / "command.txt").is_file() else ""
+        write_text(run_dir / "command.txt", before + command + "\n")
+
+
 def _load_checkpoint(runner: OnPolicyRunner, path: pathlib.Path, **kwargs: Any) -> None:
     """``runner.load(path)``; ``ValueError`` naming the file if it is not a checkpoint of this run's model."""
     try:
@@ -477,20 +498,7 @@ def train(
         env = RslVecEnv(_make_env(cfg), seed=cfg.seed, device=cfg.device)  # before anything is written
     except ValueError as exc:
         raise RunSetupError(f"environment: {exc}") from exc
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        saved = asdict(cfg)
-        for key, name in (("action_prior", PRIOR_FILE), ("rsi_states", STATES_FILE)):  # the run keeps copies
-            source = getattr(cfg, key)
-            if source is not None:
-                copy = run_dir / name
-                if pathlib.Path(source).resolve() != copy.resolve():
-                    write_atomic(copy, lambda tmp, source=source: shutil.copyfile(source, tmp))
-                saved[key] = name
-        write_json(run_dir / "config.json", saved)
-    if command:
-        before = (run_dir / "command.txt").read_text() if resume and (run_dir / "command.txt").is_file() else ""
-        write_text(run_dir / "command.txt", before + command + "\n")
+    write_run_setup(cfg, run_dir, resume=resume, command=command)
     runner = _Runner(env, ppo_config(cfg), log_dir=str(run_dir), device=cfg.device)
     runner.ogmp_cfg = cfg
     runner._started = started
