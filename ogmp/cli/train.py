@@ -22,7 +22,7 @@ from ogmp.envs.core import ACTION_OFFSETS, LANDING_POSES, OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
 
-__all__ = ["main"]
+__all__ = ["build_parser", "config_from_args", "main"]
 
 
 def _observations(text: str) -> tuple[str, ...]:
@@ -51,9 +51,11 @@ def _train_defaults():
     return TrainConfig()
 
 
-def main(argv: list[str] | None = None) -> None:
-    """``ogmp-train --task {parkour,dive} --oracle {li,lqr,prev,mpc} --rho R --horizon H --obs ...``"""
-    parser = argparse.ArgumentParser(prog="ogmp-train", description="Oracle-guided PPO on a task environment.")
+def build_parser(
+    prog: str = "ogmp-train", description: str = "Oracle-guided PPO on a task environment."
+) -> argparse.ArgumentParser:
+    """The parser of every :class:`~ogmp.train.TrainConfig` flag (``ogmp-train``'s; ``ogmp-distill`` adds its own)."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument("--task", choices=task_names(), default="dive")
     parser.add_argument("--oracle", default="prev", help="li, lqr, prev, mpc or module:Class")
     parser.add_argument(
@@ -234,9 +236,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
     parser.add_argument("--resume", action="store_true", help="continue the run in --run-dir from last.pt")
-    args = parser.parse_args(argv)
+    return parser
 
-    from ogmp.train import TrainConfig, train
+
+def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
+    """The :class:`~ogmp.train.TrainConfig` and run directory of parsed ``build_parser`` flags (a bad value
+    is the parser's error)."""
+    from ogmp.train import TrainConfig
 
     if args.rho == "auto":
         from ogmp.analysis.rho import resolve_auto_rho
@@ -298,6 +304,14 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as err:
         parser.error(str(err))
     run_dir = args.run_dir or pathlib.Path("runs") / f"{args.task}_{safe_name(args.oracle)}"
+    return cfg, run_dir
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``ogmp-train --task {parkour,dive} --oracle {li,lqr,prev,mpc} --rho R --horizon H --obs ...``"""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    cfg, run_dir = config_from_args(args, parser)
     import shlex
     import sys
 
@@ -305,6 +319,8 @@ def main(argv: list[str] | None = None) -> None:
 
     command = "ogmp-train " + shlex.join(sys.argv[1:] if argv is None else argv)  # for the run's model card
     try:
+        from ogmp.train import train
+
         last = train(cfg, run_dir, resume=args.resume, command=command)
     except RunSetupError as err:  # an unreadable run directory or checkpoint, named; nothing was written
         parser.error(str(err))

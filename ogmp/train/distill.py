@@ -25,9 +25,11 @@ import torch
 from numpy.typing import NDArray
 from tensordict import TensorDict
 
+from ogmp.envs.core import TaskCore
+from ogmp.envs.symmetry import mirror_map
 from ogmp.io import write_json
 from ogmp.train.policy import policy_actions
-from ogmp.train.predictive import ExpertEpisode, PredictiveSampling, expert_episodes
+from ogmp.train.predictive import ExpertEpisode, PredictiveSampling, expert_episodes, save_episodes
 from ogmp.train.rsl_env import RslVecEnv
 from ogmp.train.trainer import TrainConfig, _make_env, _Runner, evaluate, ppo_config, write_run_setup
 
@@ -38,10 +40,11 @@ __all__ = ["DistillSettings", "distill", "fit_actor", "stratified_variants"]
 class DistillSettings:
     """Behaviour-cloning and DAgger settings."""
 
-    episodes: int = 48  # expert episodes of the first round (behaviour cloning)
+    episodes: int = 48  # expert episodes of the first round (behaviour cloning; 0: only the data given)
     dagger_rounds: int = 2
     dagger_episodes: int = 32  # episodes per DAgger round
     only_flipped: bool = True  # fit the expert's own episodes only where they landed the flip
+    mirror: bool = True  # every sample also mirrored left-right (ogmp.envs.symmetry.mirror_map)
     epochs: int = 300
     batch_size: int = 512
     learning_rate: float = 1e-3
@@ -50,11 +53,11 @@ class DistillSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "dagger_episodes", "epochs", "batch_size", "batch"):
+        for name in ("dagger_episodes", "epochs", "batch_size", "batch"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
                 raise ValueError(f"{name}: must be a positive integer, got {value!r}")
-        for name in ("dagger_rounds", "eval_episodes"):
+        for name in ("episodes", "dagger_rounds", "eval_episodes"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
                 raise ValueError(f"{name}: must be a non-negative integer, got {value!r}")
@@ -109,7 +112,7 @@ def fit_actor(
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            losses.append(float(loss))
+            losses.append(loss.item())
         loss_mean = float(np.mean(losses))
     for model in (actor, critic):
         normaliser = getattr(model, "obs_normalizer", None)
@@ -157,9 +160,15 @@ def distill(
     heights = task.platform_heights
     rng = np.random.default_rng(settings.seed)
     episodes = list(data)
-    fresh = expert_episodes(task, stratified_variants(settings.episodes, heights, rng), expert, batch=settings.batch)
-    log(f"expert: {_summary(fresh)}")
-    episodes += fresh
+    mirror = mirror_map(TaskCore(task.as_test(), 1)) if settings.mirror else None
+    if settings.episodes:
+        variants = stratified_variants(settings.episodes, heights, rng)
+        fresh = expert_episodes(task, variants, expert, batch=settings.batch)
+        save_episodes(run_dir / "expert_0.npz", fresh)
+        log(f"expert: {_summary(fresh)}")
+        episodes += fresh
+    if not episodes:
+        raise ValueError("episodes: no expert episodes to start from (none given as data, none asked for)")
     policy = runner.get_inference_policy()
     rounds: list[dict[str, Any]] = []
     labelled: list[ExpertEpisode] = []
@@ -170,10 +179,14 @@ def distill(
                 task, variants, expert, batch=settings.batch, controller=lambda o: policy_actions(policy, o)
             )
             labelled += runs
+            save_episodes(run_dir / f"expert_{k}.npz", runs)
             log(f"round {k}: the policy's episodes {_summary(runs)}")
         chosen = [e for e in episodes if e.flipped or not settings.only_flipped] + labelled
         obs = np.concatenate([e.observations for e in chosen])
         act = np.concatenate([e.actions for e in chosen])
+        if mirror is not None:
+            obs = np.concatenate([obs, mirror.observations(obs).astype(np.float32)])
+            act = np.concatenate([act, mirror.actions(act)])
         loss = fit_actor(runner, obs, act, epochs=settings.epochs, batch_size=settings.batch_size,
                          learning_rate=settings.learning_rate, seed=settings.seed + k)  # fmt: skip
         runner.current_learning_iteration = k

@@ -8,8 +8,11 @@ for ``horizon`` steps, and keeps the best by
 
     Σ_t alive_t · (reward_t + alive_weight) + terminal_alive · [alive at the end]
     − turn_weight · |turn − 2π| · [landed, or the flip's reference used up] + flip_bonus · [flipped at the end]
+    − action_weight · mean_t ‖a_t‖²
 
-(``turn`` the base's rotation about the commanded axis, ``info["flip_turn"]``). The perturbations are
+(``turn`` the base's rotation about the commanded axis, ``info["flip_turn"]``; ``a_t`` the plan's offsets
+[rad]: without that term the selected perturbations add up, and the offsets random-walk away from the
+reference's pose). The perturbations are
 Gaussian offsets at knots every ``knot_steps`` steps, linearly interpolated (smooth in time). Because the
 nominal is one of the candidates and the copies are exact, the planned score never falls from one
 re-plan to the next but for what the horizon's end newly reveals. It is the sampling-based MPC of
@@ -22,6 +25,8 @@ robot observed and the actions it took: the data that :mod:`ogmp.train.distill` 
 from __future__ import annotations
 
 import math
+import os
+import pathlib
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -32,10 +37,18 @@ from numpy.typing import NDArray
 
 from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.envs.prior import interpolate_knots
+from ogmp.io import write_atomic
 
 Array = NDArray[np.float64]
 
-__all__ = ["ExpertEpisode", "PredictivePlanner", "PredictiveSampling", "expert_episodes"]
+__all__ = [
+    "ExpertEpisode",
+    "PredictivePlanner",
+    "PredictiveSampling",
+    "expert_episodes",
+    "load_episodes",
+    "save_episodes",
+]
 
 
 @dataclass(frozen=True)
@@ -51,6 +64,7 @@ class PredictiveSampling:
     terminal_alive: float = 5.0
     turn_weight: float = 5.0
     flip_bonus: float = 10.0
+    action_weight: float = 5.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -62,7 +76,7 @@ class PredictiveSampling:
             raise ValueError(f"samples: the planner needs the nominal and at least one draw, got {self.samples}")
         if self.replan_every > self.horizon:
             raise ValueError(f"replan_every: {self.replan_every} exceeds the horizon {self.horizon}")
-        for name in ("sigma", "alive_weight", "terminal_alive", "turn_weight", "flip_bonus"):
+        for name in ("sigma", "alive_weight", "terminal_alive", "turn_weight", "flip_bonus", "action_weight"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {value!r}")
@@ -130,6 +144,7 @@ class PredictivePlanner:
             + s.terminal_alive * standing
             - s.turn_weight * np.where(flip_over, np.abs(turn - 2.0 * math.pi), 0.0)
             + s.flip_bonus * flipped
+            - s.action_weight * np.mean(np.sum(candidates**2, axis=2), axis=1)
         )
         score = score.reshape(n_ep, S)
         best = np.argmax(score, axis=1)  # ties: the nominal (index 0) first
@@ -152,6 +167,46 @@ class ExpertEpisode:
     flipped: bool
     seconds: float
     scores: list[float] = field(default_factory=list)
+    labelled: bool = False  # a controller drove, the expert labelled (DAgger)
+
+
+_EPISODE_FIELDS = ("direction", "height", "length", "total_reward", "turn", "flipped", "seconds", "labelled")
+
+
+def save_episodes(path: str | os.PathLike, episodes: Sequence[ExpertEpisode]) -> pathlib.Path:
+    """Write ``episodes`` to one ``.npz`` atomically (per-episode figures, and the observations and actions
+    of all episodes concatenated)."""
+    if not str(path).endswith(".npz"):
+        raise ValueError(f"path: expert episodes are an .npz file, got {str(path)!r}")
+    if not episodes:
+        raise ValueError("episodes: nothing to save")
+    arrays: dict[str, Any] = {name: np.array([getattr(e, name) for e in episodes]) for name in _EPISODE_FIELDS}
+    arrays["observations"] = np.concatenate([e.observations for e in episodes])
+    arrays["actions"] = np.concatenate([e.actions for e in episodes])
+    arrays["steps"] = np.array([len(e.actions) for e in episodes])
+    return write_atomic(path, lambda tmp: np.savez(tmp, **arrays))
+
+
+def load_episodes(path: str | os.PathLike) -> list[ExpertEpisode]:
+    """The episodes :func:`save_episodes` wrote; ``ValueError`` naming the file if it is not such a file."""
+    try:
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in data.files}
+        ends = np.cumsum(arrays["steps"])
+        starts = ends - arrays["steps"]
+        episodes = []
+        for i in range(len(ends)):
+            rows = slice(starts[i], ends[i])
+            episode = ExpertEpisode(
+                str(arrays["direction"][i]), float(arrays["height"][i]),
+                arrays["observations"][rows].astype(np.float32), arrays["actions"][rows],
+                int(arrays["length"][i]), float(arrays["total_reward"][i]), float(arrays["turn"][i]),
+                bool(arrays["flipped"][i]), float(arrays["seconds"][i]), labelled=bool(arrays["labelled"][i]),
+            )  # fmt: skip
+            episodes.append(episode)
+        return episodes
+    except (OSError, ValueError, KeyError) as exc:
+        raise ValueError(f"data: {str(path)!r} is not a file of expert episodes: {exc}") from None
 
 
 def expert_episodes(
@@ -236,6 +291,7 @@ def _run_chunk(
         episode = ExpertEpisode(
             direction, height, np.array(record_obs[i], dtype=np.float32), np.array(record_act[i]),
             int(length[i]), float(total[i]), float(turn[i]), bool(flipped[i]), seconds, scores[i],
+            labelled=controller is not None,
         )  # fmt: skip
         episodes.append(episode)
         if progress is not None:

@@ -92,7 +92,7 @@ def test_the_planner_never_scores_below_its_nominal_and_is_deterministic():
     flip_over = info["mode"][0] != "flip" or info["landed"][0]
     nominal_score = total + settings.terminal_alive * alive
     nominal_score -= settings.turn_weight * abs(info["flip_turn"][0] - 2 * np.pi) * flip_over
-    nominal_score += settings.flip_bonus * info["flipped"][0]
+    nominal_score += settings.flip_bonus * info["flipped"][0]  # (the nominal's offsets are zero: no action cost)
     assert scores[0] >= nominal_score - 1e-9
 
 
