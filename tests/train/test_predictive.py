@@ -100,7 +100,7 @@ def test_under_a_controller_the_robot_does_what_the_controller_says_and_the_expe
     """DAgger: the episode is the controller's own (its length equals a plain rollout of the controller),
     while the recorded actions are the planner's."""
     config = _config()
-    settings = PredictiveSampling(samples=3, horizon=4, knot_steps=2, sigma=0.2)
+    settings = PredictiveSampling(samples=3, horizon=4, knot_steps=2, sigma=0.2, action_weight=0.0)
     (episode,) = expert_episodes(config, [("back", 1.1)], settings, controller=lambda o: np.zeros((len(o), 10)))
     plain = TaskCore(config, 1)
     plain.reset_world(0, seed=0, options={"height": 1.1, "direction": "back"})
