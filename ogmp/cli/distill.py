@@ -28,6 +28,14 @@ def main(argv: list[str] | None = None) -> None:
     group.add_argument("--data", type=pathlib.Path, nargs="+", default=[], help="expert episodes (.npz) to add")
     group.add_argument("--all-episodes", action="store_true", help="also fit the expert's episodes that fell")
     group.add_argument("--no-mirror", action="store_true", help="do not add the mirrored samples")
+    group.add_argument(
+        "--scheme", choices=("dagger", "improve"), default="dagger",
+        help="rounds after the first: the policy drives and the expert labels (dagger), or the expert plans "
+        "residuals on the policy and drives (improve)",
+    )  # fmt: skip
+    group.add_argument("--expert-share", type=float, default=0.0, help="DAgger's β (expert step probability)")
+    group.add_argument("--action-noise", type=float, default=0.0, help="[rad] noise on the expert's own actions (DART)")
+    group.add_argument("--policy-weight", type=positive_int, default=1, help="weight of the policy-driven samples")
     group.add_argument("--fit-epochs", type=positive_int, default=300)
     group.add_argument("--fit-batch", type=positive_int, default=512)
     group.add_argument("--fit-learning-rate", type=positive_float, default=1e-3)
@@ -49,7 +57,8 @@ def main(argv: list[str] | None = None) -> None:
             episodes=args.expert_episodes, dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes,
             only_flipped=not args.all_episodes, mirror=not args.no_mirror, epochs=args.fit_epochs,
             batch_size=args.fit_batch, learning_rate=args.fit_learning_rate, batch=args.plan_batch,
-            eval_episodes=args.distill_eval, seed=args.seed,
+            eval_episodes=args.distill_eval, seed=args.seed, expert_share=args.expert_share,
+            action_noise=args.action_noise, policy_weight=args.policy_weight, scheme=args.scheme,
         )  # fmt: skip
         expert = PredictiveSampling(
             samples=args.plan_samples, horizon=args.plan_horizon, replan_every=args.plan_every,

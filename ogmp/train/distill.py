@@ -45,6 +45,12 @@ class DistillSettings:
     dagger_episodes: int = 32  # episodes per DAgger round
     only_flipped: bool = True  # fit the expert's own episodes only where they landed the flip
     mirror: bool = True  # every sample also mirrored left-right (ogmp.envs.symmetry.mirror_map)
+    # a round after the first: "dagger" (the policy drives, the expert labels) or "improve" (the expert plans
+    # residuals on the policy and drives: its labels are the policy's actions improved near its behaviour)
+    scheme: str = "dagger"
+    expert_share: float = 0.0  # DAgger's β: the probability that a step of a policy-driven episode is the expert's
+    action_noise: float = 0.0  # [rad] noise on the actions taken in the expert's own episodes (DART)
+    policy_weight: int = 1  # how many times each policy-driven sample counts in the fit
     epochs: int = 300
     batch_size: int = 512
     learning_rate: float = 1e-3
@@ -61,6 +67,14 @@ class DistillSettings:
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
                 raise ValueError(f"{name}: must be a non-negative integer, got {value!r}")
+        if self.scheme not in ("dagger", "improve"):
+            raise ValueError(f"scheme: 'dagger' or 'improve', got {self.scheme!r}")
+        if not 0.0 <= self.expert_share <= 1.0:
+            raise ValueError(f"expert_share: a probability in [0, 1], got {self.expert_share!r}")
+        if not (np.isfinite(self.action_noise) and self.action_noise >= 0):
+            raise ValueError(f"action_noise: must be a finite non-negative std [rad], got {self.action_noise!r}")
+        if not (isinstance(self.policy_weight, int) and self.policy_weight >= 1):
+            raise ValueError(f"policy_weight: must be a positive integer, got {self.policy_weight!r}")
         if not (np.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise ValueError(f"learning_rate: must be a positive number, got {self.learning_rate!r}")
 
@@ -163,7 +177,7 @@ def distill(
     mirror = mirror_map(TaskCore(task.as_test(), 1)) if settings.mirror else None
     if settings.episodes:
         variants = stratified_variants(settings.episodes, heights, rng)
-        fresh = expert_episodes(task, variants, expert, batch=settings.batch)
+        fresh = expert_episodes(task, variants, expert, batch=settings.batch, action_noise=settings.action_noise)
         save_episodes(run_dir / "expert_0.npz", fresh)
         log(f"expert: {_summary(fresh)}")
         episodes += fresh
@@ -173,15 +187,21 @@ def distill(
     rounds: list[dict[str, Any]] = []
     labelled: list[ExpertEpisode] = []
     for k in range(settings.dagger_rounds + 1):
-        if k > 0:  # the policy drives, the expert labels
+        if k > 0:
             variants = stratified_variants(settings.dagger_episodes, heights, rng)
-            runs = expert_episodes(
-                task, variants, expert, batch=settings.batch, controller=lambda o: policy_actions(policy, o)
-            )
+            act_now = lambda o: policy_actions(policy, o)  # noqa: E731
+            if settings.scheme == "dagger":  # the policy drives, the expert labels
+                runs = expert_episodes(task, variants, expert, batch=settings.batch, controller=act_now,
+                                       expert_share=settings.expert_share)  # fmt: skip
+            else:  # the expert drives, planning residuals on the policy
+                runs = expert_episodes(task, variants, expert, batch=settings.batch, base=act_now,
+                                       action_noise=settings.action_noise)  # fmt: skip
+                for run in runs:
+                    run.labelled = True
             labelled += runs
             save_episodes(run_dir / f"expert_{k}.npz", runs)
-            log(f"round {k}: the policy's episodes {_summary(runs)}")
-        chosen = [e for e in episodes if e.flipped or not settings.only_flipped] + labelled
+            log(f"round {k} ({settings.scheme}): episodes {_summary(runs)}")
+        chosen = [e for e in episodes if e.flipped or not settings.only_flipped] + labelled * settings.policy_weight
         obs = np.concatenate([e.observations for e in chosen])
         act = np.concatenate([e.actions for e in chosen])
         if mirror is not None:

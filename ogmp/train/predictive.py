@@ -40,6 +40,8 @@ from ogmp.envs.prior import interpolate_knots
 from ogmp.io import write_atomic
 
 Array = NDArray[np.float64]
+#: observations (n, obs) in, joint-target offsets (n, nu) [rad] out (e.g. a policy)
+Controller = Callable[[NDArray[np.float32]], Array]
 
 __all__ = [
     "ExpertEpisode",
@@ -96,10 +98,16 @@ class PredictivePlanner:
         self.rng = np.random.default_rng(self.settings.seed)
         self.nu = self.core.sim.nu
 
-    def plan(self, source: TaskCore, worlds: Sequence[int], nominal: Array) -> tuple[Array, Array]:
+    def plan(
+        self, source: TaskCore, worlds: Sequence[int], nominal: Array, base: Controller | None = None
+    ) -> tuple[Array, Array]:
         """The best of the nominal ``(E, horizon, nu)`` and its perturbations for each of ``source``'s
         ``worlds`` (E of them, at most ``n_episodes``), from their current states. Returns the best plans
-        ``(E, horizon, nu)`` and their scores ``(E,)``."""
+        ``(E, horizon, nu)`` and their scores ``(E,)``.
+
+        With a ``base`` controller (observations in, actions out: a policy) the plans are residuals on it:
+        every candidate's action at each step is ``base(o_t) + plan_t`` in closed loop, and the action
+        cost weighs the residual only, so that the planner improves on the policy near its own behaviour."""
         s = self.settings
         worlds = list(worlds)
         n_ep = len(worlds)
@@ -124,9 +132,12 @@ class PredictivePlanner:
         turn, flipped = np.zeros(used), np.zeros(used, dtype=bool)
         landed = np.zeros(used, dtype=bool)
         modes = np.array([""] * used, dtype=object)
+        obs = self.core.observations() if base is not None else None
         for h in range(s.horizon):
             actions[:used] = candidates[:, h]
-            _, reward, terminated, truncated, info = self.core.step(actions)
+            if base is not None:
+                actions[:used] += np.asarray(base(obs[:used]), dtype=float)
+            obs, reward, terminated, truncated, info = self.core.step(actions)
             total += np.where(alive, reward[:used] + s.alive_weight, 0.0)
             turn = np.where(alive, info["flip_turn"][:used], turn)
             flipped = np.where(alive, info["flipped"][:used], flipped)
@@ -215,7 +226,10 @@ def expert_episodes(
     settings: PredictiveSampling | None = None,
     *,
     batch: int = 4,
-    controller: Callable[[NDArray[np.float32]], Array] | None = None,
+    controller: Controller | None = None,
+    base: Controller | None = None,
+    expert_share: float = 0.0,
+    action_noise: float = 0.0,
     progress: Callable[[ExpertEpisode], None] | None = None,
 ) -> list[ExpertEpisode]:
     """Run the planner over dive ``variants`` ``(direction, platform height [m])`` in ``config``'s test
@@ -224,7 +238,15 @@ def expert_episodes(
     With ``controller`` (observations ``(E, obs)`` in, actions ``(E, nu)`` out, e.g. a policy being
     distilled) the robot follows the controller while the planner labels every state it visits (the
     DAgger scheme: the expert's action is recorded, the controller's is taken), the planner's nominal
-    warm-started by its own last plan."""
+    warm-started by its own last plan; ``expert_share`` (DAgger's β) is the probability that a step takes
+    the expert's action instead. ``action_noise`` [rad]: Gaussian noise added to every action taken
+    (the label stays the clean expert action: DART, Laskey et al. 2017), so that the data holds the
+    expert's recoveries from states off its own path. With ``base`` (a policy) the planner plans
+    residuals on it (:meth:`PredictivePlanner.plan`) and the expert's action is ``base(o) + residual``."""
+    if not 0.0 <= expert_share <= 1.0:
+        raise ValueError(f"expert_share: a probability in [0, 1], got {expert_share!r}")
+    if not (math.isfinite(action_noise) and action_noise >= 0):
+        raise ValueError(f"action_noise: must be a finite non-negative std [rad], got {action_noise!r}")
     settings = settings or PredictiveSampling()
     config = config.as_test()
     if config.task != "dive":
@@ -236,7 +258,7 @@ def expert_episodes(
     out: list[ExpertEpisode] = []
     for start in range(0, len(variants), batch):
         chunk = variants[start : start + batch]
-        out.extend(_run_chunk(config, chunk, planner, controller, progress))
+        out.extend(_run_chunk(config, chunk, planner, controller, base, expert_share, action_noise, progress))
     return out
 
 
@@ -244,7 +266,10 @@ def _run_chunk(
     config: TaskConfig,
     chunk: list[tuple[str, float]],
     planner: PredictivePlanner,
-    controller: Callable[[NDArray[np.float32]], Array] | None,
+    controller: Controller | None,
+    base: Controller | None,
+    expert_share: float,
+    action_noise: float,
     progress: Callable[[ExpertEpisode], None] | None,
 ) -> list[ExpertEpisode]:
     s = planner.settings
@@ -266,12 +291,19 @@ def _run_chunk(
         live = np.flatnonzero(running)
         label_now = controller is not None or t % s.replan_every == 0
         if label_now:
-            plans, best = planner.plan(core, live, nominal[live])
+            plans, best = planner.plan(core, live, nominal[live], base)
             nominal[live] = plans
             for k, i in enumerate(live):
                 scores[i].append(float(best[k]))
         expert = nominal[:, 0].copy()
+        if base is not None:
+            expert += np.asarray(base(obs), dtype=float)
         taken = expert if controller is None else np.asarray(controller(obs), dtype=float)
+        if controller is not None and expert_share > 0:
+            use_expert = planner.rng.random(n) < expert_share
+            taken = np.where(use_expert[:, None], expert, taken)
+        if action_noise > 0:
+            taken = taken + action_noise * planner.rng.standard_normal(taken.shape)
         for i in live:
             record_obs[i].append(obs[i].copy())
             record_act[i].append(expert[i].copy())

@@ -164,3 +164,20 @@ def test_distill_writes_checkpoints_that_evaluate_and_fine_tune(tmp_path):
     _, _, loaded = load_policy(tmp_path, "model_1.pt")
     assert loaded.policy == "mlp"
     assert report["rounds"][1]["eval"]["episodes"] == 2
+
+
+def test_plans_on_a_base_controller_are_residuals_on_it():
+    """With a constant base controller c, the plans (residuals) are those planned without it from a
+    nominal shifted by c, less c; the scores agree when the action cost is off (same draws, same rollouts)."""
+    config = _config()
+    settings = PredictiveSampling(samples=3, horizon=4, knot_steps=2, action_weight=0.0, seed=3)
+    source = TaskCore(config, 1)
+    source.reset_world(0, seed=0, options={"height": 1.4, "direction": "right"})
+    c = np.linspace(-0.05, 0.05, source.sim.nu)
+    nominal = np.zeros((1, settings.horizon, source.sim.nu))
+    residual, score = PredictivePlanner(config, settings).plan(
+        source, [0], nominal, base=lambda o: np.tile(c, (len(o), 1))
+    )
+    direct, score_direct = PredictivePlanner(config, settings).plan(source, [0], nominal + c)
+    np.testing.assert_allclose(residual + c, direct, atol=1e-12)
+    assert score[0] == pytest.approx(score_direct[0], abs=1e-9)
