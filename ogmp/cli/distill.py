@@ -26,6 +26,10 @@ def main(argv: list[str] | None = None) -> None:
     group.add_argument("--dagger-rounds", type=non_negative_int, default=2)
     group.add_argument("--dagger-episodes", type=positive_int, default=32, help="policy-driven episodes per round")
     group.add_argument("--data", type=pathlib.Path, nargs="+", default=[], help="expert episodes (.npz) to add")
+    group.add_argument(
+        "--continuation", action="store_true",
+        help="the expert's episodes run height by height per direction, each warm-started on the last landed one",
+    )  # fmt: skip
     group.add_argument("--all-episodes", action="store_true", help="also fit the expert's episodes that fell")
     group.add_argument("--no-mirror", action="store_true", help="do not add the mirrored samples")
     group.add_argument(
@@ -59,6 +63,7 @@ def main(argv: list[str] | None = None) -> None:
             batch_size=args.fit_batch, learning_rate=args.fit_learning_rate, batch=args.plan_batch,
             eval_episodes=args.distill_eval, seed=args.seed, expert_share=args.expert_share,
             action_noise=args.action_noise, policy_weight=args.policy_weight, scheme=args.scheme,
+            continuation=args.continuation,
         )  # fmt: skip
         expert = PredictiveSampling(
             samples=args.plan_samples, horizon=args.plan_horizon, replan_every=args.plan_every,

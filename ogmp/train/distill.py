@@ -44,6 +44,7 @@ class DistillSettings:
     dagger_rounds: int = 2
     dagger_episodes: int = 32  # episodes per DAgger round
     only_flipped: bool = True  # fit the expert's own episodes only where they landed the flip
+    continuation: bool = False  # the expert's own episodes warm-started height to height (expert_episodes)
     mirror: bool = True  # every sample also mirrored left-right (ogmp.envs.symmetry.mirror_map)
     # a round after the first: "dagger" (the policy drives, the expert labels) or "improve" (the expert plans
     # residuals on the policy and drives: its labels are the policy's actions improved near its behaviour)
@@ -177,7 +178,8 @@ def distill(
     mirror = mirror_map(TaskCore(task.as_test(), 1)) if settings.mirror else None
     if settings.episodes:
         variants = stratified_variants(settings.episodes, heights, rng)
-        fresh = expert_episodes(task, variants, expert, batch=settings.batch, action_noise=settings.action_noise)
+        fresh = expert_episodes(task, variants, expert, batch=settings.batch, action_noise=settings.action_noise,
+                                continuation=settings.continuation)  # fmt: skip
         save_episodes(run_dir / "expert_0.npz", fresh)
         log(f"expert: {_summary(fresh)}")
         episodes += fresh

@@ -67,6 +67,10 @@ class PredictiveSampling:
     turn_weight: float = 5.0
     flip_bonus: float = 10.0
     action_weight: float = 5.0
+    # common random numbers: the perturbations at env step t are the same draws in every plan (seeded by
+    # (seed, t)), so that equal states get equal plans and nearby states nearby ones (a consistent expert to
+    # learn from); False: one generator runs on through every plan
+    common_random_numbers: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -99,7 +103,12 @@ class PredictivePlanner:
         self.nu = self.core.sim.nu
 
     def plan(
-        self, source: TaskCore, worlds: Sequence[int], nominal: Array, base: Controller | None = None
+        self,
+        source: TaskCore,
+        worlds: Sequence[int],
+        nominal: Array,
+        base: Controller | None = None,
+        anchor: Array | None = None,
     ) -> tuple[Array, Array]:
         """The best of the nominal ``(E, horizon, nu)`` and its perturbations for each of ``source``'s
         ``worlds`` (E of them, at most ``n_episodes``), from their current states. Returns the best plans
@@ -107,7 +116,9 @@ class PredictivePlanner:
 
         With a ``base`` controller (observations in, actions out: a policy) the plans are residuals on it:
         every candidate's action at each step is ``base(o_t) + plan_t`` in closed loop, and the action
-        cost weighs the residual only, so that the planner improves on the policy near its own behaviour."""
+        cost weighs the residual only, so that the planner improves on the policy near its own behaviour.
+        ``anchor (E, horizon, nu)``: an open-loop base sequence the same way (e.g. the actions that solved a
+        neighbouring variant)."""
         s = self.settings
         worlds = list(worlds)
         n_ep = len(worlds)
@@ -120,9 +131,17 @@ class PredictivePlanner:
         for e, w in enumerate(worlds):
             self.core.copy_world(source, int(w), np.arange(e * S, (e + 1) * S))
         n_knots = s.horizon // s.knot_steps + 2
-        noise = interpolate_knots(
-            s.sigma * self.rng.standard_normal((n_ep * S, n_knots, self.nu)), s.knot_steps, s.horizon
-        )
+        if s.common_random_numbers:
+            draws = np.concatenate([
+                np.random.default_rng((s.seed, int(source.steps[w]))).standard_normal((S, n_knots, self.nu))
+                for w in worlds
+            ])  # fmt: skip
+        else:
+            draws = self.rng.standard_normal((n_ep * S, n_knots, self.nu))
+        noise = interpolate_knots(s.sigma * draws, s.knot_steps, s.horizon)
+        if anchor is not None and np.shape(anchor) != nominal.shape:
+            raise ValueError(f"anchor: expected shape {nominal.shape}, got {np.shape(anchor)}")
+        anchors = None if anchor is None else np.repeat(np.asarray(anchor, dtype=float), S, axis=0)
         candidates = np.repeat(nominal, S, axis=0) + noise
         candidates[::S] = nominal  # each episode's nominal is its first candidate
         n = self.core.n_worlds
@@ -135,6 +154,8 @@ class PredictivePlanner:
         obs = self.core.observations() if base is not None else None
         for h in range(s.horizon):
             actions[:used] = candidates[:, h]
+            if anchors is not None:
+                actions[:used] += anchors[:, h]
             if base is not None:
                 actions[:used] += np.asarray(base(obs[:used]), dtype=float)
             obs, reward, terminated, truncated, info = self.core.step(actions)
@@ -230,6 +251,7 @@ def expert_episodes(
     base: Controller | None = None,
     expert_share: float = 0.0,
     action_noise: float = 0.0,
+    continuation: bool = False,
     progress: Callable[[ExpertEpisode], None] | None = None,
 ) -> list[ExpertEpisode]:
     """Run the planner over dive ``variants`` ``(direction, platform height [m])`` in ``config``'s test
@@ -242,7 +264,15 @@ def expert_episodes(
     the expert's action instead. ``action_noise`` [rad]: Gaussian noise added to every action taken
     (the label stays the clean expert action: DART, Laskey et al. 2017), so that the data holds the
     expert's recoveries from states off its own path. With ``base`` (a policy) the planner plans
-    residuals on it (:meth:`PredictivePlanner.plan`) and the expert's action is ``base(o) + residual``."""
+    residuals on it (:meth:`PredictivePlanner.plan`) and the expert's action is ``base(o) + residual``.
+
+    With ``continuation`` the variants are run direction by direction in order of height, one episode
+    per direction at a time (``batch`` is then the number of directions), and each plans residuals on
+    the actions of the last episode of its direction that landed the flip (an open-loop anchor,
+    :meth:`PredictivePlanner.plan`): neighbouring variants then get neighbouring action sequences
+    instead of independent random solutions, so that the data is one smooth map from state to action
+    (behaviour cloning averages independent solutions of the same take-off state into one that does not
+    flip). Episodes are returned in the order they ran."""
     if not 0.0 <= expert_share <= 1.0:
         raise ValueError(f"expert_share: a probability in [0, 1], got {expert_share!r}")
     if not (math.isfinite(action_noise) and action_noise >= 0):
@@ -254,11 +284,33 @@ def expert_episodes(
     if not (isinstance(batch, int) and batch >= 1):
         raise ValueError(f"batch: must be a positive integer, got {batch!r}")
     variants = [(str(d), float(h)) for d, h in variants]
-    planner = PredictivePlanner(config, settings, n_episodes=min(batch, len(variants)))
     out: list[ExpertEpisode] = []
-    for start in range(0, len(variants), batch):
-        chunk = variants[start : start + batch]
-        out.extend(_run_chunk(config, chunk, planner, controller, base, expert_share, action_noise, progress))
+    if not continuation:
+        planner = PredictivePlanner(config, settings, n_episodes=min(batch, len(variants)))
+        for start in range(0, len(variants), batch):
+            chunk = variants[start : start + batch]
+            out.extend(_run_chunk(config, chunk, planner, controller, base, expert_share, action_noise, progress))
+        return out
+    by_direction: dict[str, list[float]] = {}
+    for d, h in variants:
+        by_direction.setdefault(d, []).append(h)
+    queues = {d: sorted(hs) for d, hs in by_direction.items()}
+    planner = PredictivePlanner(config, settings, n_episodes=len(queues))
+    solved: dict[str, Array] = {}
+    steps = config.episode_steps + settings.horizon
+    while any(queues.values()):
+        chunk = [(d, queues[d].pop(0)) for d in queues if queues[d]]
+        anchors = np.zeros((len(chunk), steps, planner.nu))
+        for i, (d, _) in enumerate(chunk):
+            if d in solved:
+                seq = solved[d][:steps]
+                anchors[i, : len(seq)] = seq
+                anchors[i, len(seq) :] = seq[-1]  # held after its end
+        runs = _run_chunk(config, chunk, planner, controller, base, expert_share, action_noise, progress, anchors)
+        for (d, _), episode in zip(chunk, runs, strict=True):
+            if episode.flipped:
+                solved[d] = episode.actions
+        out.extend(runs)
     return out
 
 
@@ -271,6 +323,7 @@ def _run_chunk(
     expert_share: float,
     action_noise: float,
     progress: Callable[[ExpertEpisode], None] | None,
+    anchors: Array | None = None,
 ) -> list[ExpertEpisode]:
     s = planner.settings
     n = len(chunk)
@@ -291,11 +344,14 @@ def _run_chunk(
         live = np.flatnonzero(running)
         label_now = controller is not None or t % s.replan_every == 0
         if label_now:
-            plans, best = planner.plan(core, live, nominal[live], base)
+            window = None if anchors is None else anchors[live, t : t + s.horizon]
+            plans, best = planner.plan(core, live, nominal[live], base, window)
             nominal[live] = plans
             for k, i in enumerate(live):
                 scores[i].append(float(best[k]))
         expert = nominal[:, 0].copy()
+        if anchors is not None:
+            expert += anchors[:, t]
         if base is not None:
             expert += np.asarray(base(obs), dtype=float)
         taken = expert if controller is None else np.asarray(controller(obs), dtype=float)

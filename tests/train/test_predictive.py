@@ -181,3 +181,23 @@ def test_plans_on_a_base_controller_are_residuals_on_it():
     direct, score_direct = PredictivePlanner(config, settings).plan(source, [0], nominal + c)
     np.testing.assert_allclose(residual + c, direct, atol=1e-12)
     assert score[0] == pytest.approx(score_direct[0], abs=1e-9)
+
+
+def test_an_anchor_sequence_is_a_base_too_and_continuation_runs_height_by_height():
+    config = _config()
+    settings = PredictiveSampling(samples=3, horizon=4, knot_steps=2, action_weight=0.0, seed=4)
+    source = TaskCore(config, 1)
+    source.reset_world(0, seed=0, options={"height": 1.2, "direction": "front"})
+    rng = np.random.default_rng(0)
+    anchor = rng.normal(0.0, 0.05, (1, settings.horizon, source.sim.nu))
+    nominal = np.zeros_like(anchor)
+    residual, score = PredictivePlanner(config, settings).plan(source, [0], nominal, anchor=anchor)
+    direct, score_direct = PredictivePlanner(config, settings).plan(source, [0], nominal + anchor)
+    np.testing.assert_allclose(residual + anchor, direct, atol=1e-12)
+    assert score[0] == pytest.approx(score_direct[0], abs=1e-9)
+    with pytest.raises(ValueError, match="anchor"):
+        PredictivePlanner(config, settings).plan(source, [0], nominal, anchor=anchor[:, :2])
+    tiny = PredictiveSampling(samples=2, horizon=2, knot_steps=1)
+    variants = [("left", 1.6), ("back", 1.1), ("left", 1.0), ("back", 1.5)]
+    runs = expert_episodes(config, variants, tiny, continuation=True)
+    assert [(e.direction, e.height) for e in runs] == [("left", 1.0), ("back", 1.1), ("left", 1.6), ("back", 1.5)]
