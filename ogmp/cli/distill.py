@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> None:
     group.add_argument("--fit-batch", type=positive_int, default=512)
     group.add_argument("--fit-learning-rate", type=positive_float, default=1e-3)
     group.add_argument("--plan-samples", type=positive_int, default=32)
-    group.add_argument("--plan-horizon", type=positive_int, default=24, help="control steps")
+    group.add_argument("--plan-horizon", type=positive_int, default=36, help="control steps")
     group.add_argument("--plan-every", type=positive_int, default=2, help="re-plan every N control steps")
     group.add_argument("--plan-sigma", type=positive_float, default=0.15, help="perturbation std [rad]")
     group.add_argument("--plan-batch", type=positive_int, default=8, help="episodes planned at once")

@@ -58,7 +58,7 @@ class PredictiveSampling:
     """Settings of the planner (see the module docstring); times in control steps, offsets in rad."""
 
     samples: int = 32
-    horizon: int = 24
+    horizon: int = 36  # 24: 13 of 16 flips landed, 36: 15 of 16 (and 27 of 32 more), 48: 12 of 16 (README)
     replan_every: int = 2
     sigma: float = 0.15
     knot_steps: int = 3
@@ -71,6 +71,10 @@ class PredictiveSampling:
     # (seed, t)), so that equal states get equal plans and nearby states nearby ones (a consistent expert to
     # learn from); False: one generator runs on through every plan
     common_random_numbers: bool = True
+    # "best": keep the best candidate (predictive sampling); "mppi": the candidates' average weighted by
+    # exp((score − best) / (temperature · score std)) (MPPI, Williams et al. 2017), a smoother plan
+    update: str = "best"
+    temperature: float = 0.2
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -80,6 +84,10 @@ class PredictiveSampling:
                 raise ValueError(f"{name}: must be a positive integer, got {value!r}")
         if self.samples < 2:
             raise ValueError(f"samples: the planner needs the nominal and at least one draw, got {self.samples}")
+        if self.update not in ("best", "mppi"):
+            raise ValueError(f"update: 'best' or 'mppi', got {self.update!r}")
+        if not (math.isfinite(self.temperature) and self.temperature > 0):
+            raise ValueError(f"temperature: must be a positive number, got {self.temperature!r}")
         if self.replan_every > self.horizon:
             raise ValueError(f"replan_every: {self.replan_every} exceeds the horizon {self.horizon}")
         for name in ("sigma", "alive_weight", "terminal_alive", "turn_weight", "flip_bonus", "action_weight"):
@@ -180,7 +188,14 @@ class PredictivePlanner:
         )
         score = score.reshape(n_ep, S)
         best = np.argmax(score, axis=1)  # ties: the nominal (index 0) first
-        plans = candidates.reshape(n_ep, S, s.horizon, self.nu)[np.arange(n_ep), best]
+        candidates = candidates.reshape(n_ep, S, s.horizon, self.nu)
+        if s.update == "mppi":
+            spread = np.maximum(score.std(axis=1, keepdims=True), 1e-9)
+            weights = np.exp((score - score.max(axis=1, keepdims=True)) / (s.temperature * spread))
+            weights /= weights.sum(axis=1, keepdims=True)
+            plans = np.einsum("es,esht->eht", weights, candidates)
+        else:
+            plans = candidates[np.arange(n_ep), best]
         return plans, score[np.arange(n_ep), best]
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from ogmp.envs.core import TaskConfig, TaskCore
+from ogmp.envs.prior import interpolate_knots
 from ogmp.train.distill import DistillSettings, distill, fit_actor
 from ogmp.train.predictive import PredictivePlanner, PredictiveSampling, expert_episodes
 from ogmp.train.rsl_env import RslVecEnv
@@ -201,3 +202,27 @@ def test_an_anchor_sequence_is_a_base_too_and_continuation_runs_height_by_height
     variants = [("left", 1.6), ("back", 1.1), ("left", 1.0), ("back", 1.5)]
     runs = expert_episodes(config, variants, tiny, continuation=True)
     assert [(e.direction, e.height) for e in runs] == [("left", 1.0), ("back", 1.1), ("left", 1.6), ("back", 1.5)]
+
+
+def test_the_mppi_update_averages_the_candidates_by_their_scores():
+    """Against the candidates rebuilt by hand (same common random numbers): a very hot average is the plain
+    mean of the candidates, a very cold one the best candidate."""
+    config = _config()
+    source = TaskCore(config, 1)
+    source.reset_world(0, seed=0, options={"height": 1.5, "direction": "left"})
+    nominal = np.zeros((1, 4, source.sim.nu))
+    common = dict(samples=4, horizon=4, knot_steps=2, seed=2, action_weight=0.0)
+    best, _ = PredictivePlanner(config, PredictiveSampling(**common)).plan(source, [0], nominal)
+    cold, _ = PredictivePlanner(config, PredictiveSampling(**common, update="mppi", temperature=1e-6)).plan(
+        source, [0], nominal
+    )
+    hot, _ = PredictivePlanner(config, PredictiveSampling(**common, update="mppi", temperature=1e9)).plan(
+        source, [0], nominal
+    )
+    np.testing.assert_allclose(cold, best, atol=1e-9)
+    draws = np.random.default_rng((2, 0)).standard_normal((4, 4 // 2 + 2, source.sim.nu))
+    candidates = interpolate_knots(0.15 * draws, 2, 4)
+    candidates[0] = 0.0
+    np.testing.assert_allclose(hot[0], candidates.mean(axis=0), atol=1e-6)
+    with pytest.raises(ValueError, match="update"):
+        PredictiveSampling(update="average")
