@@ -43,6 +43,7 @@ __all__ = [
     "SearchResult",
     "build_prior",
     "optimise_open_loop",
+    "prior_from_episodes",
     "record_states",
     "rollout_scores",
     "save_states",
@@ -292,3 +293,41 @@ def save_states(path: str | os.PathLike, states: dict[str, NDArray[Any]]) -> pat
     if not str(path).endswith(".npz"):
         raise ValueError(f"path: recorded states are an .npz file, got {str(path)!r}")
     return write_atomic(path, lambda tmp: np.savez(tmp, **states))
+
+
+def prior_from_episodes(
+    episodes: Sequence[Any], heights: Sequence[float] | None = None, *, directions: Sequence[str] | None = None
+) -> OpenLoopPrior:
+    """An open-loop prior (one knot per control step) from planned episodes that landed their flip
+    (:class:`ogmp.train.predictive.ExpertEpisode`: ``direction``, ``height``, ``actions (T, nu)``,
+    ``flipped``): each direction's action sequence at each grid height is the linear interpolation in the
+    platform height between the two nearest landed episodes of that direction (the nearest outside them),
+    step by step; a sequence shorter than the longest holds its last action. ``heights`` (by default every
+    landed episode's height) is the prior's grid; ``directions`` those kept (by default every direction
+    with a landed episode). A zero policy action on the prior then replays each landed episode exactly at
+    its own height. ``ValueError`` if a direction asked for has no landed episode."""
+    landed = [e for e in episodes if bool(e.flipped)]
+    names = list(directions) if directions is not None else sorted({str(e.direction) for e in landed})
+    if not landed or not names:
+        raise ValueError("episodes: none landed its flip; a prior needs at least one per direction")
+    grid = np.array(sorted({float(h) for h in heights})) if heights is not None else None
+    if grid is None:
+        grid = np.array(sorted({float(e.height) for e in landed}))
+    steps = max(len(e.actions) for e in landed) + 1  # one more knot: the last action is still applied
+    knots = np.zeros((len(names), len(grid), steps, landed[0].actions.shape[1]))
+    for d, name in enumerate(names):
+        mine = sorted((e for e in landed if str(e.direction) == name), key=lambda e: float(e.height))
+        if not mine:
+            raise ValueError(f"directions: no landed episode for {name!r}")
+        own_heights = np.array([float(e.height) for e in mine])
+        seqs = np.stack([np.vstack([e.actions, np.repeat(e.actions[-1:], steps - len(e.actions), 0)]) for e in mine])
+        for j, h in enumerate(grid):
+            if len(mine) == 1 or h <= own_heights[0]:
+                knots[d, j] = seqs[0]
+            elif h >= own_heights[-1]:
+                knots[d, j] = seqs[-1]
+            else:
+                upper = int(np.searchsorted(own_heights, h))
+                w = (h - own_heights[upper - 1]) / (own_heights[upper] - own_heights[upper - 1])
+                knots[d, j] = (1.0 - w) * seqs[upper - 1] + w * seqs[upper]
+    return OpenLoopPrior(tuple(names), grid, 1, knots)

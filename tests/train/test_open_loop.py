@@ -221,3 +221,41 @@ def test_a_stance_start_without_the_action_offset_takes_the_stance_pose_plus_the
     offsets = OpenLoopPrior.load(prior_file).sequence("back", 1.3)
     expected = core.reference_joints(ref, 0)[2] + offsets[2]
     np.testing.assert_allclose(core.sim.state[0, core.sim.qpos_columns][7:], expected, atol=1e-12)
+
+
+def _episode(direction: str, height: float, actions: np.ndarray, flipped: bool = True):
+    from ogmp.train.predictive import ExpertEpisode
+
+    obs = np.zeros((len(actions), 2), dtype=np.float32)
+    return ExpertEpisode(direction, height, obs, actions, len(actions), 0.0, 6.3 if flipped else 0.0, flipped, 1.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(height=st.floats(0.9, 1.9), seed=st.integers(0, 50))
+def test_a_prior_from_landed_episodes_replays_them_and_interpolates_between_them(height, seed):
+    """Against a direct computation: at a landed episode's own height the prior's sequence is its actions
+    (the shorter one held at its last action), between two landed heights the linear blend, outside the
+    nearest; an episode that did not land is not used."""
+    from ogmp.train.open_loop import prior_from_episodes
+
+    rng = np.random.default_rng(seed)
+    low, high, junk = rng.normal(size=(5, 3)), rng.normal(size=(4, 3)), rng.normal(size=(5, 3))
+    episodes = [
+        _episode("back", 1.0, low),
+        _episode("back", 1.3, junk, flipped=False),
+        _episode("back", 1.6, high),
+        _episode("left", 1.2, high),
+    ]
+    prior = prior_from_episodes(episodes, [1.0, 1.6, height], directions=["back", "left"])
+    assert prior.directions == ("back", "left") and prior.knot_steps == 1
+    held = np.vstack([high, high[-1:]])  # padded to the longest (5 steps)
+    for h in (1.0, 1.6, height):
+        seq = prior.sequence("back", h)[:5]
+        w = float(np.clip((h - 1.0) / 0.6, 0.0, 1.0))
+        np.testing.assert_allclose(seq, (1 - w) * low + w * held, atol=1e-12)
+        np.testing.assert_allclose(prior.sequence("left", h)[:5], held, atol=1e-12)
+    np.testing.assert_array_equal(prior.sequence("back", 1.0)[:5], low)
+    with pytest.raises(ValueError, match="front"):
+        prior_from_episodes(episodes, [1.0], directions=["front"])
+    with pytest.raises(ValueError, match="landed"):
+        prior_from_episodes([_episode("back", 1.0, junk, flipped=False)])
