@@ -5,10 +5,12 @@ direction plans residuals on the last landed one below it, so that neighbouring 
 action sequences) over ``--heights`` evenly spaced platform heights per direction in the test env from the
 true start, keeps the episodes (``OUT/episodes.npz``, written after every episode), builds the prior from
 the landed ones (:func:`ogmp.train.open_loop.prior_from_episodes`, ``OUT/prior.npz``: one knot per control
-step, linear between heights), and replays the prior alone (a zero policy action) on ``--test`` stratified
-test variants (the directions in turn, heights uniform, drawn with ``--variants-seed``): flips landed per
-direction. The env is ``examples/predictive_dive.py``'s (the skills runs'). Train a residual on it with
-``ogmp-train --task dive --action-prior OUT/prior.npz ...`` and that env's flags.
+step, linear between heights), records their whole-robot states at ``--states-steps`` for RSI
+(:func:`ogmp.train.open_loop.record_episode_states`, ``OUT/states.npz``), and replays the prior alone (a
+zero policy action) on ``--test`` stratified test variants (the directions in turn, heights uniform, drawn
+with ``--variants-seed``): flips landed per direction. The env is ``examples/predictive_dive.py``'s (the
+skills runs'). Train a residual on it with ``ogmp-train --task dive --action-prior OUT/prior.npz --rsi 0.5
+--rsi-states OUT/states.npz ...`` and that env's flags.
 
 Usage::
 
@@ -33,7 +35,7 @@ from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.io import write_json
 from ogmp.oracles import FLIP_DIRECTIONS
 from ogmp.train.distill import stratified_variants
-from ogmp.train.open_loop import prior_from_episodes
+from ogmp.train.open_loop import prior_from_episodes, record_episode_states, save_states
 from ogmp.train.predictive import ExpertEpisode, PredictiveSampling, expert_episodes, load_episodes, save_episodes
 
 
@@ -75,6 +77,8 @@ def main() -> None:
     parser.add_argument("--episodes", default=None, help="an episodes .npz to build from (no planning)")
     parser.add_argument("--test", type=int, default=100, help="stratified test variants to replay the prior on")
     parser.add_argument("--variants-seed", type=int, default=1)
+    parser.add_argument("--states-steps", type=int, nargs=2, default=[15, 60], metavar=("LOW", "HIGH"),
+                        help="control steps of the landed episodes' states kept for --rsi-states")  # fmt: skip
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
     out = pathlib.Path(args.out)
@@ -108,6 +112,9 @@ def main() -> None:
         print(f"expert {d:>5}: {sum(e.flipped for e in mine)} of {len(mine)} landed")
     prior = prior_from_episodes(episodes, grid, directions=args.directions)
     prior.save(out / "prior.npz")
+    states = record_episode_states(config, episodes, tuple(args.states_steps))
+    save_states(out / "states.npz", states)
+    print(f"wrote {out / 'prior.npz'} and {out / 'states.npz'} ({len(states['step'])} states)")
     variants = stratified_variants(args.test, config.platform_heights, np.random.default_rng(args.variants_seed))
     rows = replay_prior(config, str(out / "prior.npz"), variants)
     per = {d: [r for r in rows if r["direction"] == d] for d in args.directions}

@@ -44,6 +44,7 @@ __all__ = [
     "build_prior",
     "optimise_open_loop",
     "prior_from_episodes",
+    "record_episode_states",
     "record_states",
     "rollout_scores",
     "save_states",
@@ -331,3 +332,43 @@ def prior_from_episodes(
                 w = (h - own_heights[upper - 1]) / (own_heights[upper] - own_heights[upper - 1])
                 knots[d, j] = (1.0 - w) * seqs[upper - 1] + w * seqs[upper]
     return OpenLoopPrior(tuple(names), grid, 1, knots)
+
+
+def record_episode_states(
+    config: TaskConfig, episodes: Sequence[Any], steps: tuple[int, int]
+) -> dict[str, NDArray[Any]]:
+    """Whole-robot states along planned episodes that landed their flip: each is replayed open loop (its
+    ``actions`` on ``config``'s action offset, no prior) from the true start on its own variant in the
+    test scene, which the deterministic physics reproduces, and its states at control steps
+    ``low <= t < high`` (before the episode's end) are recorded. Returns the arrays of
+    ``TaskConfig.rsi_states`` (``height``, ``direction``, ``step``, ``qpos``, ``qvel``, ``turn``), so that RSI
+    episodes start where a landed flip really was (with the prior of :func:`prior_from_episodes`, a zero
+    action then continues that flip)."""
+    low, high = steps
+    if not (0 <= low < high):
+        raise ValueError(f"steps: expected (low, high) control steps with 0 <= low < high, got {steps!r}")
+    landed = [e for e in episodes if bool(e.flipped)]
+    if not landed:
+        raise ValueError("episodes: none landed its flip; nothing to record")
+    test = replace(config.as_test(), action_prior=None)
+    core = TaskCore(test, len(landed))
+    for i, e in enumerate(landed):
+        core.reset_world(i, seed=0, options={"height": float(e.height), "direction": str(e.direction)})
+    rows: dict[str, list[Any]] = {k: [] for k in ("height", "direction", "step", "qpos", "qvel", "turn")}
+    turn = np.zeros(len(landed))
+    for t in range(min(high, max(len(e.actions) for e in landed))):
+        if t >= low:
+            for i, e in enumerate(landed):
+                if t < len(e.actions):
+                    rows["height"].append(float(e.height))
+                    rows["direction"].append(str(e.direction))
+                    rows["step"].append(t)
+                    rows["qpos"].append(core.sim.state[i, core.sim.qpos_columns].copy())
+                    rows["qvel"].append(core.sim.state[i, core.sim.qvel_columns].copy())
+                    rows["turn"].append(turn[i])
+        actions = np.stack([e.actions[min(t, len(e.actions) - 1)] for e in landed])
+        _, _, _, _, info = core.step(actions)
+        turn = info["flip_turn"].copy()
+    if not rows["step"]:
+        raise ValueError(f"steps: the episodes end before step {low}; nothing recorded")
+    return {k: np.array(v) for k, v in rows.items()}

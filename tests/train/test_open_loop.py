@@ -259,3 +259,35 @@ def test_a_prior_from_landed_episodes_replays_them_and_interpolates_between_them
         prior_from_episodes(episodes, [1.0], directions=["front"])
     with pytest.raises(ValueError, match="landed"):
         prior_from_episodes([_episode("back", 1.0, junk, flipped=False)])
+
+
+def test_a_recorded_state_with_the_episodes_prior_continues_the_episode(tmp_path):
+    """States recorded along an episode (open-loop replay) and its prior (from the same episode): an RSI
+    start at the recorded state of step 6 with zero policy actions follows the episode's own path (the
+    replay's base position within 1 mm over the next 4 steps; only the solver's warm start differs)."""
+    from dataclasses import replace
+
+    from ogmp.train.open_loop import prior_from_episodes, record_episode_states, save_states
+
+    config = TaskConfig.dive(action_offset="reference", landing_pose="straight")
+    nu = TaskCore(config.as_test(), 1).sim.nu
+    actions = 0.05 * np.random.default_rng(3).normal(size=(20, nu))
+    episode = _episode("back", 1.2, actions)
+    states = record_episode_states(config, [episode], (6, 7))
+    assert states["step"].tolist() == [6] and states["direction"].tolist() == ["back"]
+    prior = prior_from_episodes([episode]).save(tmp_path / "prior.npz")
+    path = save_states(tmp_path / "states.npz", states)
+    replay = TaskCore(config.as_test(), 1)
+    replay.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
+    for t in range(6):
+        replay.step(actions[t][None])
+    np.testing.assert_array_equal(replay.sim.state[0, replay.sim.qpos_columns], states["qpos"][0])
+    rsi = TaskCore(replace(config, action_prior=str(prior), rsi_states=str(path), rsi_fraction=1.0), 1)
+    rsi.reset_world(0, seed=0)
+    np.testing.assert_allclose(rsi.sim.state[0, rsi.sim.qpos_columns], states["qpos"][0], atol=1e-12)
+    for t in range(6, 10):
+        replay.step(actions[t][None])
+        rsi.step(np.zeros((1, nu)))
+        np.testing.assert_allclose(rsi.sim.qpos[0, :3], replay.sim.qpos[0, :3], atol=1e-3)
+    with pytest.raises(ValueError, match="steps"):
+        record_episode_states(config, [episode], (5, 5))
