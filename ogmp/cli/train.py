@@ -217,6 +217,10 @@ def build_parser(
         help="add w·exp(-0.1·‖ω − ω_ref‖) to the reward (the base's angular velocity; 0: the paper's reward)",
     )  # fmt: skip
     parser.add_argument(
+        "--upright-bonus", type=non_negative_float, default=defaults.upright_bonus,
+        help="add this to the reward at every step the trunk is upright (within the landed tilt; 0: the paper's)",
+    )  # fmt: skip
+    parser.add_argument(
         "--timing", nargs="+", default=[], metavar="FIELD=VALUE", type=timing_item,
         help="change the oracle plan's ModeTiming fields, e.g. flip_landing_feet=momentum flip_spin_stop=0.05",
     )  # fmt: skip
@@ -290,6 +294,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         landing_hold=args.landing_hold,
         action_prior=args.action_prior,
         angular_velocity_weight=args.angular_velocity_weight,
+        upright_bonus=args.upright_bonus,
         timing=dict(args.timing),
         zero_init_actor=args.zero_init_actor,
         init_from=args.init_from,

@@ -226,6 +226,10 @@ class TaskConfig:
     # applies to the sum)
     angular_velocity_weight: float = 0.0
     angular_velocity_scale: float = 0.1  # 1/(rad/s)
+    # + upright_bonus · [trunk tilted less than landed_tilt] per control step (0, the paper's, leaves it out):
+    # survival on the feet, whatever the oracle's reference does there. Eq. 12's reward rule applies to the
+    # reward without it
+    upright_bonus: float = 0.0
     # episode end (Eq. 12) in training: a reward below this, or ‖x − x_ref‖_W > ρ
     min_reward: float = 0.5
     # a dive has landed when the trunk is tilted less than this [deg] on the ground below the platform
@@ -279,7 +283,7 @@ class TaskConfig:
                 raise ValueError(f"{name}: must be a positive number, got {getattr(self, name)!r}")
         for name in (
             "orientation_weight", "orientation_scale", "position_weight", "position_scale", "torque_weight",
-            "torque_scale", "contact_penalty", "angular_velocity_weight", "angular_velocity_scale",
+            "torque_scale", "contact_penalty", "angular_velocity_weight", "angular_velocity_scale", "upright_bonus",
         ):  # fmt: skip
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {getattr(self, name)!r}")
@@ -1007,6 +1011,11 @@ class TaskCore:
             terms["angular_velocity"] = cfg.angular_velocity_weight * np.exp(-cfg.angular_velocity_scale * e_w)
             terms["angular_velocity_error"] = e_w
             reward = reward + terms["angular_velocity"]
+        if cfg.upright_bonus > 0:
+            quat = self.sim.state[:, self.sim.qpos_columns][:, 3:7]
+            upright = 1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2) > np.cos(np.radians(cfg.landed_tilt))
+            terms["upright"] = cfg.upright_bonus * upright.astype(float)
+            reward = reward + terms["upright"]
         return reward, terms
 
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:
@@ -1015,7 +1024,8 @@ class TaskCore:
         fall = terms["base_height"] < self.config.fall_height
         if self.config.test:
             return fall
-        eq12 = (rewards < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
+        tracking = rewards - terms["upright"] if "upright" in terms else rewards  # Eq. 12 sees Eq. 11's reward
+        eq12 = (tracking < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
         if self.config.transition_grace == (0, 0):
             return eq12
         grace = self._ref_grace[self._rows, self._ref_samples(self._rows)]

@@ -141,6 +141,8 @@ class TrainConfig:
     rsi_states: str | None = None
     # TaskConfig.angular_velocity_weight: a reward term on the base's angular velocity (0: the paper's)
     angular_velocity_weight: float = 0.0
+    # TaskConfig.upright_bonus: a reward per step with the trunk upright (0: the paper's)
+    upright_bonus: float = 0.0
     # TaskConfig.timing: the oracle plan's ModeTiming fields changed by name
     timing: dict[str, Any] = field(default_factory=dict)
     # start the actor's mean action at exactly 0 (its last layer zeroed): with action_offset "reference"
@@ -259,6 +261,7 @@ class TrainConfig:
                                      "landing_hold": self.landing_hold, "action_prior": self.action_prior,
                                      "end_on_platform": self.end_on_platform, "rsi_states": self.rsi_states,
                                      "angular_velocity_weight": self.angular_velocity_weight,
+                                     "upright_bonus": self.upright_bonus,
                                      "timing": dict(self.timing),
                                      **self.env_overrides}  # fmt: skip
         if self.platform_heights is not None:

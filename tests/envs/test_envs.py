@@ -132,6 +132,32 @@ def test_the_angular_velocity_term_rewards_the_reference_spin():
         TaskConfig.dive(angular_velocity_weight=-1.0)
 
 
+def test_the_upright_bonus_rewards_an_upright_trunk_and_leaves_eq12_alone():
+    """``upright_bonus`` b adds b while the trunk is tilted less than ``landed_tilt`` and nothing when it is
+    tilted more (a quarter turn about x here); Eq. 12's reward rule sees the reward without it (a bonus
+    that lifts the reward over ``min_reward`` does not keep the episode going)."""
+    from ogmp.rotations import quat_from_rotvec
+
+    paper = TaskCore(TaskConfig.dive(), 1, nthread=0)
+    core = TaskCore(TaskConfig.dive(upright_bonus=0.5, min_reward=1.2), 1, nthread=0)  # over Eq. 11's maximum
+    for c in (paper, core):
+        c.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
+    for tilt, bonus in ((0.0, 0.5), (np.pi / 2, 0.0)):
+        for c in (paper, core):
+            qpos = c.sim.state[0, c.sim.qpos_columns].copy()
+            qpos[3:7] = quat_from_rotvec(np.array([tilt, 0.0, 0.0]))
+            c.sim.reset(0, qpos=qpos)
+        r_paper, _ = paper.reward(np.zeros((1, 10)))
+        reward, terms = core.reward(np.zeros((1, 10)))
+        assert terms["upright"][0] == bonus
+        assert reward[0] == pytest.approx(r_paper[0] + bonus, rel=1e-12)
+        assert core.terminated(reward, terms)[0]  # upright, the reward with the bonus is over 1.2: it ends still
+    _, terms = paper.reward(np.zeros((1, 10)))
+    assert "upright" not in terms
+    with pytest.raises(ValueError, match="upright_bonus"):
+        TaskConfig.dive(upright_bonus=-1.0)
+
+
 def test_termination_fires_exactly_at_rho():
     config = TaskConfig.dive()
     core = TaskCore(config, 1, nthread=0)
