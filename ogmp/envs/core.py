@@ -66,7 +66,7 @@ LANDING_BLEND = 10
 LANDING_REACH = 4
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
-RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample", "momentum_scale")
+RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample", "momentum_scale", "record")
 
 
 def discrete_code(index: int, n_choices: int) -> float:
@@ -496,7 +496,9 @@ class TaskCore:
         re-plan instead of the task's mode sequence, as the analyses do), ``latent`` (a fixed mode
         command ``(mode_size,)`` given to the policy instead of the encoded reference: the latent-space
         analyses), ``reference_sample`` (an int: start at that sample of the first reference, as an RSI
-        start does, in any env, the test env included: where a skill is lost, e.g. a dive's landing).
+        start does, in any env, the test env included: where a skill is lost, e.g. a dive's landing),
+        ``record`` (an int: start in that recorded state of ``TaskConfig.rsi_states``, on its variant, in
+        any env holding them, the test env included: how a policy does from the states RSI trains on).
         """
         options = self._check_options(options)
         world = self.worlds[i]
@@ -504,6 +506,11 @@ class TaskCore:
             world.rng = np.random.default_rng(seed)
         cfg = self.config
         record = None
+        if options.get("record") is not None:
+            record = int(options["record"])
+            assert self._rsi_records is not None  # checked by _check_options
+            options = {"height": float(self._rsi_records["height"][record]),
+                       "direction": str(self._rsi_records["direction"][record])}  # fmt: skip
         if self._rsi_records is not None and not cfg.test and not options and world.rng.random() < cfg.rsi_fraction:
             record = int(world.rng.integers(len(self._rsi_records["step"])))  # a recorded state, on its variant
             options = {"height": float(self._rsi_records["height"][record]),
@@ -838,6 +845,16 @@ class TaskCore:
             raise ValueError(f"options.params: expected a dict of mode parameters, got {options['params']!r}")
         if "params" in options and "mode" not in options:
             raise ValueError("options.params: given without options.mode (the mode it parameterises)")
+        record = options.get("record")
+        if record is not None:
+            if self._rsi_records is None:
+                raise ValueError("options.record: this env holds no recorded states (TaskConfig.rsi_states is None)")
+            n = len(self._rsi_records["step"])
+            if not (isinstance(record, int | np.integer) and not isinstance(record, bool) and 0 <= record < n):
+                raise ValueError(f"options.record: expected an int in [0, {n}) (a recorded state), got {record!r}")
+            others = sorted(set(options) - {"record", "seed"})
+            if others:
+                raise ValueError(f"options.record: sets the variant and the state; not with options {others}")
         scale = options.get("momentum_scale")
         if scale is not None:
             if not (isinstance(scale, int | float | np.number) and not isinstance(scale, bool) and 0 <= scale < np.inf):

@@ -291,3 +291,32 @@ def test_a_recorded_state_with_the_episodes_prior_continues_the_episode(tmp_path
         np.testing.assert_allclose(rsi.sim.qpos[0, :3], replay.sim.qpos[0, :3], atol=1e-3)
     with pytest.raises(ValueError, match="steps"):
         record_episode_states(config, [episode], (5, 5))
+
+
+def test_the_record_option_starts_any_env_in_a_recorded_state(tmp_path, prior_file):
+    """Reset option ``record``: the test env (which never draws RSI starts) starts world 0 in the given
+    recorded state on its variant, its reference continuing from the record's step and the turn so far
+    kept, as an RSI start of the training env does; records out of range, options beside it and an env
+    without recorded states are refused, naming the option."""
+    from dataclasses import replace
+
+    from ogmp.train.open_loop import record_states, save_states
+
+    config = TaskConfig.dive(action_offset="reference", action_prior=str(prior_file), platform_heights=(1.2, 1.3))
+    states = record_states(config, 2, (5, 8), seed=1)
+    path = save_states(tmp_path / "states.npz", states)
+    test = TaskCore(replace(config, rsi_states=str(path)).as_test(), 1)
+    for r in (0, 4):
+        test.reset_world(0, seed=0, options={"record": r})
+        np.testing.assert_array_equal(test.sim.state[0, test.sim.qpos_columns], states["qpos"][r])
+        np.testing.assert_array_equal(test.sim.state[0, test.sim.qvel_columns], states["qvel"][r])
+        assert test.ref_starts[0] == -states["step"][r] and test._turned[0] == states["turn"][r]
+        variant = test.worlds[0].variant
+        assert (variant.height, variant.direction) == (states["height"][r], states["direction"][r])
+    test.reset_world(0, seed=0)  # without the option the test env starts from the true start
+    assert test.ref_starts[0] == 0 and test.sim.state[0, test.sim.qpos_columns][2] > 1.2
+    for bad in ({"record": 6}, {"record": -1}, {"record": 1.0}, {"record": 0, "height": 1.2}):
+        with pytest.raises(ValueError, match="options.record"):
+            test.reset_world(0, options=bad)
+    with pytest.raises(ValueError, match="options.record"):
+        TaskCore(config.as_test(), 1).reset_world(0, options={"record": 0})
