@@ -316,7 +316,7 @@ def test_the_record_option_starts_any_env_in_a_recorded_state(tmp_path, prior_fi
     test.reset_world(0, seed=0)  # without the option the test env starts from the true start
     assert test.ref_starts[0] == 0 and test.sim.state[0, test.sim.qpos_columns][2] > 1.2
     for bad in ({"record": 6}, {"record": -1}, {"record": 1.0}, {"record": 0, "height": 1.2}):
-        with pytest.raises(ValueError, match="options.record"):
+        with pytest.raises(ValueError, match=r"options\.record"):
             test.reset_world(0, options=bad)
-    with pytest.raises(ValueError, match="options.record"):
+    with pytest.raises(ValueError, match=r"options\.record"):
         TaskCore(config.as_test(), 1).reset_world(0, options={"record": 0})
