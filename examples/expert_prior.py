@@ -75,7 +75,7 @@ def main() -> None:
     parser.add_argument("--horizon", type=int, default=36)
     parser.add_argument("--seed", type=int, default=5, help="the planner's draws")
     parser.add_argument("--episodes", default=None, help="an episodes .npz to build from (no planning)")
-    parser.add_argument("--test", type=int, default=100, help="stratified test variants to replay the prior on")
+    parser.add_argument("--test", type=int, default=100, help="stratified test variants for the prior (0: none)")
     parser.add_argument("--variants-seed", type=int, default=1)
     parser.add_argument("--states-steps", type=int, nargs=2, default=[15, 60], metavar=("LOW", "HIGH"),
                         help="control steps of the landed episodes' states kept for --rsi-states")  # fmt: skip
@@ -115,6 +115,8 @@ def main() -> None:
     states = record_episode_states(config, episodes, tuple(args.states_steps))
     save_states(out / "states.npz", states)
     print(f"wrote {out / 'prior.npz'} and {out / 'states.npz'} ({len(states['step'])} states)")
+    if args.test == 0:  # no replay asked for
+        return
     variants = stratified_variants(args.test, config.platform_heights, np.random.default_rng(args.variants_seed))
     rows = replay_prior(config, str(out / "prior.npz"), variants)
     per = {d: [r for r in rows if r["direction"] == d] for d in args.directions}

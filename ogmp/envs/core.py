@@ -1037,12 +1037,14 @@ class TaskCore:
 
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:
         """Eq. 12 in training: reward < ``min_reward`` or ‖x − x_ref‖_W > ρ (within ``transition_grace`` of a
-        planned contact change, a fall only); in the test environment a fall only."""
+        planned contact change, a fall only), and a fall at any time (with the paper's bounds a fall breaks
+        Eq. 12 anyway; with them relaxed, ``min_reward`` −100 and ρ 100, training ends at falls as the test
+        does); in the test environment a fall only."""
         fall = terms["base_height"] < self.config.fall_height
         if self.config.test:
             return fall
         tracking = rewards - terms["upright"] if "upright" in terms else rewards  # Eq. 12 sees Eq. 11's reward
-        eq12 = (tracking < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
+        eq12 = fall | (tracking < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
         if self.config.transition_grace == (0, 0):
             return eq12
         grace = self._ref_grace[self._rows, self._ref_samples(self._rows)]

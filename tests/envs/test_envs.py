@@ -70,6 +70,22 @@ def test_a_fall_ends_the_test_episode():
     assert terminated and obs[0] < 0.3 and max(heights) > 0.3
 
 
+def test_a_fall_ends_a_training_episode_with_eq12_relaxed():
+    """With Eq. 12's bounds relaxed (``min_reward`` −100, ρ 100: the fall-only training rules), a training
+    episode ends at a fall as the test episode does, with and without transition grace windows (outside
+    them it used to run on with the robot on the ground); above the fall line it runs on."""
+    for grace in ((0, 0), (6, 60)):
+        core = TaskCore(TaskConfig.dive(min_reward=-100.0, rho=100.0, transition_grace=grace), 2, nthread=0)
+        for i in range(2):
+            core.reset_world(i, seed=i)
+            qpos = core.sim.state[i, core.sim.qpos_columns].copy()
+            qpos[2] = core.terrain.heights[i] + (0.2 if i == 0 else 0.5)  # world 0 under the 0.3 m fall line
+            core.sim.reset(i, qpos=qpos)
+        *_, terminated, _truncated, info = core.step(np.zeros((2, core.sim.nu)))
+        assert info["base_height"][0] < core.config.fall_height < info["base_height"][1]
+        assert terminated.tolist() == [True, False], grace
+
+
 def hand_placed(core: TaskCore, offset: np.ndarray, rotvec: np.ndarray | None = None) -> None:
     """Put world 0's base at its reference sample plus ``offset`` (and rotated), without stepping."""
     from ogmp.rotations import quat_from_rotvec, quat_multiply
