@@ -35,6 +35,8 @@ def _rejects(main, argv, capsys, *fragments: str) -> str:
         (["--entropy-coef", "nan"], ("--entropy-coef",)),
         (["--num-envs", "6", "--mini-batches", "4"], ("mini_batches: must divide num_envs",)),
         (["--oracle", "no/such/file.py:Cls"], ("oracle: cannot import",)),
+        (["--reward", "position_weight=-1"], ("--reward", "position_weight")),
+        (["--reward", "rho=1"], ("--reward", "orientation_weight")),
     ],
 )
 def test_ogmp_train_rejects_a_bad_argument_and_leaves_no_run_directory(tmp_path, capsys, argv, fragments):
@@ -84,3 +86,16 @@ def test_the_sweep_and_epsilon_reject_bad_counts(tmp_path, capsys):
     _rejects(epsilon_main, ["--per-mode", "0", "--out", str(tmp_path / "e")], capsys, "--per-mode")
     _rejects(epsilon_main, ["--oracle", "nope", "--out", str(tmp_path / "e")], capsys, "oracle: unknown oracle")
     assert not (tmp_path / "s").exists() and not (tmp_path / "e").exists()
+
+
+def test_ogmp_train_reward_sets_the_named_weights_of_the_run():
+    """``--reward FIELD=VALUE``: the run's task config has those weights (saved with the run), the rest the
+    paper's."""
+    from ogmp.cli.train import build_parser, config_from_args
+
+    parser = build_parser()
+    args = parser.parse_args(["--task", "dive", "--reward", "position_weight=0", "orientation_weight=0.25"])
+    cfg, _ = config_from_args(args, parser)
+    task = cfg.task_config()
+    assert (task.position_weight, task.orientation_weight, task.torque_weight) == (0.0, 0.25, 0.05)
+    assert asdict(cfg)["env_overrides"] == {"position_weight": 0.0, "orientation_weight": 0.25}

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
-__all__ = ["non_negative_float", "non_negative_int", "positive_float", "positive_int", "timing_item"]
+__all__ = ["non_negative_float", "non_negative_int", "positive_float", "positive_int", "reward_item", "timing_item"]
 
 
 def _integer(text: str, least: int, kind: str) -> int:
@@ -66,3 +66,24 @@ def timing_item(text: str) -> tuple[str, float | str]:
         return name, float(value)
     except ValueError:
         return name, value
+
+
+#: the reward's named weights and scales (``TaskConfig`` fields) that ``--reward`` may set
+REWARD_FIELDS: tuple[str, ...] = (
+    "orientation_weight", "orientation_scale", "position_weight", "position_scale", "torque_weight",
+    "torque_scale", "contact_penalty",
+)  # fmt: skip
+
+
+def reward_item(text: str) -> tuple[str, float]:
+    """``FIELD=VALUE`` for ``--reward``: one of the reward's named weights or scales, a finite value >= 0."""
+    name, sep, value = text.partition("=")
+    if not sep or name not in REWARD_FIELDS:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE with FIELD one of {list(REWARD_FIELDS)}, got {text!r}")
+    try:
+        number = float(value)
+    except ValueError:
+        number = float("nan")
+    if not (number >= 0 and number != float("inf")):
+        raise argparse.ArgumentTypeError(f"{name}: expected a finite value >= 0, got {value!r}")
+    return name, number

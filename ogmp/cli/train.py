@@ -15,6 +15,7 @@ from ogmp.cli.argtypes import (
     non_negative_int,
     positive_float,
     positive_int,
+    reward_item,
     timing_item,
     unit_fraction,
 )
@@ -221,6 +222,11 @@ def build_parser(
         help="add this to the reward at every step the trunk is upright (within the landed tilt; 0: the paper's)",
     )  # fmt: skip
     parser.add_argument(
+        "--reward", nargs="+", default=[], metavar="FIELD=VALUE", type=reward_item,
+        help="change Eq. 11's named weights and scales, e.g. position_weight=0 orientation_weight=0 "
+        "(with --upright-bonus: a survival reward); the paper's by default",
+    )  # fmt: skip
+    parser.add_argument(
         "--timing", nargs="+", default=[], metavar="FIELD=VALUE", type=timing_item,
         help="change the oracle plan's ModeTiming fields, e.g. flip_landing_feet=momentum flip_spin_stop=0.05",
     )  # fmt: skip
@@ -299,6 +305,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         zero_init_actor=args.zero_init_actor,
         init_from=args.init_from,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
+        env_overrides=dict(args.reward),
     )
     if not args.paper:
         fields.update(
