@@ -99,3 +99,18 @@ def test_ogmp_train_reward_sets_the_named_weights_of_the_run():
     task = cfg.task_config()
     assert (task.position_weight, task.orientation_weight, task.torque_weight) == (0.0, 0.25, 0.05)
     assert asdict(cfg)["env_overrides"] == {"position_weight": 0.0, "orientation_weight": 0.25}
+
+
+def test_ogmp_train_lr_schedule_reaches_rsl_rl():
+    """``--lr-schedule adaptive --desired-kl K``: rsl_rl's PPO gets the KL-adaptive schedule and K; the default
+    is the fixed rate; an unknown schedule is refused, naming the field."""
+    from ogmp.cli.train import build_parser, config_from_args
+    from ogmp.train.trainer import ppo_config
+
+    parser = build_parser()
+    cfg, _ = config_from_args(parser.parse_args(["--lr-schedule", "adaptive", "--desired-kl", "0.002"]), parser)
+    algorithm = ppo_config(cfg)["algorithm"]
+    assert (algorithm["schedule"], algorithm["desired_kl"]) == ("adaptive", 0.002)
+    assert ppo_config(TrainConfig())["algorithm"]["schedule"] == "fixed"
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(lr_schedule="cosine")

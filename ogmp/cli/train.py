@@ -112,8 +112,21 @@ def build_parser(
     )
     parser.add_argument("--epochs", type=positive_int, default=defaults.epochs, help="PPO epochs per iteration")
     parser.add_argument(
-        "--learning-rate", type=positive_float, default=defaults.learning_rate, help="PPO's (fixed) learning rate"
+        "--learning-rate",
+        type=positive_float,
+        default=defaults.learning_rate,
+        help="PPO's learning rate (the first, with --lr-schedule adaptive)",
     )
+    parser.add_argument(
+        "--lr-schedule",
+        choices=["fixed", "adaptive"],
+        default=defaults.lr_schedule,
+        help="PPO's learning-rate schedule: fixed, or rsl_rl's KL-adaptive (as legged_gym; --desired-kl)",
+    )
+    parser.add_argument(
+        "--desired-kl", type=positive_float, default=defaults.desired_kl,
+        help="the KL per update that --lr-schedule adaptive keeps the learning rate at",
+    )  # fmt: skip
     parser.add_argument(
         "--gamma", type=unit_fraction, default=defaults.gamma, help="PPO discount per control step (0.95: the paper)"
     )
@@ -276,6 +289,8 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         eval_episodes=args.eval_episodes,
         entropy_coef=args.entropy_coef,
         learning_rate=args.learning_rate,
+        lr_schedule=args.lr_schedule,
+        desired_kl=args.desired_kl,
         gamma=args.gamma,
         lam=args.lam,
         min_std=args.min_std,

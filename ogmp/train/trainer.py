@@ -56,6 +56,8 @@ class RunSetupError(ValueError):
 
 #: the learners ``TrainConfig.policy`` chooses from
 POLICIES: tuple[str, ...] = ("lstm", "mlp")
+#: PPO learning-rate schedules (rsl_rl's): the fixed rate, or adapted to keep the KL per update near desired_kl
+LR_SCHEDULES: tuple[str, ...] = ("fixed", "adaptive")
 #: how ``TrainConfig.symmetry`` uses the left-right mirror (rsl_rl's symmetry extension; feed-forward only)
 SYMMETRY: tuple[str, ...] = ("none", "augment", "loss", "both")
 
@@ -99,6 +101,11 @@ class TrainConfig:
     steps_per_env: int = 24
     iterations: int = 100
     learning_rate: float = 1e-4
+    # "fixed" (the default) keeps learning_rate; "adaptive" is rsl_rl's KL-adaptive schedule (÷1.5 above
+    # 2·desired_kl, ×1.5 under half of it, within [1e-5, 1e-2]), as legged_gym trains: with an action std
+    # of 0.01-0.05 rad a fixed Adam step moves the mean by many stds per update
+    lr_schedule: str = "fixed"
+    desired_kl: float = 0.01
     gamma: float = 0.95
     lam: float = 0.95
     epochs: int = 8
@@ -199,7 +206,9 @@ class TrainConfig:
                 raise ValueError(f"init_from: no checkpoint file at {self.init_from!r}")
             if self.zero_init_actor:
                 raise ValueError("init_from: given with zero_init_actor (the actor comes from the checkpoint)")
-        for name in ("learning_rate", "init_std"):
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule: expected one of {list(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        for name in ("learning_rate", "init_std", "desired_kl"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be positive, got {value!r}")
@@ -328,10 +337,10 @@ def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
             "lam": cfg.lam,
             "learning_rate": cfg.learning_rate,
             "entropy_coef": cfg.entropy_coef,
-            "schedule": "fixed",
+            "schedule": cfg.lr_schedule,
             "value_loss_coef": 1.0,
             "max_grad_norm": 1.0,
-            "desired_kl": 0.01,
+            "desired_kl": cfg.desired_kl,
             "symmetry_cfg": _symmetry_cfg(cfg),
         },
         "actor": {
