@@ -27,35 +27,23 @@ import numpy as np
 from ogmp.envs import TaskCore
 from ogmp.oracles import FLIP_DIRECTIONS
 from ogmp.train import load_policy
-from ogmp.train.policy import policy_actions, reset_policy
+from ogmp.train.rollout import Controller, collect_episodes, policy_controller
 
 
-def run_from_records(
-    core: TaskCore, records: list[int], policy, *, steps: int, noise: float, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """Run every world of ``core`` (one per record) for ``steps``; whether each landed a flip, and how long
-    it lasted [control steps]. ``policy`` None: the action 0."""
-    n = len(records)
-    for i, record in enumerate(records):
-        core.reset_world(i, seed=i, options={"record": int(record)})
-    if policy is not None:
-        reset_policy(policy)
-    alive = np.ones(n, dtype=bool)
-    lasted = np.zeros(n, dtype=int)
-    flipped = np.zeros(n, dtype=bool)
-    obs = core.observations()
-    for k in range(steps):
-        actions = np.zeros((n, core.sim.nu)) if policy is None else policy_actions(policy, obs)
-        if noise > 0:
-            actions = actions + noise * rng.standard_normal(actions.shape)
-        obs, _, terminated, _, info = core.step(actions)
-        lasted[alive] = k + 1
-        last = k == steps - 1
-        flipped[alive] = info["flipped"][alive] & (~terminated[alive]) & last
-        alive &= ~terminated
-        if not alive.any():
-            break
-    return flipped, lasted
+class NoisyController:
+    """``controller``'s actions plus Gaussian noise of ``std`` [rad] per step (PPO's exploration)."""
+
+    def __init__(self, controller: Controller, std: float, rng: np.random.Generator) -> None:
+        self.controller, self.std, self.rng = controller, std, rng
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        actions = self.controller(observations)
+        return actions + self.std * self.rng.standard_normal(actions.shape) if self.std > 0 else actions
+
+    def reset(self, done: np.ndarray | None = None) -> None:
+        reset = getattr(self.controller, "reset", None)
+        if reset is not None:
+            reset(done)
 
 
 def main() -> None:
@@ -82,16 +70,22 @@ def main() -> None:
     print(f"{len(records)} of {total} records (steps {record_steps[records].min()}-{record_steps[records].max()}),"
           f" {'zero action' if args.zero else args.checkpoint}, {args.steps} steps, fall-only")  # fmt: skip
     rng = np.random.default_rng(args.seed)
-    for noise in args.noise:
-        flipped, lasted = run_from_records(
-            core, records, None if args.zero else policy, steps=args.steps, noise=noise, rng=rng
-        )
+
+    def zero(observations: np.ndarray) -> np.ndarray:  # the prior alone
+        return np.zeros((len(observations), core.sim.nu))
+
+    controller = zero if args.zero else policy_controller(policy)
+    for noise in args.noise:  # one episode per record (reset option ``record``), each run to its end
+        episodes = collect_episodes(core, NoisyController(controller, noise, rng), len(records),
+                                    episode_options=lambda k: {"record": records[k]}, every_started=True)  # fmt: skip
+        flipped = np.array([e.truncated and e.flipped for e in episodes])  # as ogmp-eval counts a flip
         per = ", ".join(
             f"{d} {int(flipped[directions[records] == d].sum())}/{int((directions[records] == d).sum())}"
             for d in FLIP_DIRECTIONS
         )
+        lasted = np.mean([e.length for e in episodes])
         print(f"noise {noise:.3f} rad: landed {int(flipped.sum())} of {len(records)} ({per}); "
-              f"lasted {lasted.mean():.1f} steps")  # fmt: skip
+              f"lasted {lasted:.1f} steps")  # fmt: skip
 
 
 if __name__ == "__main__":

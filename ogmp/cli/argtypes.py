@@ -81,9 +81,6 @@ def reward_item(text: str) -> tuple[str, float]:
     if not sep or name not in REWARD_FIELDS:
         raise argparse.ArgumentTypeError(f"expected FIELD=VALUE with FIELD one of {list(REWARD_FIELDS)}, got {text!r}")
     try:
-        number = float(value)
-    except ValueError:
-        number = float("nan")
-    if not (number >= 0 and number != float("inf")):
-        raise argparse.ArgumentTypeError(f"{name}: expected a finite value >= 0, got {value!r}")
-    return name, number
+        return name, non_negative_float(value)
+    except argparse.ArgumentTypeError as err:
+        raise argparse.ArgumentTypeError(f"{name}: {err}") from None

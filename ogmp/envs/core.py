@@ -505,14 +505,13 @@ class TaskCore:
         if seed is not None:
             world.rng = np.random.default_rng(seed)
         cfg = self.config
-        record = None
-        if options.get("record") is not None:
-            record = int(options["record"])
-            assert self._rsi_records is not None  # checked by _check_options
-            options = {"height": float(self._rsi_records["height"][record]),
-                       "direction": str(self._rsi_records["direction"][record])}  # fmt: skip
-        if self._rsi_records is not None and not cfg.test and not options and world.rng.random() < cfg.rsi_fraction:
-            record = int(world.rng.integers(len(self._rsi_records["step"])))  # a recorded state, on its variant
+        record = options.get("record")  # a recorded state asked for (checked by _check_options), or an RSI draw
+        if record is None and self._rsi_records is not None and not cfg.test and not options:
+            if world.rng.random() < cfg.rsi_fraction:
+                record = int(world.rng.integers(len(self._rsi_records["step"])))
+        if record is not None:  # on its variant
+            assert self._rsi_records is not None
+            record = int(record)
             options = {"height": float(self._rsi_records["height"][record]),
                        "direction": str(self._rsi_records["direction"][record])}  # fmt: skip
         # with rsi_reuse, an unconstrained reset (no option given) flips the RSI coin before the draw
@@ -852,7 +851,7 @@ class TaskCore:
             n = len(self._rsi_records["step"])
             if not (isinstance(record, int | np.integer) and not isinstance(record, bool) and 0 <= record < n):
                 raise ValueError(f"options.record: expected an int in [0, {n}) (a recorded state), got {record!r}")
-            others = sorted(set(options) - {"record", "seed"})
+            others = sorted(set(options) - {"record"})
             if others:
                 raise ValueError(f"options.record: sets the variant and the state; not with options {others}")
         scale = options.get("momentum_scale")
