@@ -4,10 +4,11 @@ step, and the whole body's angular momentum about the flip's axis that the robot
 have at the reference's take-off (the flip's spin: the trunk's rate there moves with the legs).
 
     python examples/flip_turns.py RUN_DIR [--checkpoint last.pt] [--heights 1.0 1.2 1.4] [--zero]
-        [--oracle li|lqr|prev|mpc]
+        [--oracle li|lqr|prev|mpc] [--flight-pose nominal|tuck]
 
 ``--zero`` runs the action 0 instead of the policy (with the run's action offset: the untrained prior);
-``--oracle`` swaps the run's oracle for another (with ``--zero``: that oracle's prior).
+``--oracle`` swaps the run's oracle for another (with ``--zero``: that oracle's prior); ``--flight-pose``
+the action offset's leg pose in flight (``TaskConfig.flight_pose``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 
 from ogmp.analysis.landing import body_angular_momentum, reference_angular_momentum
 from ogmp.envs import TaskCore
+from ogmp.envs.core import FLIGHT_POSES
 from ogmp.oracles import FLIP_DIRECTIONS
 from ogmp.oracles.modes import FLIP_VECTORS
 from ogmp.train import load_policy
@@ -38,10 +40,13 @@ def main() -> None:
     parser.add_argument("--zero", action="store_true", help="the action 0 instead of the policy")
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--oracle", choices=["li", "lqr", "prev", "mpc"], help="instead of the run's oracle")
+    parser.add_argument("--flight-pose", choices=FLIGHT_POSES, help="instead of the run's flight pose")
     args = parser.parse_args()
     policy, _, cfg = load_policy(args.run_dir, args.checkpoint, num_envs=1)
     if args.oracle is not None:
         cfg = dataclasses.replace(cfg, oracle=args.oracle)
+    if args.flight_pose is not None:
+        cfg = dataclasses.replace(cfg, flight_pose=args.flight_pose)
     cases = [(d, h) for d in FLIP_DIRECTIONS for h in args.heights]
     core = TaskCore(cfg.task_config().as_test(), len(cases))
     for i, (direction, height) in enumerate(cases):

@@ -19,7 +19,7 @@ from ogmp.cli.argtypes import (
     timing_item,
     unit_fraction,
 )
-from ogmp.envs.core import ACTION_OFFSETS, LANDING_POSES, OBSERVATION_PARTS
+from ogmp.envs.core import ACTION_OFFSETS, FLIGHT_POSES, LANDING_POSES, OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
 
@@ -223,6 +223,10 @@ def build_parser(
         help="--landing-pose straight: samples the straight legs are held after the touchdown",
     )  # fmt: skip
     parser.add_argument(
+        "--flight-pose", choices=FLIGHT_POSES, default=defaults.flight_pose,
+        help="--action-offset reference: the legs' pose in flight (nominal, or tucked: a faster turn)",
+    )  # fmt: skip
+    parser.add_argument(
         "--action-prior", default=defaults.action_prior, metavar="FILE",
         help="dive: an open-loop prior (.npz, examples/open_loop_prior.py) added to the action; the run keeps a copy",
     )  # fmt: skip
@@ -313,6 +317,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         action_lead=args.action_lead,
         landing_pose=args.landing_pose,
         landing_hold=args.landing_hold,
+        flight_pose=args.flight_pose,
         action_prior=args.action_prior,
         angular_velocity_weight=args.angular_velocity_weight,
         upright_bonus=args.upright_bonus,

@@ -64,6 +64,15 @@ LANDING_POSES = ("stance", "straight")
 LANDING_BLEND = 10
 #: flight samples before a touchdown that take the touchdown's leg pose (the legs reach for the ground)
 LANDING_REACH = 4
+#: the leg pose of the action offset in flight (TaskConfig.flight_pose)
+FLIGHT_POSES = ("nominal", "tuck")
+#: flight_pose "tuck": the joint targets [rad] by joint-name suffix (both legs; the others at 0): thighs up,
+#: knees folded. On the packaged biped it cuts the composite inertia about the CoM from 0.366 / 0.334 to
+#: 0.230 / 0.199 kg·m² about x / y (roll / pitch: the lateral and the front/back flips), so the same
+#: take-off angular momentum turns the body 1.6-1.7 times as fast while tucked
+TUCK_POSE = {"hip_pitch": 1.2, "knee": -2.2}
+#: flight_pose "tuck": the tuck ends this many samples before the reach window (the legs unfold first)
+TUCK_RELEASE = 2
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample", "momentum_scale", "record")
@@ -166,6 +175,10 @@ class TaskConfig:
     legs stops with its base at 0.63-0.65 m; holding the take-off's pose (0.15 m over standing) its base
     sinks to 0.19-0.53 m, holding 0.10 m to 0.10-0.38 m (``examples/landing_drop.py``): a dive's landing
     at 4-6 m/s is stopped by straight legs and the contact, not by the knees' 50 N·m.
+    ``flight_pose``: the offset's leg pose in flight before the reach for a touchdown: ``"nominal"`` (the
+    default) or ``"tuck"`` (:data:`TUCK_POSE`, from the sample after the take-off to :data:`TUCK_RELEASE`
+    samples before the reach window, where the legs unfold): the body turns faster on the same take-off
+    momentum.
 
     ``action_prior``: the path of an open-loop prior (:class:`~ogmp.envs.prior.OpenLoopPrior`, a dive's
     joint-target offsets per direction and platform height from the true start), added to the action
@@ -248,6 +261,7 @@ class TaskConfig:
     action_lead: int = 0
     landing_pose: str = "stance"
     landing_hold: int = 4
+    flight_pose: str = "nominal"
     action_prior: str | None = None
     end_on_platform: bool = False
     rsi_states: str | None = None
@@ -340,6 +354,8 @@ class TaskConfig:
             raise ValueError(f"action_lead: must be a non-negative integer of samples, got {self.action_lead!r}")
         if self.landing_pose not in LANDING_POSES:
             raise ValueError(f"landing_pose: expected one of {LANDING_POSES}, got {self.landing_pose!r}")
+        if self.flight_pose not in FLIGHT_POSES:
+            raise ValueError(f"flight_pose: expected one of {FLIGHT_POSES}, got {self.flight_pose!r}")
         hold = self.landing_hold
         if not (isinstance(hold, int) and not isinstance(hold, bool) and hold >= 0):
             raise ValueError(f"landing_hold: must be a non-negative integer of samples, got {self.landing_hold!r}")
@@ -725,9 +741,10 @@ class TaskCore:
         (:func:`~ogmp.models.limits.force_profile`, feet under their nominal points) of the length that
         reaches it, swung by the hip's pitch and roll towards the point, the ankle turned back by the swing's
         pitch so the sole stays level, and both hips turned against the trunk's tilt from its heading frame
-        (the legs then point as they would under an upright trunk). In flight the nominal pose (zeros), but
-        for the last ``reach_steps`` = 4 samples before a touchdown, which take the touchdown's pose (the legs
-        reach for the ground). Clipped to the joints' control ranges."""
+        (the legs then point as they would under an upright trunk). In flight the nominal pose (zeros; with
+        ``flight_pose`` "tuck" the tuck), but for the last ``reach_steps`` = 4 samples before a touchdown,
+        which take the touchdown's pose (the legs reach for the ground). Clipped to the joints' control
+        ranges."""
         n1 = len(ref.t)
         out = np.zeros((n1, self.sim.nu))
         stance = np.flatnonzero(ref.contact.any(axis=1))
@@ -780,7 +797,26 @@ class TaskCore:
             else:
                 before = slice(max(k - LANDING_REACH, 0), k)
                 out[before] = np.where(contact[before, None], out[before], out[k])
+        if self.config.flight_pose == "tuck":
+            tuck = np.clip(self._tuck_pose(), low, high)
+            for k in touchdowns:  # each flight that ends in a touchdown: tucked after its take-off sample
+                first = k - 1
+                while first > 0 and not contact[first - 1]:
+                    first -= 1
+                rows = slice(first + 1, max(k - LANDING_REACH - TUCK_RELEASE, first + 1))
+                out[rows] = np.where(contact[rows, None], out[rows], tuck)
         return out
+
+    def _tuck_pose(self) -> Array:
+        """:data:`TUCK_POSE` as joint targets ``(nu,)`` [rad], by each actuator's joint name."""
+        m = self.sim.models[0]
+        names = [m.joint(int(m.actuator_trnid[k, 0])).name for k in range(m.nu)]
+        pose = np.zeros(m.nu)
+        for k, name in enumerate(names):
+            for suffix, value in TUCK_POSE.items():
+                if name.endswith(suffix):
+                    pose[k] = value
+        return pose
 
     def _leg_geometry(self) -> tuple[list[tuple[Any, ...]], Array, Array]:
         """Per foot (``robot.foot_names`` order): its leg's actuators, the actuators of its hip pitch, hip

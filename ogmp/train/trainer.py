@@ -83,7 +83,8 @@ class TrainConfig:
     ``history`` (observation history, control steps), ``rsi_fraction``, ``rsi_steps``, ``rsi_window``,
     ``rsi_reuse`` and ``rsi_momentum_scale`` (reference state initialisation in the training env),
     ``transition_grace`` (no Eq. 12 episode end around a planned contact change), ``action_offset``,
-    ``action_lead``, ``landing_pose`` and ``landing_hold`` are the :class:`~ogmp.envs.TaskConfig` fields of those names.
+    ``action_lead``, ``landing_pose``, ``landing_hold`` and ``flight_pose`` are the :class:`~ogmp.envs.TaskConfig`
+    fields of those names.
     ``symmetry`` uses the biped's left-right mirror (:mod:`ogmp.envs.symmetry`) through rsl_rl's symmetry
     extension: ``"augment"`` appends every sample's mirror to the PPO mini-batches, ``"loss"`` adds the
     mirror loss (weight ``mirror_loss_coef``), ``"both"`` does both; ``"none"`` (the paper's) neither. rsl_rl
@@ -136,6 +137,7 @@ class TrainConfig:
     # the action offset's leg pose around touchdowns (TaskConfig.landing_pose: "stance" or "straight")
     landing_pose: str = "stance"
     landing_hold: int = 4
+    flight_pose: str = "nominal"  # the action offset's leg pose in flight (TaskConfig.flight_pose: or "tuck")
     # TaskConfig.action_prior: an open-loop prior file (ogmp.train.open_loop) added to the action; the run
     # keeps its own copy (action_prior.npz, named relative to the run directory in config.json)
     action_prior: str | None = None
@@ -267,7 +269,8 @@ class TrainConfig:
                                      "transition_grace": tuple(self.transition_grace),
                                      "action_offset": self.action_offset,
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,
-                                     "landing_hold": self.landing_hold, "action_prior": self.action_prior,
+                                     "landing_hold": self.landing_hold, "flight_pose": self.flight_pose,
+                                     "action_prior": self.action_prior,
                                      "end_on_platform": self.end_on_platform, "rsi_states": self.rsi_states,
                                      "angular_velocity_weight": self.angular_velocity_weight,
                                      "upright_bonus": self.upright_bonus,

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ogmp.envs.core import TaskConfig, TaskCore
+from ogmp.rotations import rotation_about
 
 
 @pytest.fixture(scope="module")
@@ -162,6 +163,79 @@ def test_a_straight_landing_aims_straight_legs_at_the_touchdown_points_and_eases
         aim = ref.foot_positions[k, core.robot.foot_names.index(foot)] - hip
         angle = np.degrees(np.arccos(leg @ aim / np.linalg.norm(leg) / np.linalg.norm(aim)))
         assert angle < 2.0, (foot, angle)
+
+
+def _inertia_about_com(core: TaskCore, legs: np.ndarray) -> np.ndarray:
+    """The whole body's inertia about its CoM ``(3, 3)`` [kg·m², world = trunk frame: the trunk upright] with
+    the leg joints at ``legs``, summed from MuJoCo's body masses and inertias (an independent computation)."""
+    model = core.sim.models[0]
+    data = mujoco.MjData(model)
+    data.qpos[:] = core.nominal_q
+    data.qpos[:7] = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+    data.qpos[7:] = legs
+    mujoco.mj_forward(model, data)
+    com = data.subtree_com[1]
+    inertia = np.zeros((3, 3))
+    for body in range(1, model.nbody):
+        rot, r = data.ximat[body].reshape(3, 3), data.xipos[body] - com
+        inertia += rot @ np.diag(model.body_inertia[body]) @ rot.T
+        inertia += model.body_mass[body] * (r @ r * np.eye(3) - np.outer(r, r))
+    return inertia
+
+
+@pytest.mark.parametrize("direction", ["front", "left"])
+def test_a_tucked_flight_folds_the_legs_between_take_off_and_the_reach_and_turns_the_body_faster(direction):
+    """``flight_pose="tuck"``: from the sample after the flip's take-off to ``TUCK_RELEASE`` samples before
+    the reach window the offset's pose is the tuck (within the joints' control ranges), elsewhere the nominal
+    flight's; the tuck cuts the roll and pitch inertia about the CoM by over a third (MuJoCo's bodies); and
+    in MuJoCo, from the same airborne state with the same spin, the tucked body turns further over the
+    flight than the extended one (the same whole-body angular momentum about the flip's axis, 1 N·m·s)."""
+    from ogmp.envs.core import LANDING_REACH, TUCK_RELEASE
+
+    poses, cores = {}, {}
+    for pose in ("nominal", "tuck"):
+        core = TaskCore(TaskConfig.dive(action_offset="reference", flight_pose=pose, platform_heights=(1.5, 1.5)), 1)
+        core.reset_world(0, seed=3, options={"direction": direction})
+        poses[pose], cores[pose] = core.reference_joints(core.worlds[0].ref, 0), core
+    ref = cores["tuck"].worlds[0].ref
+    takeoff, touchdown = ref.takeoff_sample(), ref.touchdown_sample()
+    tucked = np.arange(takeoff + 1, touchdown - LANDING_REACH - TUCK_RELEASE)
+    assert len(tucked) >= 8
+    other = np.setdiff1d(np.arange(len(ref.t)), tucked)
+    np.testing.assert_array_equal(poses["tuck"][other], poses["nominal"][other])
+    tuck = poses["tuck"][tucked[0]]
+    np.testing.assert_array_equal(poses["tuck"][tucked], np.broadcast_to(tuck, (len(tucked), len(tuck))))
+    model = cores["tuck"].sim.models[0]
+    names = [model.joint(int(model.actuator_trnid[k, 0])).name for k in range(model.nu)]
+    for k, name in enumerate(names):
+        low, high = model.actuator_ctrlrange[k]
+        assert low <= tuck[k] <= high
+        assert (abs(tuck[k]) > 1.0) == (name.endswith("hip_pitch") or name.endswith("knee")), name
+    inertia = {"nominal": _inertia_about_com(cores["tuck"], poses["nominal"][tucked[0]]),
+               "tuck": _inertia_about_com(cores["tuck"], tuck)}  # fmt: skip
+    assert np.all(np.diag(inertia["tuck"])[:2] < 0.67 * np.diag(inertia["nominal"])[:2]), inertia
+    # free flight, the joints held at each pose, the same angular momentum about the flip's axis
+    axis = np.asarray(cores["tuck"].task.commanded_turn_axis(cores["tuck"].worlds[0].variant), dtype=float)
+    turned = {}
+    for pose, legs in (("nominal", poses["nominal"][tucked[0]]), ("tuck", tuck)):
+        data = mujoco.MjData(model)
+        data.qpos[:] = cores["tuck"].nominal_q
+        data.qpos[:7] = [0.0, 0.0, 5.0, 1.0, 0.0, 0.0, 0.0]
+        data.qpos[7:] = legs
+        data.qvel[3:6] = 1.0 / (axis @ inertia[pose] @ axis) * axis  # body frame = world frame at the identity
+        data.ctrl[:] = legs
+        mujoco.mj_forward(model, data)
+        start = data.xquat[1].copy()
+        for _ in range(round(0.3 / model.opt.timestep)):
+            mujoco.mj_step(model, data)
+        turned[pose] = float(rotation_about(start[None], data.xquat[1][None], axis[None])[0])
+    assert turned["tuck"] > 1.3 * turned["nominal"] > 0, turned
+
+
+@pytest.mark.parametrize(("field", "value"), [("flight_pose", "pike")])
+def test_a_bad_flight_pose_is_named(field, value):
+    with pytest.raises(ValueError, match=field):
+        TaskConfig.dive(**{field: value})
 
 
 @pytest.mark.parametrize(("field", "value"), [("landing_pose", "bent"), ("landing_hold", -1), ("landing_hold", 1.5)])

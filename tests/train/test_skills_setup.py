@@ -119,9 +119,9 @@ def test_zero_init_actor_starts_the_residual_policy_at_the_prior(tmp_path):
 
 
 def test_the_rsi_window_and_the_landing_pose_reach_the_run_and_its_environments(tmp_path):
-    """``--rsi-window`` and ``--landing-pose`` / ``--landing-hold`` are stored in the run's config and rebuild
-    its environments: the loaded run's env has them (and its test env the landing pose, which is part of
-    what an action means, but no RSI)."""
+    """``--rsi-window``, ``--landing-pose`` / ``--landing-hold`` and ``--flight-pose`` are stored in the run's
+    config and rebuild its environments: the loaded run's env has them (and its test env the landing and
+    flight poses, which are part of what an action means, but no RSI)."""
     import json
 
     from ogmp.train import load_policy
@@ -129,8 +129,8 @@ def test_the_rsi_window_and_the_landing_pose_reach_the_run_and_its_environments(
     run = tmp_path / "run"
     train_main([*TINY, "--policy", "mlp", "--mlp-hidden", "8", "8", "--action-offset", "reference", "--rsi", "1",
                 "--rsi-window", "0.7", "1.0", "--landing-pose", "straight", "--landing-hold", "2", "--rsi-reuse", "3",
-                "--init-std", "0.02", "--timing", "flip_landing_feet=momentum", "flip_spin_stop=0.05",
-                "--iterations", "1", "--run-dir", str(run)])  # fmt: skip
+                "--flight-pose", "tuck", "--init-std", "0.02", "--timing", "flip_landing_feet=momentum",
+                "flip_spin_stop=0.05", "--iterations", "1", "--run-dir", str(run)])  # fmt: skip
     saved = json.loads((run / "config.json").read_text())
     assert saved["rsi_window"] == [0.7, 1.0] and saved["landing_pose"] == "straight" and saved["landing_hold"] == 2
     _, _, cfg = load_policy(run, num_envs=1)
@@ -139,6 +139,7 @@ def test_the_rsi_window_and_the_landing_pose_reach_the_run_and_its_environments(
     assert saved["rsi_reuse"] == 3 and task.rsi_reuse == 3 and saved["init_std"] == 0.02
     test = task.as_test()
     assert test.landing_pose == "straight" and test.test
+    assert saved["flight_pose"] == "tuck" and task.flight_pose == "tuck" and test.flight_pose == "tuck"
     assert saved["timing"] == {"flip_landing_feet": "momentum", "flip_spin_stop": 0.05}
     from ogmp.envs.core import TaskCore
 
