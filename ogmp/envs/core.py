@@ -499,6 +499,7 @@ class TaskCore:
         self._prior_actions = np.zeros((N, span + 1, self.sim.nu))
         self._prior_origin = np.zeros(N, dtype=np.int64)
         self._legs = None  # each leg's actuators and geometry at the nominal pose, the control ranges (lazy)
+        self._tuck: Array | None = None  # flight_pose "tuck": its joint targets, clipped (lazy)
 
     def _mode_size(self) -> int:
         return self.encoder.model.latent if self.encoder is not None else len(self.modes) + 2
@@ -798,21 +799,21 @@ class TaskCore:
                 before = slice(max(k - LANDING_REACH, 0), k)
                 out[before] = np.where(contact[before, None], out[before], out[k])
         if self.config.flight_pose == "tuck":
-            tuck = np.clip(self._tuck_pose(), low, high)
+            if self._tuck is None:
+                self._tuck = np.clip(self._tuck_pose(), low, high)
             for k in touchdowns:  # each flight that ends in a touchdown: tucked after its take-off sample
-                first = k - 1
+                first = k - 1  # the flight's first sample (every sample from it to k - 1 is airborne)
                 while first > 0 and not contact[first - 1]:
                     first -= 1
-                rows = slice(first + 1, max(k - LANDING_REACH - TUCK_RELEASE, first + 1))
-                out[rows] = np.where(contact[rows, None], out[rows], tuck)
+                out[first + 1 : max(k - LANDING_REACH - TUCK_RELEASE, first + 1)] = self._tuck
         return out
 
     def _tuck_pose(self) -> Array:
         """:data:`TUCK_POSE` as joint targets ``(nu,)`` [rad], by each actuator's joint name."""
         m = self.sim.models[0]
-        names = [m.joint(int(m.actuator_trnid[k, 0])).name for k in range(m.nu)]
         pose = np.zeros(m.nu)
-        for k, name in enumerate(names):
+        for k in range(m.nu):
+            name = m.joint(int(m.actuator_trnid[k, 0])).name
             for suffix, value in TUCK_POSE.items():
                 if name.endswith(suffix):
                     pose[k] = value
