@@ -99,6 +99,9 @@ def test_ogmp_train_reward_sets_the_named_weights_of_the_run():
     task = cfg.task_config()
     assert (task.position_weight, task.orientation_weight, task.torque_weight) == (0.0, 0.25, 0.05)
     assert asdict(cfg)["env_overrides"] == {"position_weight": 0.0, "orientation_weight": 0.25}
+    args = parser.parse_args(["--task", "dive", "--reward", "angular_momentum_weight=0.5", "angular_momentum_scale=2"])
+    task = config_from_args(args, parser)[0].task_config()
+    assert (task.angular_momentum_weight, task.angular_momentum_scale) == (0.5, 2.0)
 
 
 def test_ogmp_train_lr_schedule_reaches_rsl_rl():

@@ -71,7 +71,7 @@ def timing_item(text: str) -> tuple[str, float | str]:
 #: the reward's named weights and scales (``TaskConfig`` fields) that ``--reward`` may set
 REWARD_FIELDS: tuple[str, ...] = (
     "orientation_weight", "orientation_scale", "position_weight", "position_scale", "torque_weight",
-    "torque_scale", "contact_penalty",
+    "torque_scale", "contact_penalty", "angular_velocity_scale", "angular_momentum_weight", "angular_momentum_scale",
 )  # fmt: skip
 
 

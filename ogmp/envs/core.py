@@ -239,6 +239,12 @@ class TaskConfig:
     # applies to the sum)
     angular_velocity_weight: float = 0.0
     angular_velocity_scale: float = 0.1  # 1/(rad/s)
+    # + w_L e^{-k_L ‖L − L_ref‖}: the whole body's angular momentum about its CoM (world frame [N·m·s],
+    # MuJoCo's subtree sensor) against the SRB reference's I ω_ref (its inertia turned to the sample's
+    # orientation); 0, the paper's, leaves it out. Unlike the trunk's rate, which the legs move, L is the
+    # flip's spin itself and is conserved in flight: every flight step rewards the take-off that set it
+    angular_momentum_weight: float = 0.0
+    angular_momentum_scale: float = 1.0  # 1/(N·m·s)
     # + upright_bonus · [trunk tilted less than landed_tilt] per control step (0, the paper's, leaves it out):
     # survival on the feet, whatever the oracle's reference does there. Eq. 12's reward rule applies to the
     # reward without it
@@ -297,7 +303,8 @@ class TaskConfig:
                 raise ValueError(f"{name}: must be a positive number, got {getattr(self, name)!r}")
         for name in (
             "orientation_weight", "orientation_scale", "position_weight", "position_scale", "torque_weight",
-            "torque_scale", "contact_penalty", "angular_velocity_weight", "angular_velocity_scale", "upright_bonus",
+            "torque_scale", "contact_penalty", "angular_velocity_weight", "angular_velocity_scale",
+            "angular_momentum_weight", "angular_momentum_scale", "upright_bonus",
         ):  # fmt: skip
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {getattr(self, name)!r}")
@@ -468,6 +475,7 @@ class TaskCore:
         self._ref_position = np.zeros((N, 1, 3))
         self._ref_quaternion = np.zeros((N, 1, 4))
         self._ref_angular_velocity = np.zeros((N, 1, 3))  # world frame [rad/s]
+        self._ref_angular_momentum = np.zeros((N, 1, 3))  # SRB, world frame [N·m·s]
         self._ref_phase = np.zeros((N, 1))
         self._ref_grace = np.zeros((N, 1), dtype=bool)  # samples within transition_grace of a contact change
         self._ref_joints = np.zeros((N, 1, self.sim.nu))  # the reference's leg pose (action_offset "reference")
@@ -931,6 +939,7 @@ class TaskCore:
             self._ref_position = np.pad(self._ref_position, (*grow, (0, 0)))
             self._ref_quaternion = np.pad(self._ref_quaternion, (*grow, (0, 0)))
             self._ref_angular_velocity = np.pad(self._ref_angular_velocity, (*grow, (0, 0)))
+            self._ref_angular_momentum = np.pad(self._ref_angular_momentum, (*grow, (0, 0)))
             self._ref_phase = np.pad(self._ref_phase, grow)
             self._ref_grace = np.pad(self._ref_grace, grow)
             self._ref_joints = np.pad(self._ref_joints, (*grow, (0, 0)))
@@ -938,6 +947,10 @@ class TaskCore:
         self._ref_position[i, :n1] = ref.position
         self._ref_quaternion[i, :n1] = ref.quaternion
         self._ref_angular_velocity[i, :n1] = ref.angular_velocity
+        if self.config.angular_momentum_weight > 0:  # I_world ω = R I_body Rᵀ ω per sample
+            R = quat_to_matrix(ref.quaternion)
+            body_rate = np.einsum("kji,kj->ki", R, ref.angular_velocity)
+            self._ref_angular_momentum[i, :n1] = np.einsum("kij,jl,kl->ki", R, self.oracle.srb.inertia_body, body_rate)
         self._ref_phase[i, :n1] = ref.phase
         self._ref_grace[i] = False
         if self.config.action_offset == "reference":
@@ -1033,7 +1046,8 @@ class TaskCore:
     def reward(self, actions: Array) -> tuple[Array, dict[str, Array]]:
         """Paper Eq. 11 with the config's named weights (defaults the paper's code's: 0.475 e^{-5 e_o} +
         0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 · [a non-foot body touches the ground]; maximum 1), plus
-        ``angular_velocity_weight`` e^{-k_ω ‖ω − ω_ref‖} (world-frame base angular velocity; 0 by default).
+        ``angular_velocity_weight`` e^{-k_ω ‖ω − ω_ref‖} (world-frame base angular velocity; 0 by default)
+        and ``angular_momentum_weight`` e^{-k_L ‖L − L_ref‖} (whole-body angular momentum; 0 by default).
 
         ``τ`` are the actuator forces at the state after the step; body contact counts if it happens at
         any physics substep of the control period (so a brief touch is not missed between samples)."""
@@ -1064,6 +1078,11 @@ class TaskCore:
             terms["angular_velocity"] = cfg.angular_velocity_weight * np.exp(-cfg.angular_velocity_scale * e_w)
             terms["angular_velocity_error"] = e_w
             reward = reward + terms["angular_velocity"]
+        if cfg.angular_momentum_weight > 0:
+            e_L = np.linalg.norm(self.sim.angular_momentum() - self._ref_angular_momentum[self._rows, j], axis=1)
+            terms["angular_momentum"] = cfg.angular_momentum_weight * np.exp(-cfg.angular_momentum_scale * e_L)
+            terms["angular_momentum_error"] = e_L
+            reward = reward + terms["angular_momentum"]
         if cfg.upright_bonus > 0:
             quat = self.sim.state[:, self.sim.qpos_columns][:, 3:7]
             upright = 1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2) > np.cos(np.radians(cfg.landed_tilt))

@@ -46,7 +46,8 @@ class Scene:
         Physics step [s].
     foot_geoms : tuple of str
         The robot's foot geoms; every other robot body gets a contact sensor for the terrain
-        (``touch_<body>``, :attr:`touch_sensor_slice` of the sensor data).
+        (``touch_<body>``, :attr:`touch_sensor_slice` of the sensor data), and the robot one sensor of
+        its whole-body angular momentum about its centre of mass (:attr:`angular_momentum_slice`).
     robot_file : str or path, optional
         The robot's MJCF (default: the packaged biped); it must have the packaged biped's actuators,
         ``nominal`` keyframe and foot geoms.
@@ -98,6 +99,17 @@ class Scene:
                 refname="world",
                 intprm=[1, 1, 1],  # data "found" (the number of contacts), reduce "mindist", num 1
             )
+        # the whole body's angular momentum about its centre of mass (world frame): MuJoCo's subtree
+        # angular momentum of the body that carries the free joint
+        roots = [j.parent.name for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
+        if len(roots) != 1:
+            raise ValueError(f"robot_file: expected one free joint (the floating base), found {len(roots)}")
+        spec.add_sensor(
+            name="whole_body_angmom",
+            type=mujoco.mjtSensor.mjSENS_SUBTREEANGMOM,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            objname=roots[0],
+        )
         self.template = spec.compile()
         self.touch_bodies = tuple(touch_bodies)
         adr = self.template.sensor_adr[first_sensor : first_sensor + len(touch_bodies)]
@@ -105,6 +117,9 @@ class Scene:
             raise RuntimeError("touch sensors are not contiguous in sensordata")
         #: the touch sensors' slice of ``sensordata``
         self.touch_sensor_slice = slice(int(adr[0]), int(adr[0]) + len(adr)) if len(adr) else slice(0, 0)
+        momentum = int(self.template.sensor_adr[first_sensor + len(touch_bodies)])
+        #: the whole-body angular momentum sensor's slice of ``sensordata`` (3 values [N·m·s], world frame)
+        self.angular_momentum_slice = slice(momentum, momentum + 3)
         # the parked boxes would inflate the model's extent, which sets the renderer's clipping planes:
         # keep the robot's scale (near plane 3 cm, far plane 150 m)
         self.template.stat.extent = 3.0

@@ -275,6 +275,14 @@ class BatchedSim:
             self._sync(int(world))
         return (self.sensordata[:, :, self._touch] > 0).any(axis=(1, 2))
 
+    def angular_momentum(self) -> Array:
+        """``(N, 3)`` whole-body angular momentum [N·m·s] about each robot's centre of mass, world frame, at
+        the current state (the scene's subtree sensor at the last substep; after a reset: at the reset
+        state)."""
+        for world in np.flatnonzero(self._sensors_stale):
+            self._sync(int(world))
+        return self.sensordata[:, -1, self.scene.angular_momentum_slice].copy()
+
     def feet_on_ground(self, world: int) -> bool:
         """Whether a foot geom of world ``world``'s robot touches the terrain at the current state."""
         data = self.data(world)

@@ -148,6 +148,70 @@ def test_the_angular_velocity_term_rewards_the_reference_spin():
         TaskConfig.dive(angular_velocity_weight=-1.0)
 
 
+def _rigid_spin(core: TaskCore, quaternion: np.ndarray, omega: np.ndarray) -> None:
+    """World 0 at the nominal joint pose, oriented ``quaternion``, spinning rigidly at ``omega`` (world)."""
+    from ogmp.rotations import quat_to_matrix
+
+    qpos = core.nominal_q.copy()
+    qpos[:3] = [0.0, 0.0, 3.0]  # in the air, away from every terrain
+    qpos[3:7] = quaternion
+    qvel = np.zeros(core.sim.nv)
+    qvel[3:6] = quat_to_matrix(quaternion).T @ omega  # MuJoCo's free joint: body frame
+    core.sim.reset(0, qpos=qpos, qvel=qvel)
+
+
+def test_the_whole_body_angular_momentum_is_that_of_the_bodies_summed():
+    """``BatchedSim.angular_momentum`` (the scene's subtree sensor) against the bodies' momenta summed by
+    hand for a rigid spin, Σ m_i d_i × (ω × d_i) + R_i I_i R_iᵀ ω about the CoM, at a tilted orientation;
+    and after a control step of free flight it is unchanged (no external moment about the CoM)."""
+    from ogmp.rotations import quat_from_rotvec
+
+    core = TaskCore(TaskConfig.dive(), 1, nthread=0)
+    core.reset_world(0, seed=0)
+    omega = np.array([1.5, -4.0, 2.5])
+    _rigid_spin(core, quat_from_rotvec(np.array([0.3, -0.5, 0.2])), omega)
+    model, data = core.sim.models[0], core.sim.data(0)
+    bodies = np.arange(1, model.nbody)
+    mass = model.body_mass[bodies]
+    com = (mass[:, None] * data.xipos[bodies]).sum(axis=0) / mass.sum()
+    expected = np.zeros(3)
+    for b in bodies:
+        d = data.xipos[b] - com
+        R = data.ximat[b].reshape(3, 3)
+        spin = R @ np.diag(model.body_inertia[b]) @ R.T @ omega
+        expected += model.body_mass[b] * np.cross(d, np.cross(omega, d)) + spin
+    measured = core.sim.angular_momentum()[0]
+    np.testing.assert_allclose(measured, expected, rtol=1e-9, atol=1e-9)
+    core.sim.step(core.sim.ctrl.copy())  # the joints' servos act inside the body: L is kept
+    np.testing.assert_allclose(core.sim.angular_momentum()[0], expected, rtol=1e-3)
+
+
+def test_the_angular_momentum_term_rewards_the_reference_spin():
+    """``angular_momentum_weight`` w adds w·exp(−k_L ‖L − L_ref‖), L_ref the SRB reference's inertia (turned
+    to the sample's orientation) times its angular velocity: at a back flip's take-off sample, the robot
+    in the nominal pose spinning rigidly with the reference's ω gets w (the SRB inertia is the nominal
+    pose's), at rest w·exp(−k_L ‖L_ref‖) (L_ref about 3 N·m·s); the paper's reward has no such term."""
+    paper = TaskCore(TaskConfig.dive(), 1, nthread=0)
+    core = TaskCore(TaskConfig.dive(angular_momentum_weight=0.4, angular_momentum_scale=0.5), 1, nthread=0)
+    for c in (paper, core):
+        c.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
+    ref = core.worlds[0].ref
+    j = ref.takeoff_sample()
+    core.steps[0] = j
+    L_ref = core._ref_angular_momentum[0, j]
+    assert 2.0 < np.linalg.norm(L_ref) < 5.0
+    for spin, expected in ((ref.angular_velocity[j], 0.4), (np.zeros(3), 0.4 * np.exp(-0.5 * np.linalg.norm(L_ref)))):
+        _rigid_spin(core, ref.quaternion[j], spin)
+        reward, terms = core.reward(np.zeros((1, 10)))
+        assert terms["angular_momentum"][0] == pytest.approx(expected, rel=1e-6)
+        rest = terms["orientation"] + terms["position"] + terms["torque"] + terms["contact"]
+        assert reward[0] == pytest.approx(rest[0] + expected, rel=1e-12)
+    _, terms = paper.reward(np.zeros((1, 10)))
+    assert "angular_momentum" not in terms
+    with pytest.raises(ValueError, match="angular_momentum_scale"):
+        TaskConfig.dive(angular_momentum_scale=float("nan"))
+
+
 def test_the_upright_bonus_rewards_an_upright_trunk_and_leaves_eq12_alone():
     """``upright_bonus`` b adds b while the trunk is tilted less than ``landed_tilt`` and nothing when it is
     tilted more (a quarter turn about x here); Eq. 12's reward rule sees the reward without it (a bonus
