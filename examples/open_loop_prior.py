@@ -3,6 +3,7 @@
     python examples/open_loop_prior.py --heights 1.0 1.25 1.5 1.75 --out out/prior.npz
     python examples/open_loop_prior.py --replay out/prior.npz       # replay a prior only
     python examples/open_loop_prior.py --replay out/prior.npz --record out/states.npz   # and record its states
+    python examples/open_loop_prior.py --objective takeoff --run-dir RUN --span 12 --out out/takeoff.npz
 
 For every direction searched (a right flip is the left one mirrored) and every grid height, the cross-entropy
 search rolls candidates out in MuJoCo in the test scene (the config's oracle, ``--action-offset reference``
@@ -10,6 +11,11 @@ and ``--landing-pose``); then the prior alone (a zero policy action) is replayed
 height of ``--replay-heights`` (by default the grid and the midpoints between its heights) for the test
 episode's 150 steps: landed flips, turn about the commanded axis, steps before a fall. Train on it with
 ``ogmp-train --task dive --action-offset reference --action-prior out/prior.npz ...``.
+
+``--objective takeoff`` searches the take-off alone (offsets over the first ``--span`` steps, scored by the
+state ``--takeoff-after`` samples after the reference's take-off against the reference's: angular momentum,
+velocity, position, orientation); ``--run-dir`` takes a training run's task config (its oracle, timing,
+action offset and poses) instead of ``--oracle`` and ``--landing-pose``.
 """
 
 from __future__ import annotations
@@ -25,7 +31,8 @@ import numpy as np
 from ogmp.envs.core import LANDING_POSES, TaskConfig, TaskCore
 from ogmp.envs.prior import OpenLoopPrior
 from ogmp.io import write_json
-from ogmp.train.open_loop import PriorSearch, build_prior, record_states, save_states
+from ogmp.train import load_policy
+from ogmp.train.open_loop import OBJECTIVES, PriorSearch, build_prior, record_states, save_states
 
 
 def replay(config: TaskConfig, path: str, directions: list[str], heights: list[float]) -> list[dict]:
@@ -65,6 +72,12 @@ def main() -> None:
     parser.add_argument("--height-spread", type=float, default=PriorSearch.height_spread)
     parser.add_argument("--n-heights", type=int, default=PriorSearch.n_heights)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--objective", choices=OBJECTIVES, default=PriorSearch.objective)
+    parser.add_argument("--takeoff-after", type=int, default=PriorSearch.takeoff_after)
+    parser.add_argument("--run-dir", help="search in this training run's task config")
+    parser.add_argument(
+        "--descending", action="store_true", help="search each direction from the highest platform down"
+    )
     parser.add_argument("--out", default="out/open_loop_prior/prior.npz")
     parser.add_argument("--replay", metavar="FILE", help="replay this prior only (no search)")
     parser.add_argument("--replay-heights", type=float, nargs="+")
@@ -72,17 +85,25 @@ def main() -> None:
     parser.add_argument("--record-episodes", type=int, default=64)
     parser.add_argument("--record-steps", type=int, nargs=2, default=[15, 45], metavar=("LOW", "HIGH"))
     args = parser.parse_args()
-    config = TaskConfig.dive(oracle=args.oracle, action_offset="reference", landing_pose=args.landing_pose)
+    if args.run_dir is not None:
+        config = replace(load_policy(args.run_dir, num_envs=1)[2].task_config(), action_prior=None)
+    else:
+        config = TaskConfig.dive(oracle=args.oracle, action_offset="reference", landing_pose=args.landing_pose)
     path = args.replay or args.out
     if args.replay is None:
         search = PriorSearch(
             samples=args.samples, elites=args.elites, iterations=args.iterations, knot_steps=args.knot_steps,
             span=args.span, rollout_steps=args.rollout_steps, symmetric=None if args.symmetric else False,
-            height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed,
+            height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed, objective=args.objective,
+            takeoff_after=args.takeoff_after,
         )  # fmt: skip
         started = time.monotonic()
 
         def progress(direction: str, height: float, result) -> None:
+            if search.objective == "takeoff":
+                figures = ", ".join(f"{k} {v:.3f}" for k, v in result.figures.items())
+                print(f"{direction:5s} {height:.3f} m: score {result.score:7.3f}, {figures}", flush=True)
+                return
             print(
                 f"{direction:5s} {height:.3f} m: score {result.score:7.2f}, flips landed {result.flipped:.2f} of the"
                 f" {search.n_heights} heights, turn {result.turn:.2f} rad, {result.length:.0f} steps"
@@ -90,7 +111,9 @@ def main() -> None:
                 flush=True,
             )
 
-        prior, results = build_prior(config, args.heights, args.directions, search, progress=progress)
+        prior, results = build_prior(
+            config, args.heights, args.directions, search, descending=args.descending, progress=progress
+        )
         prior.save(path)
         write_json(
             str(path).removesuffix(".npz") + ".json",
@@ -107,6 +130,7 @@ def main() -> None:
                         "flipped": r.flipped,
                         "turn": r.turn,
                         "length": r.length,
+                        "figures": r.figures,
                         "history": r.history,
                     }
                     for (d, h), r in results.items()

@@ -231,6 +231,10 @@ def build_parser(
         help="dive: an open-loop prior (.npz, examples/open_loop_prior.py) added to the action; the run keeps a copy",
     )  # fmt: skip
     parser.add_argument(
+        "--prior-exclusive", action="store_true",
+        help="with --action-prior: the prior drives alone over its steps from the true start, the policy after",
+    )  # fmt: skip
+    parser.add_argument(
         "--angular-velocity-weight", type=non_negative_float, default=defaults.angular_velocity_weight,
         help="add w·exp(-0.1·‖ω − ω_ref‖) to the reward (the base's angular velocity; 0: the paper's reward)",
     )  # fmt: skip
@@ -319,6 +323,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         landing_hold=args.landing_hold,
         flight_pose=args.flight_pose,
         action_prior=args.action_prior,
+        prior_exclusive=args.prior_exclusive,
         angular_velocity_weight=args.angular_velocity_weight,
         upright_bonus=args.upright_bonus,
         timing=dict(args.timing),

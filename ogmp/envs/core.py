@@ -183,7 +183,10 @@ class TaskConfig:
     ``action_prior``: the path of an open-loop prior (:class:`~ogmp.envs.prior.OpenLoopPrior`, a dive's
     joint-target offsets per direction and platform height from the true start), added to the action
     on top of ``action_offset``, so that a zero action replays the prior (a direction it does not hold
-    gets none); ``None`` (the paper's) adds none.
+    gets none); ``None`` (the paper's) adds none. With ``prior_exclusive`` the prior drives alone while it
+    runs (its ``span`` control steps from the true start: the policy's action is taken as 0 there, and
+    the observation's action history records the 0), and the policy from then on: an open-loop take-off
+    (e.g. searched by ``objective="takeoff"``, :mod:`ogmp.train.open_loop`) with a learnt flight and landing.
 
     ``end_on_platform`` (dive, training env only): an episode whose flip reference is used up with the
     base still over the platform ends there (``False``, the paper's: Eq. 12 alone; with a long
@@ -269,6 +272,7 @@ class TaskConfig:
     landing_hold: int = 4
     flight_pose: str = "nominal"
     action_prior: str | None = None
+    prior_exclusive: bool = False
     end_on_platform: bool = False
     rsi_states: str | None = None
 
@@ -380,6 +384,10 @@ class TaskConfig:
                 raise ValueError(f"action_prior: open-loop priors are per dive variant; task is {self.task!r}")
             if not pathlib.Path(self.action_prior).is_file():
                 raise ValueError(f"action_prior: no prior file at {self.action_prior!r}")
+        if not isinstance(self.prior_exclusive, bool) or (self.prior_exclusive and self.action_prior is None):
+            raise ValueError(
+                f"prior_exclusive: True needs an action_prior (True or False), got {self.prior_exclusive!r}"
+            )
 
     @classmethod
     def for_task(cls, task: str, **overrides: Any) -> TaskConfig:
@@ -742,6 +750,13 @@ class TaskCore:
         to_base = -quat_to_matrix(quat) @ np.asarray(self.robot.com_offset_base, dtype=float)
         return quat, omega, com_velocity + np.cross(omega, to_base)
 
+    def reference_angular_momentum(self, ref: Reference) -> Array:
+        """The SRB reference's angular momentum ``(n+1, 3)`` [N·m·s] about its CoM, world frame, at each
+        sample: ``R I_body Rᵀ ω``, the oracle's single-rigid-body inertia turned to the sample's orientation."""
+        R = quat_to_matrix(ref.quaternion)
+        body_rate = np.einsum("kji,kj->ki", R, ref.angular_velocity)
+        return np.einsum("kij,jl,kl->ki", R, self.oracle.srb.inertia_body, body_rate)
+
     def reference_joints(self, ref: Reference, i: int) -> Array:
         """The leg pose ``(n+1, nu)`` [rad] of world ``i``'s reference ``ref`` at each sample.
 
@@ -947,10 +962,8 @@ class TaskCore:
         self._ref_position[i, :n1] = ref.position
         self._ref_quaternion[i, :n1] = ref.quaternion
         self._ref_angular_velocity[i, :n1] = ref.angular_velocity
-        if self.config.angular_momentum_weight > 0:  # I_world ω = R I_body Rᵀ ω per sample
-            R = quat_to_matrix(ref.quaternion)
-            body_rate = np.einsum("kji,kj->ki", R, ref.angular_velocity)
-            self._ref_angular_momentum[i, :n1] = np.einsum("kij,jl,kl->ki", R, self.oracle.srb.inertia_body, body_rate)
+        if self.config.angular_momentum_weight > 0:
+            self._ref_angular_momentum[i, :n1] = self.reference_angular_momentum(ref)
         self._ref_phase[i, :n1] = ref.phase
         self._ref_grace[i] = False
         if self.config.action_offset == "reference":
@@ -984,13 +997,16 @@ class TaskCore:
             )
         if not np.all(np.isfinite(actions)):
             raise ValueError("action: joint targets must be finite")
+        if self.prior is not None:
+            k = np.minimum(self.steps - self._prior_origin, self._prior_actions.shape[1] - 1)
+            if self.config.prior_exclusive:  # the prior alone within its span
+                actions = np.where((k < self.prior.span)[:, None], 0.0, actions)
         if self.config.action_offset == "reference":  # the pose of the sample this step heads for
             j = np.minimum(self.steps + 1 + self.config.action_lead - self.ref_starts, self._ref_horizon)
             targets = actions + self._ref_joints[self._rows, j]
         else:
             targets = actions
         if self.prior is not None:
-            k = np.minimum(self.steps - self._prior_origin, self._prior_actions.shape[1] - 1)
             targets = targets + self._prior_actions[self._rows, k]
         self.sim.step(targets)
         self.steps += 1

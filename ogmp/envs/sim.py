@@ -277,8 +277,8 @@ class BatchedSim:
 
     def angular_momentum(self) -> Array:
         """``(N, 3)`` whole-body angular momentum [N·m·s] about each robot's centre of mass, world frame, at
-        the current state (the scene's subtree sensor at the last substep; after a reset: at the reset
-        state)."""
+        the current state (the scene's subtree sensor as the last physics substep read it, i.e. at the state
+        one substep before the current one; after a reset: at the reset state)."""
         for world in np.flatnonzero(self._sensors_stale):
             self._sync(int(world))
         return self.sensordata[:, -1, self.scene.angular_momentum_slice].copy()

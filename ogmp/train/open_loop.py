@@ -10,10 +10,19 @@ mean over those heights of
     return + length_weight · steps survived − turn_weight · |turn − 2π| + flip_bonus · [flip landed]
     + alive_bonus · [not fallen at the end]
 
-(the turn about the commanded axis as the env sums it, ``info["flip_turn"]``). For a front or back flip
-the offsets can be kept left-right symmetric (``symmetric``: every candidate projected onto the mirror's
-fixed points, ``(a + mirror(a)) / 2``), which halves the dimensions searched. The search is
-deterministic for a seed. :func:`build_prior` runs it over a grid of directions and heights (a right flip
+(the turn about the commanded axis as the env sums it, ``info["flip_turn"]``). With ``objective``
+``"takeoff"`` the search looks at the take-off alone: its score is, at ``takeoff_after`` samples after the
+reference's first flight sample (the robot then flies ballistically),
+
+    − (w_L ‖L − L_ref‖ + w_v ‖v − v_ref‖ + w_p ‖p − p_ref‖ + w_o e_o) − fall_penalty · [fallen by then]
+
+with L the whole body's angular momentum about its CoM [N·m·s] against the SRB reference's, v and p the
+base's velocity [m/s] and position [m], e_o its orientation error [rad]: a push that leaves the platform
+in the reference's flight state, so that a landing learnt from the reference's flight follows it.
+
+For a front or back flip the offsets can be kept left-right symmetric (``symmetric``: every candidate
+projected onto the mirror's fixed points, ``(a + mirror(a)) / 2``), which halves the dimensions searched.
+The search is deterministic for a seed. :func:`build_prior` runs it over a grid of directions and heights (a right flip
 as the mirror image of a left one) and returns an :class:`~ogmp.envs.prior.OpenLoopPrior` for
 ``TaskConfig.action_prior``.
 """
@@ -35,6 +44,7 @@ from ogmp.envs.prior import OpenLoopPrior, interpolate_knots
 from ogmp.envs.symmetry import mirror_map
 from ogmp.io import write_atomic
 from ogmp.oracles import FLIP_DIRECTIONS
+from ogmp.rotations import quat_conjugate, quat_multiply, rotvec_from_quat
 
 Array = NDArray[np.float64]
 
@@ -49,6 +59,10 @@ __all__ = [
     "rollout_scores",
     "save_states",
 ]
+
+
+#: the search's objectives (PriorSearch.objective)
+OBJECTIVES = ("flip", "takeoff")
 
 
 @dataclass(frozen=True)
@@ -70,6 +84,14 @@ class PriorSearch:
     turn_weight: float = 15.0  # a flip not turned costs more than standing still earns
     flip_bonus: float = 30.0
     alive_bonus: float = 10.0
+    # "flip": the whole flip's score; "takeoff": the state after the take-off against the reference's
+    objective: str = "flip"
+    takeoff_after: int = 2  # samples after the reference's take-off sample
+    momentum_weight: float = 1.0  # per N·m·s
+    velocity_weight: float = 1.0  # per m/s
+    position_weight: float = 2.0  # per m
+    orientation_weight: float = 1.0  # per rad
+    fall_penalty: float = 10.0
     # left-right symmetric offsets (each leg's the other's mirrored): None = for front and back flips
     symmetric: bool | None = False
     seed: int = 0
@@ -85,8 +107,13 @@ class PriorSearch:
             raise ValueError(f"span: {self.span} is not a multiple of knot_steps {self.knot_steps}")
         if self.samples < 2:
             raise ValueError(f"samples: the search needs at least 2 (the mean and one draw), got {self.samples}")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective: expected one of {OBJECTIVES}, got {self.objective!r}")
+        if not (isinstance(self.takeoff_after, int) and self.takeoff_after >= 0):
+            raise ValueError(f"takeoff_after: must be a non-negative integer, got {self.takeoff_after!r}")
         for name in ("sigma", "std_floor", "height_spread", "length_weight", "turn_weight", "flip_bonus",
-                     "alive_bonus"):  # fmt: skip
+                     "alive_bonus", "momentum_weight", "velocity_weight", "position_weight",
+                     "orientation_weight", "fall_penalty"):  # fmt: skip
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {value!r}")
@@ -100,16 +127,30 @@ class PriorSearch:
 
 @dataclass
 class SearchResult:
-    """The best knots ``(K, nu)`` [rad] found, its score and rollout figures (means over the heights), and
-    the per-iteration best score."""
+    """The best knots ``(K, nu)`` [rad] found, its score, its rollout figures (means over the heights, as
+    :func:`rollout_scores` returns them for the search's objective) and the per-iteration best score."""
 
     knots: Array
     score: float
-    flipped: float
-    alive: float
-    turn: float
-    length: float
+    figures: dict[str, float] = field(default_factory=dict)
     history: list[float] = field(default_factory=list)
+
+    # the flip objective's figures (0 where the objective has none)
+    @property
+    def flipped(self) -> float:
+        return self.figures.get("flipped", 0.0)
+
+    @property
+    def alive(self) -> float:
+        return self.figures.get("alive", 0.0)
+
+    @property
+    def turn(self) -> float:
+        return self.figures.get("turn", 0.0)
+
+    @property
+    def length(self) -> float:
+        return self.figures.get("length", 0.0)
 
 
 def rollout_scores(
@@ -125,6 +166,8 @@ def rollout_scores(
     actions = np.repeat(interpolate_knots(knots, search.knot_steps, search.rollout_steps), n_heights, axis=0)
     for i in range(n):
         core.reset_world(i, seed=0, options={"height": float(heights[i % n_heights]), "direction": direction})
+    if search.objective == "takeoff":
+        return _takeoff_scores(core, actions, search, n_candidates, n_heights)
     ret, length, turn = np.zeros(n), np.zeros(n), np.zeros(n)
     flipped, alive = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
     for t in range(search.rollout_steps):
@@ -153,6 +196,47 @@ def rollout_scores(
         "flipped": mean(flipped),
         "alive": mean(alive),
     }
+
+
+def _takeoff_scores(
+    core: TaskCore, actions: Array, search: PriorSearch, n_candidates: int, n_heights: int
+) -> dict[str, Array]:
+    """``rollout_scores`` for the ``"takeoff"`` objective: roll out to ``takeoff_after`` samples past each
+    world's reference take-off and score the state there against the reference's (module docstring).
+    Per candidate, the means over the heights of ``score``, ``momentum_error`` [N·m·s], ``velocity_error``
+    [m/s], ``position_error`` [m], ``orientation_error`` [rad] and ``alive`` (no fall by then)."""
+    n = core.n_worlds
+    refs = [w.ref for w in core.worlds]
+    if any(r.takeoff_sample() is None for r in refs):
+        raise ValueError("objective: 'takeoff' needs a reference that leaves the ground")
+    target = np.array([r.takeoff_sample() for r in refs], dtype=np.int64) + search.takeoff_after
+    if target.max() > actions.shape[1]:
+        raise ValueError(f"rollout_steps: {actions.shape[1]} ends before the take-off's sample {target.max()}")
+    errors = np.zeros((n, 4))  # momentum, velocity, position, orientation
+    alive = np.ones(n, dtype=bool)
+    for t in range(int(target.max())):  # the action of step t heads for sample t + 1
+        _, _, terminated, _, _ = core.step(actions[:, t])
+        alive &= ~(terminated & (t + 1 <= target))
+        for i in np.flatnonzero(t + 1 == target):
+            ref, k = refs[i], int(target[i])
+            base = core.sim.base_state(int(i))
+            dq = quat_multiply(quat_conjugate(ref.quaternion[k]), base[3:7])
+            errors[i] = (
+                np.linalg.norm(core.sim.angular_momentum()[i] - core.reference_angular_momentum(ref)[k]),
+                np.linalg.norm(base[7:10] - ref.linear_velocity[k]),
+                np.linalg.norm(base[0:3] - ref.position[k]),
+                np.linalg.norm(rotvec_from_quat(dq)),
+            )
+    weights = np.array(
+        [search.momentum_weight, search.velocity_weight, search.position_weight, search.orientation_weight]
+    )
+    score = -(errors @ weights) - search.fall_penalty * ~alive
+
+    def mean(values: Array) -> Array:
+        return np.asarray(values, dtype=float).reshape(n_candidates, n_heights).mean(axis=1)
+
+    names = ("momentum_error", "velocity_error", "position_error", "orientation_error")
+    return {"score": mean(score), "alive": mean(alive), **{k: mean(errors[:, c]) for c, k in enumerate(names)}}
 
 
 def _search_config(config: TaskConfig) -> TaskConfig:
@@ -201,10 +285,7 @@ def optimise_open_loop(
             best = SearchResult(
                 candidates[top].copy(),
                 float(figures["score"][top]),
-                float(figures["flipped"][top]),
-                float(figures["alive"][top]),
-                float(figures["turn"][top]),
-                float(figures["length"][top]),
+                {name: float(values[top]) for name, values in figures.items() if name != "score"},
             )
         history.append(best.score)
         elite = candidates[order[: search.elites]]
@@ -224,10 +305,12 @@ def build_prior(
     search: PriorSearch | None = None,
     *,
     mirror_right: bool = True,
+    descending: bool = False,
     progress: Callable[[str, float, SearchResult], None] | None = None,
 ) -> tuple[OpenLoopPrior, dict[tuple[str, float], SearchResult]]:
     """Search every direction × height, each height of a direction from the best knots of the height below
-    (neighbouring sequences stay alike, so that the prior interpolates between them). With ``mirror_right``
+    (with ``descending``, above: from the highest platform down), so that neighbouring sequences stay alike
+    and the prior interpolates between them. With ``mirror_right``
     (and ``left`` searched, ``right`` not) the right flip's offsets are the left's mirrored
     (:func:`~ogmp.envs.symmetry.mirror_map`). Returns the prior over the directions (right appended) and
     each search's result."""
@@ -236,7 +319,7 @@ def build_prior(
     results: dict[tuple[str, float], SearchResult] = {}
     for direction in directions:
         previous = None
-        for h in heights:  # each height starts from the one below, so that neighbours interpolate
+        for h in reversed(heights) if descending else heights:  # each from its neighbour, so that they interpolate
             results[(direction, h)] = optimise_open_loop(config, direction, h, search, initial=previous)
             previous = results[(direction, h)].knots
             if progress is not None:

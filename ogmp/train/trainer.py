@@ -141,6 +141,8 @@ class TrainConfig:
     # TaskConfig.action_prior: an open-loop prior file (ogmp.train.open_loop) added to the action; the run
     # keeps its own copy (action_prior.npz, named relative to the run directory in config.json)
     action_prior: str | None = None
+    # TaskConfig.prior_exclusive: the prior drives alone over its span (the policy from then on)
+    prior_exclusive: bool = False
     # TaskConfig.min_reward: Eq. 12's reward bound that ends a training episode (None: the paper's 0.5)
     min_reward: float | None = None
     # TaskConfig.end_on_platform: a dive episode ends when its flip is over and the base never left the platform
@@ -270,7 +272,7 @@ class TrainConfig:
                                      "action_offset": self.action_offset,
                                      "action_lead": self.action_lead, "landing_pose": self.landing_pose,
                                      "landing_hold": self.landing_hold, "flight_pose": self.flight_pose,
-                                     "action_prior": self.action_prior,
+                                     "action_prior": self.action_prior, "prior_exclusive": self.prior_exclusive,
                                      "end_on_platform": self.end_on_platform, "rsi_states": self.rsi_states,
                                      "angular_velocity_weight": self.angular_velocity_weight,
                                      "upright_bonus": self.upright_bonus,

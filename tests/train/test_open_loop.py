@@ -320,3 +320,77 @@ def test_the_record_option_starts_any_env_in_a_recorded_state(tmp_path, prior_fi
             test.reset_world(0, options=bad)
     with pytest.raises(ValueError, match=r"options\.record"):
         TaskCore(config.as_test(), 1).reset_world(0, options={"record": 0})
+
+
+def test_the_takeoff_objective_scores_the_state_after_the_takeoff_against_the_reference():
+    """``objective="takeoff"``: for the zero knots, the figures are the errors of the state 2 samples after
+    the reference's take-off, computed here independently by stepping the env with zero actions (the
+    whole body's angular momentum summed over MuJoCo's bodies, the base against the reference's sample);
+    a short search lowers the momentum error below the zero prior's (its spin is a third of the
+    reference's); a bad objective is named."""
+    from ogmp.rotations import quat_conjugate, quat_multiply, rotvec_from_quat
+
+    config = TaskConfig.dive(action_offset="reference", landing_pose="straight")
+    search = PriorSearch(
+        samples=12, elites=3, iterations=4, knot_steps=3, span=12, rollout_steps=14, n_heights=1,
+        objective="takeoff", symmetric=True,
+    )  # fmt: skip
+    core = TaskCore(config.as_test(), 1)
+    zero = rollout_scores(core, np.zeros((1, search.n_knots, core.sim.nu)), "back", [1.2], search)
+    check = TaskCore(config.as_test(), 1)
+    check.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
+    ref = check.worlds[0].ref
+    k = ref.takeoff_sample() + 2
+    for _ in range(k):
+        check.step(np.zeros((1, check.sim.nu)))
+    model, data = check.sim.models[0], check.sim.data(0)
+    mujoco_bodies = range(1, model.nbody)
+    mass = model.body_mass[1:]
+    com = (mass[:, None] * data.xipos[1:]).sum(axis=0) / mass.sum()
+    momentum = np.zeros(3)
+    for b in mujoco_bodies:  # Σ m d × v + R I Rᵀ ω from the bodies' velocities (cvel: angular, linear at the CoM)
+        R = data.ximat[b].reshape(3, 3)
+        omega = data.cvel[b, :3]
+        v = data.cvel[b, 3:] + np.cross(omega, data.xipos[b] - data.subtree_com[0])  # at the body's CoM
+        momentum += (
+            model.body_mass[b] * np.cross(data.xipos[b] - com, v) + R @ np.diag(model.body_inertia[b]) @ R.T @ omega
+        )
+    L_ref = check.reference_angular_momentum(ref)[k]
+    base = check.sim.base_state(0)
+    e_o = np.linalg.norm(rotvec_from_quat(quat_multiply(quat_conjugate(ref.quaternion[k]), base[3:7])))
+    # the sensor reads the state at the start of the control step's last 2 ms substep (in flight, L barely moves)
+    assert zero["momentum_error"][0] == pytest.approx(np.linalg.norm(momentum - L_ref), rel=1e-4)
+    assert zero["velocity_error"][0] == pytest.approx(np.linalg.norm(base[7:10] - ref.linear_velocity[k]), rel=1e-9)
+    assert zero["position_error"][0] == pytest.approx(np.linalg.norm(base[:3] - ref.position[k]), rel=1e-9)
+    assert zero["orientation_error"][0] == pytest.approx(e_o, rel=1e-9)
+    assert zero["momentum_error"][0] > 1.0  # the untrained prior leaves with too little spin
+    result = optimise_open_loop(config, "back", 1.2, search)
+    assert result.score > zero["score"][0]
+    assert result.figures["momentum_error"] < zero["momentum_error"][0]
+    with pytest.raises(ValueError, match="objective"):
+        PriorSearch(objective="landing")
+
+
+def test_an_exclusive_prior_drives_alone_over_its_span(prior_file):
+    """``prior_exclusive``: within the prior's span from the true start the env steps as with a zero action
+    whatever the action, and records 0 in the action history; from the span on the action counts again;
+    without a prior the option is refused, naming it."""
+    base = TaskConfig.dive(action_offset="reference", action_prior=str(prior_file), history=1).as_test()
+    exclusive = TaskCore(TaskConfig(**{**base.__dict__, "prior_exclusive": True}), 1)
+    zero = TaskCore(base, 1)
+    for core in (exclusive, zero):
+        core.reset_world(0, seed=0, options={"height": 1.3, "direction": "back"})
+    span = OpenLoopPrior.load(prior_file).span
+    rng = np.random.default_rng(0)
+    nu = zero.sim.nu
+    for _ in range(span):
+        obs, *_ = exclusive.step(0.2 * rng.normal(size=(1, nu)))
+        obs_zero, *_ = zero.step(np.zeros((1, nu)))
+        np.testing.assert_array_equal(exclusive.sim.state, zero.sim.state)
+        np.testing.assert_array_equal(obs, obs_zero)
+    action = 0.2 * rng.normal(size=(1, nu))
+    exclusive.step(action)
+    zero.step(np.zeros((1, nu)))
+    np.testing.assert_allclose(exclusive.sim.ctrl - zero.sim.ctrl, action, atol=1e-12)
+    with pytest.raises(ValueError, match="prior_exclusive"):
+        TaskConfig.dive(prior_exclusive=True)
