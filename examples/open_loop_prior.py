@@ -78,6 +78,7 @@ def main() -> None:
     parser.add_argument(
         "--descending", action="store_true", help="search each direction from the highest platform down"
     )
+    parser.add_argument("--sweeps", type=int, default=1, help="sweeps over the heights, each back the other way")
     parser.add_argument("--out", default="out/open_loop_prior/prior.npz")
     parser.add_argument("--replay", metavar="FILE", help="replay this prior only (no search)")
     parser.add_argument("--replay-heights", type=float, nargs="+")
@@ -112,7 +113,13 @@ def main() -> None:
             )
 
         prior, results = build_prior(
-            config, args.heights, args.directions, search, descending=args.descending, progress=progress
+            config,
+            args.heights,
+            args.directions,
+            search,
+            descending=args.descending,
+            sweeps=args.sweeps,
+            progress=progress,
         )
         prior.save(path)
         write_json(

@@ -306,24 +306,34 @@ def build_prior(
     *,
     mirror_right: bool = True,
     descending: bool = False,
+    sweeps: int = 1,
     progress: Callable[[str, float, SearchResult], None] | None = None,
 ) -> tuple[OpenLoopPrior, dict[tuple[str, float], SearchResult]]:
     """Search every direction × height, each height of a direction from the best knots of the height below
     (with ``descending``, above: from the highest platform down), so that neighbouring sequences stay alike
-    and the prior interpolates between them. With ``mirror_right``
+    and the prior interpolates between them. Each further sweep (``sweeps``) runs back the other way, every
+    height searched again from its neighbour's kept knots and kept if it scores higher (a height that the
+    first sweep searched from zeros, and failed, gets its neighbour's solution). With ``mirror_right``
     (and ``left`` searched, ``right`` not) the right flip's offsets are the left's mirrored
     (:func:`~ogmp.envs.symmetry.mirror_map`). Returns the prior over the directions (right appended) and
-    each search's result."""
+    each height's kept search result."""
+    if not (isinstance(sweeps, int) and sweeps >= 1):
+        raise ValueError(f"sweeps: must be a positive integer, got {sweeps!r}")
     search = search or PriorSearch()
     heights = sorted(float(h) for h in heights)
     results: dict[tuple[str, float], SearchResult] = {}
     for direction in directions:
         previous = None
-        for h in reversed(heights) if descending else heights:  # each from its neighbour, so that they interpolate
-            results[(direction, h)] = optimise_open_loop(config, direction, h, search, initial=previous)
-            previous = results[(direction, h)].knots
-            if progress is not None:
-                progress(direction, h, results[(direction, h)])
+        for sweep in range(sweeps):
+            order = reversed(heights) if descending != (sweep % 2 == 1) else iter(heights)
+            for h in order:  # each from its neighbour, so that they interpolate
+                found = optimise_open_loop(config, direction, h, search, initial=previous)
+                kept = results.get((direction, h))
+                if kept is None or found.score > kept.score:
+                    results[(direction, h)] = kept = found
+                previous = kept.knots
+                if progress is not None:
+                    progress(direction, h, kept)
     names = list(directions)
     knots = [[results[(d, h)].knots for h in heights] for d in names]
     if mirror_right and "left" in names and "right" not in names:

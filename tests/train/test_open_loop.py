@@ -128,6 +128,24 @@ def test_the_right_flip_is_the_left_one_mirrored():
     np.testing.assert_array_equal(mirror.actions(prior.knots[1, 0]), prior.knots[0, 0])
 
 
+def test_a_second_sweep_runs_back_and_keeps_each_heights_better_result():
+    """``sweeps=2``: the heights are searched up, then down again, each from its neighbour's kept knots; the
+    kept score of every height is at least the one-sweep search's (the first sweep is the same search);
+    a bad sweep count is named."""
+    search = PriorSearch(samples=3, elites=1, iterations=2, knot_steps=5, span=5, rollout_steps=8, n_heights=1)
+    config = TaskConfig.dive(action_offset="reference")
+    seen: list[float] = []
+    _, once = build_prior(config, [1.1, 1.4], directions=("back",), search=search)
+    _, twice = build_prior(
+        config, [1.1, 1.4], directions=("back",), search=search, sweeps=2, progress=lambda d, h, r: seen.append(h)
+    )
+    assert seen == [1.1, 1.4, 1.4, 1.1]
+    for h in (1.1, 1.4):
+        assert twice[("back", h)].score >= once[("back", h)].score
+    with pytest.raises(ValueError, match="sweeps"):
+        build_prior(config, [1.1], directions=("back",), search=search, sweeps=0)
+
+
 def test_a_symmetric_search_keeps_the_legs_mirrored():
     """A back flip's offsets are their own mirror image (each leg the other's)."""
     search = PriorSearch(
