@@ -6,6 +6,9 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# --video renders off screen: MuJoCo picks its GL platform when it is first imported, which the evaluation
+# does before the rendering, so the choice has to be made here (a user's own MUJOCO_GL wins)
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse
 import pathlib
@@ -81,7 +84,6 @@ def main(argv: list[str] | None = None) -> None:
 
 def _video(run_dir: pathlib.Path, checkpoint: str, path: pathlib.Path, seed: int) -> None:
     """One test episode through the inference pipeline, rendered with the reference ghost, as a GIF."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from ogmp.io import write_gif
     from ogmp.train.pipeline import InferencePipeline
 

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -138,6 +141,14 @@ def test_inference_pipeline_and_video(tmp_path):
     eval_main(["--run-dir", str(run), "--episodes", "1", "--num-envs", "1", "--video", str(tmp_path / "v.gif")])
     gif = Image.open(tmp_path / "v.gif")
     assert gif.n_frames >= 2
+    # as a user runs it: a fresh process without MUJOCO_GL set (the evaluation imports MuJoCo before the
+    # rendering, so the command itself must choose the off-screen platform first)
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    command = "from ogmp.cli.eval import main; import sys; main(sys.argv[1:])"
+    out = tmp_path / "fresh.gif"
+    args = ["--run-dir", str(run), "--episodes", "1", "--num-envs", "1", "--video", str(out)]
+    subprocess.run([sys.executable, "-c", command, *args], env=env, check=True, capture_output=True, timeout=300)
+    assert Image.open(out).n_frames >= 2
 
 
 def test_entropy_bonus_reaches_ppo_and_the_run_config(tmp_path):
