@@ -29,6 +29,10 @@ def main(argv: list[str] | None = None) -> None:
         "--ship", metavar="NAME", default=None,
         help="evaluate --run-dir's checkpoint and package it as the shipped policy NAME, with its model card",
     )  # fmt: skip
+    parser.add_argument(
+        "--notes", type=pathlib.Path, default=None, metavar="FILE",
+        help="with --ship: a Markdown file whose text the model card gets as its notes",
+    )  # fmt: skip
     parser.add_argument("--checkpoint", default="last.pt")
     parser.add_argument("--episodes", type=positive_int, default=100)
     parser.add_argument("--num-envs", type=positive_int, default=10)
@@ -58,9 +62,10 @@ def main(argv: list[str] | None = None) -> None:
         from ogmp.train.shipping import ship_policy
 
         try:
+            notes = "" if args.notes is None else args.notes.read_text()
             folder = ship_policy(args.run_dir, args.ship, checkpoint=args.checkpoint, episodes=args.episodes,
-                                 seed=args.seed)  # fmt: skip
-        except (RunSetupError, ValueError) as err:
+                                 seed=args.seed, notes=notes)  # fmt: skip
+        except (RunSetupError, ValueError, OSError) as err:
             parser.error(str(err))
         print(f"wrote {folder} ({(folder / 'MODEL_CARD.md').read_text().splitlines()[0]})")
         return

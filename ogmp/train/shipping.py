@@ -23,7 +23,32 @@ from ogmp.io import write_atomic, write_json, write_text
 from ogmp.policies import policies_root
 from ogmp.train.trainer import PRIOR_FILE, RunSetupError, _read_config, evaluate
 
-__all__ = ["ship_policy"]
+__all__ = ["ship_policy", "training_lineage"]
+
+
+def training_lineage(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """The stages that trained ``run_dir``, the first first: each run that a later one started from
+    (``init_from``, a checkpoint in an earlier run's directory), with its ``run_dir``, ``command`` (its
+    ``command.txt``; None if absent) and its ``progress.json``'s ``iteration``, ``samples`` and
+    ``wall_clock_s`` (None where not recorded). The chain stops at a checkpoint outside a run directory."""
+    stages: list[dict[str, Any]] = []
+    seen: set[pathlib.Path] = set()
+    folder: pathlib.Path | None = pathlib.Path(run_dir).resolve()
+    while folder is not None and folder not in seen and (folder / "config.json").is_file():
+        seen.add(folder)
+        try:
+            config = json.loads((folder / "config.json").read_text())
+            progress = (
+                json.loads((folder / "progress.json").read_text()) if (folder / "progress.json").is_file() else {}
+            )
+        except (ValueError, UnicodeDecodeError):
+            break
+        command = (folder / "command.txt").read_text().strip() if (folder / "command.txt").is_file() else None
+        stages.append({"run_dir": str(folder), "command": command,
+                       **{k: progress.get(k) for k in ("iteration", "samples", "wall_clock_s")}})  # fmt: skip
+        start = config.get("init_from") if isinstance(config, dict) else None
+        folder = pathlib.Path(start).resolve().parent if isinstance(start, str) else None
+    return stages[::-1]
 
 
 def ship_policy(
@@ -71,12 +96,14 @@ def ship_policy(
     progress = json.loads(progress_file.read_text()) if progress_file.is_file() else {}
     if command is None and (run_dir / "command.txt").is_file():
         command = (run_dir / "command.txt").read_text().strip()
-    write_text(folder / "MODEL_CARD.md", _card(name, cfg, summary, progress, command, checkpoint, saved, notes))
+    write_text(
+        folder / "MODEL_CARD.md", _card(name, run_dir, cfg, summary, progress, command, checkpoint, saved, notes)
+    )
     return folder
 
 
-def _card(name: str, cfg: Any, summary: dict[str, Any], progress: dict[str, Any], command: str | None,
-          checkpoint: str, saved: dict[str, Any], notes: str) -> str:  # fmt: skip
+def _card(name: str, run_dir: pathlib.Path, cfg: Any, summary: dict[str, Any], progress: dict[str, Any],
+          command: str | None, checkpoint: str, saved: dict[str, Any], notes: str) -> str:  # fmt: skip
     iteration = int(saved.get("iter", progress.get("iteration", -1)))
     samples = cfg.samples(iteration)
     wall = progress.get("wall_clock_s")
@@ -102,6 +129,17 @@ def _card(name: str, cfg: Any, summary: dict[str, Any], progress: dict[str, Any]
         "|---|---|",
     ]
     lines += [f"| {k} | {v:.3f} |" if isinstance(v, float) else f"| {k} | {v} |" for k, v in summary.items()]
+    lineage = training_lineage(run_dir)
+    if len(lineage) > 1:  # a chain of runs, each started from the one before (init_from)
+        total_samples = sum(stage["samples"] or 0 for stage in lineage)
+        total_wall = sum(stage["wall_clock_s"] or 0.0 for stage in lineage)
+        lines += ["", f"## Training lineage ({len(lineage)} runs, each from the one before's last checkpoint)", "",
+                  f"In all: {total_samples:,} samples, {total_wall / 60:.1f} min of training wall clock.", "",
+                  "| run | iterations | samples | wall clock | command |", "|---|---|---|---|---|"]  # fmt: skip
+        for stage in lineage:
+            wall = "" if stage["wall_clock_s"] is None else f"{stage['wall_clock_s'] / 60:.1f} min"
+            lines.append(f"| {pathlib.Path(stage['run_dir']).name} | {stage['iteration']} | {stage['samples']} | {wall}"
+                         f" | `{(stage['command'] or 'not recorded').replace(chr(10), '`, then `')}` |")  # fmt: skip
     if notes:
         lines += ["", "## Notes", "", notes.strip()]
     return "\n".join(lines) + "\n"

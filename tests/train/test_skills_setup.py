@@ -4,6 +4,7 @@ and the shipped policy (its model card, loading by name) are written."""
 from __future__ import annotations
 
 import json
+import pathlib
 
 import numpy as np
 import pytest
@@ -43,7 +44,7 @@ def test_symmetry_appends_mirrored_samples_and_needs_a_feed_forward_learner():
 def test_a_skills_run_trains_records_its_progress_and_ships_with_a_model_card(tmp_path, capsys):
     from ogmp.policies import policy_dir
     from ogmp.train.pipeline import InferencePipeline
-    from ogmp.train.shipping import ship_policy
+    from ogmp.train.shipping import ship_policy, training_lineage
 
     run = tmp_path / "run"
     train_main([*TINY, *SKILLS, "--iterations", "2", "--run-dir", str(run)])
@@ -76,6 +77,17 @@ def test_a_skills_run_trains_records_its_progress_and_ships_with_a_model_card(tm
     with pytest.raises(SystemExit):
         eval_main(["--policy", "nope"])
     assert "no shipped policy 'nope'" in capsys.readouterr().err
+    # a run started from another's checkpoint: the card lists the chain, the first run first, and its totals
+    second = tmp_path / "second"
+    train_main([*TINY, *SKILLS, "--iterations", "1", "--run-dir", str(second), "--init-from", str(run / "last.pt")])
+    lineage = training_lineage(second)
+    assert [pathlib.Path(stage["run_dir"]).name for stage in lineage] == ["run", "second"]
+    assert [stage["samples"] for stage in lineage] == [48, 16]
+    assert "--init-from" in lineage[1]["command"] and "--resume" in lineage[0]["command"]
+    chained = ship_policy(second, "chained", episodes=2, root=tmp_path / "policies", notes="prior: searched")
+    card = (chained / "MODEL_CARD.md").read_text()
+    assert "Training lineage (2 runs" in card and "In all: 64 samples" in card and "prior: searched" in card
+    assert training_lineage(tmp_path / "nowhere") == []
 
 
 def test_standing_still_outscores_the_jumping_prior_on_return_but_lands_no_flip():
