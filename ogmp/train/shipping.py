@@ -87,6 +87,7 @@ def ship_policy(
         write_atomic(folder / "encoder.pt", lambda tmp: shutil.copyfile(encoder, tmp))
         config["env_overrides"]["encoder"] = "encoder.pt"  # relative to the policy folder
     config["rsi_states"] = None  # training starts only; the test env does not use them
+    config["init_from"] = None  # a checkpoint of this machine's; the card's lineage records where it started
     if cfg.action_prior:  # the open-loop prior travels with the policy
         write_atomic(folder / PRIOR_FILE, lambda tmp: shutil.copyfile(cfg.action_prior, tmp))
         config["action_prior"] = PRIOR_FILE

@@ -87,6 +87,10 @@ def test_a_skills_run_trains_records_its_progress_and_ships_with_a_model_card(tm
     chained = ship_policy(second, "chained", episodes=2, root=tmp_path / "policies", notes="prior: searched")
     card = (chained / "MODEL_CARD.md").read_text()
     assert "Training lineage (2 runs" in card and "In all: 64 samples" in card and "prior: searched" in card
+    # the shipped folder does not point back at this machine's runs (it loads where they do not exist)
+    assert json.loads((chained / "config.json").read_text())["init_from"] is None
+    (run / "last.pt").unlink()
+    assert InferencePipeline.from_run(chained, num_envs=1).rollout(2, seed=0).base_position.shape == (3, 1, 3)
     assert training_lineage(tmp_path / "nowhere") == []
 
 
