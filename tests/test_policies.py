@@ -17,3 +17,23 @@ def test_every_shipped_policy_is_a_run_directory_with_a_model_card(name):
     folder = policy_dir(name)
     assert (folder / "config.json").is_file() and (folder / "last.pt").is_file()
     assert (folder / "MODEL_CARD.md").is_file()
+
+
+@pytest.mark.parametrize("name", available_policies())
+def test_every_shipped_policy_loads_by_name_and_runs_its_test_env(name):
+    """A shipped policy is self-contained: it loads from the package alone (no path of the machine that
+    trained it), with its prior if it has one, and steps its task's test env to finite returns."""
+    import json
+
+    import numpy as np
+
+    from ogmp.train.pipeline import InferencePipeline
+
+    folder = policy_dir(name)
+    config = json.loads((folder / "config.json").read_text())
+    for key in ("init_from", "rsi_states"):
+        assert config.get(key) is None
+    if config.get("action_prior"):
+        assert (folder / config["action_prior"]).is_file()
+    out = InferencePipeline.from_policy(name, num_envs=2).rollout(5, seed=0)
+    assert np.all(np.isfinite(out.returns))
