@@ -18,9 +18,7 @@ import mujoco
 import numpy as np
 
 from ogmp.envs.core import TaskCore
-from ogmp.models.srb import SRBModel
 from ogmp.oracles import Reference
-from ogmp.rotations import quat_to_matrix
 
 __all__ = ["body_angular_momentum", "drop_lowest_base", "reference_angular_momentum", "upright_leg_pose"]
 
@@ -74,6 +72,4 @@ def reference_angular_momentum(ref: Reference, core: TaskCore, sample: int) -> n
     sample's orientation."""
     if not 0 <= sample <= ref.horizon:
         raise ValueError(f"sample: expected an int in [0, {ref.horizon}], got {sample!r}")
-    R = quat_to_matrix(ref.quaternion[sample])
-    inertia = R @ SRBModel.from_robot(core.robot).inertia_body @ R.T
-    return inertia @ np.asarray(ref.angular_velocity[sample], dtype=float)
+    return core.reference_angular_momentum(ref)[sample]
