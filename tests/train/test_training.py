@@ -138,10 +138,7 @@ def test_inference_pipeline_and_video(tmp_path):
     assert np.allclose(mode_part, latent)
     with pytest.raises(ValueError, match="latent"):
         pipe.reset(seed=0, options={"latent": [1.0]})
-    eval_main(["--run-dir", str(run), "--episodes", "1", "--num-envs", "1", "--video", str(tmp_path / "v.gif")])
-    gif = Image.open(tmp_path / "v.gif")
-    assert gif.n_frames >= 2
-    # as a user runs it: a fresh process without MUJOCO_GL set (the evaluation imports MuJoCo before the
+    # the video as a user makes it: a fresh process without MUJOCO_GL set (the evaluation imports MuJoCo before the
     # rendering, so the command itself must choose the off-screen platform first)
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     command = "from ogmp.cli.eval import main; import sys; main(sys.argv[1:])"
