@@ -34,17 +34,18 @@ import os
 import pathlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ogmp.envs import kernels
 from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.envs.prior import OpenLoopPrior, interpolate_knots
 from ogmp.envs.symmetry import mirror_map
 from ogmp.io import write_atomic
 from ogmp.oracles import FLIP_DIRECTIONS
-from ogmp.rotations import quat_conjugate, quat_multiply, rotvec_from_quat
 
 Array = NDArray[np.float64]
 
@@ -185,9 +186,7 @@ def rollout_scores(
         + search.alive_bonus * alive
     )
 
-    def mean(values: Array) -> Array:
-        return np.asarray(values, dtype=float).reshape(n_candidates, n_heights).mean(axis=1)
-
+    mean = partial(_mean_over_heights, n_candidates=n_candidates, n_heights=n_heights)
     return {
         "score": mean(score),
         "return": mean(ret),
@@ -196,6 +195,11 @@ def rollout_scores(
         "flipped": mean(flipped),
         "alive": mean(alive),
     }
+
+
+def _mean_over_heights(values: Array, n_candidates: int, n_heights: int) -> Array:
+    """Per candidate ``(S,)``, the mean of per-world ``values`` (candidate-major: ``S · n_heights`` worlds)."""
+    return np.asarray(values, dtype=float).reshape(n_candidates, n_heights).mean(axis=1)
 
 
 def _takeoff_scores(
@@ -212,29 +216,30 @@ def _takeoff_scores(
     target = np.array([r.takeoff_sample() for r in refs], dtype=np.int64) + search.takeoff_after
     if target.max() > actions.shape[1]:
         raise ValueError(f"rollout_steps: {actions.shape[1]} ends before the take-off's sample {target.max()}")
+    # the reference's state at each world's target sample
+    L_ref = np.array([core.reference_angular_momentum(r)[k] for r, k in zip(refs, target, strict=True)])
+    v_ref = np.array([r.linear_velocity[k] for r, k in zip(refs, target, strict=True)])
+    p_ref = np.array([r.position[k] for r, k in zip(refs, target, strict=True)])
+    q_ref = np.array([r.quaternion[k] for r, k in zip(refs, target, strict=True)])
     errors = np.zeros((n, 4))  # momentum, velocity, position, orientation
     alive = np.ones(n, dtype=bool)
     for t in range(int(target.max())):  # the action of step t heads for sample t + 1
         _, _, terminated, _, _ = core.step(actions[:, t])
         alive &= ~(terminated & (t + 1 <= target))
-        for i in np.flatnonzero(t + 1 == target):
-            ref, k = refs[i], int(target[i])
-            base = core.sim.base_state(int(i))
-            dq = quat_multiply(quat_conjugate(ref.quaternion[k]), base[3:7])
-            errors[i] = (
-                np.linalg.norm(core.sim.angular_momentum()[i] - core.reference_angular_momentum(ref)[k]),
-                np.linalg.norm(base[7:10] - ref.linear_velocity[k]),
-                np.linalg.norm(base[0:3] - ref.position[k]),
-                np.linalg.norm(rotvec_from_quat(dq)),
-            )
+        rows = np.flatnonzero(t + 1 == target)
+        if len(rows):
+            base = core.sim.base_states()[rows]
+            e_p, e_o = kernels.tracking_errors(base, p_ref[rows], q_ref[rows])  # as the reward measures them
+            errors[rows, 0] = np.linalg.norm(core.sim.angular_momentum()[rows] - L_ref[rows], axis=1)
+            errors[rows, 1] = np.linalg.norm(base[:, 7:10] - v_ref[rows], axis=1)
+            errors[rows, 2] = e_p
+            errors[rows, 3] = e_o
     weights = np.array(
         [search.momentum_weight, search.velocity_weight, search.position_weight, search.orientation_weight]
     )
     score = -(errors @ weights) - search.fall_penalty * ~alive
 
-    def mean(values: Array) -> Array:
-        return np.asarray(values, dtype=float).reshape(n_candidates, n_heights).mean(axis=1)
-
+    mean = partial(_mean_over_heights, n_candidates=n_candidates, n_heights=n_heights)
     names = ("momentum_error", "velocity_error", "position_error", "orientation_error")
     return {"score": mean(score), "alive": mean(alive), **{k: mean(errors[:, c]) for c, k in enumerate(names)}}
 
