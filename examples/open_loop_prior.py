@@ -4,6 +4,8 @@
     python examples/open_loop_prior.py --replay out/prior.npz       # replay a prior only
     python examples/open_loop_prior.py --replay out/prior.npz --record out/states.npz   # and record its states
     python examples/open_loop_prior.py --objective takeoff --run-dir RUN --span 12 --out out/takeoff.npz
+    python examples/open_loop_prior.py --objective takeoff --run-dir RUN --span 12 --refine out/takeoff.npz \
+        --heights 1.125 1.375 1.625 --out out/takeoff_dense.npz    # the grid made denser
 
 For every direction searched (a right flip is the left one mirrored) and every grid height, the cross-entropy
 search rolls candidates out in MuJoCo in the test scene (the config's oracle, ``--action-offset reference``
@@ -32,7 +34,7 @@ from ogmp.envs.core import LANDING_POSES, TaskConfig, TaskCore
 from ogmp.envs.prior import OpenLoopPrior
 from ogmp.io import write_json
 from ogmp.train import load_policy
-from ogmp.train.open_loop import OBJECTIVES, PriorSearch, build_prior, record_states, save_states
+from ogmp.train.open_loop import OBJECTIVES, PriorSearch, build_prior, record_states, refine_prior, save_states
 
 
 def replay(config: TaskConfig, path: str, directions: list[str], heights: list[float]) -> list[dict]:
@@ -79,6 +81,9 @@ def main() -> None:
         "--descending", action="store_true", help="search each direction from the highest platform down"
     )
     parser.add_argument("--sweeps", type=int, default=1, help="sweeps over the heights, each back the other way")
+    parser.add_argument(
+        "--refine", metavar="PRIOR", help="add the --heights this prior lacks, each searched from its interpolation"
+    )
     parser.add_argument("--out", default="out/open_loop_prior/prior.npz")
     parser.add_argument("--replay", metavar="FILE", help="replay this prior only (no search)")
     parser.add_argument("--replay-heights", type=float, nargs="+")
@@ -87,7 +92,8 @@ def main() -> None:
     parser.add_argument("--record-steps", type=int, nargs=2, default=[15, 45], metavar=("LOW", "HIGH"))
     args = parser.parse_args()
     if args.run_dir is not None:
-        config = replace(load_policy(args.run_dir, num_envs=1)[2].task_config(), action_prior=None)
+        run_config = load_policy(args.run_dir, num_envs=1)[2].task_config()
+        config = replace(run_config, action_prior=None, prior_exclusive=False)
     else:
         config = TaskConfig.dive(oracle=args.oracle, action_offset="reference", landing_pose=args.landing_pose)
     path = args.replay or args.out
@@ -112,15 +118,20 @@ def main() -> None:
                 flush=True,
             )
 
-        prior, results = build_prior(
-            config,
-            args.heights,
-            args.directions,
-            search,
-            descending=args.descending,
-            sweeps=args.sweeps,
-            progress=progress,
-        )
+        if args.refine is not None:
+            prior, results = refine_prior(
+                config, OpenLoopPrior.load(args.refine), args.heights, search, progress=progress
+            )
+        else:
+            prior, results = build_prior(
+                config,
+                args.heights,
+                args.directions,
+                search,
+                descending=args.descending,
+                sweeps=args.sweeps,
+                progress=progress,
+            )
         prior.save(path)
         write_json(
             str(path).removesuffix(".npz") + ".json",

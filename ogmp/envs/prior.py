@@ -80,19 +80,22 @@ class OpenLoopPrior:
         """Control steps from the true start to the last knot (the offset is zero from there on)."""
         return (self.knots.shape[2] - 1) * self.knot_steps
 
-    def sequence(self, direction: str, height: float) -> Array:
-        """The offsets ``(span + 1, nu)`` [rad] at each control step from the true start (the last row 0)."""
+    def knots_at(self, direction: str, height: float) -> Array:
+        """The knots ``(K, nu)`` [rad] at platform ``height`` [m]: linear in the height between the grid's
+        two neighbours, the nearest grid height's outside the grid."""
         if direction not in self.directions:
             raise ValueError(f"direction: the prior has no {direction!r} (it has {list(self.directions)})")
         knots = self.knots[self.directions.index(direction)]
-        h = float(np.clip(height, self.heights[0], self.heights[-1]))
-        upper = int(np.clip(np.searchsorted(self.heights, h), 1, max(len(self.heights) - 1, 1)))
         if len(self.heights) == 1:
-            at_height = knots[0]
-        else:
-            w = (h - self.heights[upper - 1]) / (self.heights[upper] - self.heights[upper - 1])
-            at_height = (1.0 - w) * knots[upper - 1] + w * knots[upper]
-        return interpolate_knots(at_height, self.knot_steps, self.span + 1)
+            return knots[0].copy()
+        h = float(np.clip(height, self.heights[0], self.heights[-1]))
+        upper = int(np.clip(np.searchsorted(self.heights, h), 1, len(self.heights) - 1))
+        w = (h - self.heights[upper - 1]) / (self.heights[upper] - self.heights[upper - 1])
+        return (1.0 - w) * knots[upper - 1] + w * knots[upper]
+
+    def sequence(self, direction: str, height: float) -> Array:
+        """The offsets ``(span + 1, nu)`` [rad] at each control step from the true start (the last row 0)."""
+        return interpolate_knots(self.knots_at(direction, height), self.knot_steps, self.span + 1)
 
     def save(self, path: str | os.PathLike) -> pathlib.Path:
         """Write the prior as ``.npz`` atomically (``path`` must end in ``.npz``)."""

@@ -57,6 +57,7 @@ __all__ = [
     "prior_from_episodes",
     "record_episode_states",
     "record_states",
+    "refine_prior",
     "rollout_scores",
     "save_states",
 ]
@@ -247,7 +248,7 @@ def _takeoff_scores(
 def _search_config(config: TaskConfig) -> TaskConfig:
     if config.task != "dive":
         raise ValueError(f"config.task: open-loop priors are searched for the dive, got {config.task!r}")
-    return replace(config.as_test(), action_prior=None)
+    return replace(config.as_test(), action_prior=None, prior_exclusive=False)
 
 
 def optimise_open_loop(
@@ -347,6 +348,56 @@ def build_prior(
         names.append("right")
     prior = OpenLoopPrior(tuple(names), np.array(heights), search.knot_steps, np.array(knots))
     return prior, results
+
+
+def refine_prior(
+    config: TaskConfig,
+    prior: OpenLoopPrior,
+    heights: Sequence[float],
+    search: PriorSearch | None = None,
+    *,
+    mirror_right: bool = True,
+    progress: Callable[[str, float, SearchResult], None] | None = None,
+) -> tuple[OpenLoopPrior, dict[tuple[str, float], SearchResult]]:
+    """``prior`` on a denser height grid: every height of ``heights`` [m] that its grid lacks is searched,
+    for each of its directions, from the prior's knots interpolated there (what the env runs at that height),
+    and the search's best kept (never worse than the interpolation: the search always scores its mean). The
+    prior's own heights keep their knots, which a policy trained on it relies on. With ``mirror_right``
+    (and the prior holding ``left``) the right flip's new knots are the left's mirrored. A take-off that the
+    reference schedules at a different control step on either side of a grid height is why interpolating
+    in the height alone can miss it. Returns the refined prior and each new height's search result."""
+    search = search or PriorSearch()
+    if search.knot_steps != prior.knot_steps or search.n_knots != prior.knots.shape[2]:
+        raise ValueError(
+            f"search: knot_steps {search.knot_steps} and span {search.span} give {search.n_knots} knots every "
+            f"{search.knot_steps} steps; the prior has {prior.knots.shape[2]} every {prior.knot_steps}"
+        )
+    added = sorted({float(h) for h in heights if not np.any(np.isclose(prior.heights, h, atol=1e-9))})
+    if any(not (math.isfinite(h) and h > 0) for h in added):
+        raise ValueError(f"heights: expected positive platform heights [m], got {list(heights)!r}")
+    mirrored = mirror_right and "left" in prior.directions and "right" in prior.directions
+    searched = [d for d in prior.directions if not (mirrored and d == "right")]
+    results: dict[tuple[str, float], SearchResult] = {}
+    for direction in searched:
+        for h in added:
+            results[(direction, h)] = found = optimise_open_loop(
+                config, direction, h, search, initial=prior.knots_at(direction, h)
+            )
+            if progress is not None:
+                progress(direction, h, found)
+    mirror = mirror_map(TaskCore(_search_config(config), 1)) if mirrored and added else None
+    grid = sorted({*map(float, prior.heights), *added})
+    knots = np.zeros((len(prior.directions), len(grid), *prior.knots.shape[2:]))
+    for a, direction in enumerate(prior.directions):
+        for b, h in enumerate(grid):
+            if h not in added:
+                knots[a, b] = prior.knots[a, int(np.argmin(np.abs(prior.heights - h)))]
+            elif direction in searched:
+                knots[a, b] = results[(direction, h)].knots
+            else:
+                assert mirror is not None
+                knots[a, b] = mirror.actions(results[("left", h)].knots)
+    return OpenLoopPrior(prior.directions, np.array(grid), prior.knot_steps, knots), results
 
 
 def record_states(

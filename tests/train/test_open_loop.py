@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.envs.prior import OpenLoopPrior
 from ogmp.envs.symmetry import mirror_map
-from ogmp.train.open_loop import PriorSearch, build_prior, optimise_open_loop, rollout_scores
+from ogmp.train.open_loop import PriorSearch, build_prior, optimise_open_loop, refine_prior, rollout_scores
 
 
 def _prior(nu: int = 3, k: int = 4, knot_steps: int = 2, seed: int = 0) -> OpenLoopPrior:
@@ -412,3 +412,35 @@ def test_an_exclusive_prior_drives_alone_over_its_span(prior_file):
     np.testing.assert_allclose(exclusive.sim.ctrl - zero.sim.ctrl, action, atol=1e-12)
     with pytest.raises(ValueError, match="prior_exclusive"):
         TaskConfig.dive(prior_exclusive=True)
+
+
+def test_refining_a_prior_adds_searched_heights_and_keeps_its_own(prior_file):
+    """``refine_prior``: the grid gains the new heights; the prior's own knots are kept bit for bit; each new
+    height's search starts from the knots the env would interpolate there (the mean of the two neighbours'
+    at the midpoint, computed here) and keeps a score at least theirs (rolled out here); the right flip's
+    new knots are the left's mirrored; a search with another knot layout is refused, naming it. A run
+    config with an exclusive prior can be searched in (its own prior is dropped for the search)."""
+    search = PriorSearch(samples=3, elites=1, iterations=2, knot_steps=5, span=5, rollout_steps=6, n_heights=1)
+    config = TaskConfig.dive(action_offset="reference", action_prior=str(prior_file), prior_exclusive=True)
+    nu = TaskCore(config.as_test(), 1).sim.nu
+    rng = np.random.default_rng(3)
+    prior = OpenLoopPrior(("back", "left", "right"), np.array([1.0, 1.4]), 5, 0.2 * rng.normal(size=(3, 2, 2, nu)))
+    seen: list[tuple[str, float]] = []
+    refined, results = refine_prior(
+        config, prior, [1.0, 1.2, 1.4], search, progress=lambda d, h, r: seen.append((d, h))
+    )
+    assert seen == [("back", 1.2), ("left", 1.2)]
+    np.testing.assert_array_equal(refined.heights, [1.0, 1.2, 1.4])
+    np.testing.assert_array_equal(refined.knots[:, [0, 2]], prior.knots)
+    plain = TaskConfig.dive(action_offset="reference").as_test()  # the search's scene: no prior of its own
+    core = TaskCore(plain, 1)
+    for a, direction in enumerate(("back", "left")):
+        midpoint = 0.5 * (prior.knots[a, 0] + prior.knots[a, 1])
+        np.testing.assert_allclose(prior.knots_at(direction, 1.2), midpoint, atol=1e-12)
+        start = rollout_scores(core, midpoint[None], direction, [1.2], search)["score"][0]
+        assert results[(direction, 1.2)].score >= start - 1e-9
+        np.testing.assert_array_equal(refined.knots[a, 1], results[(direction, 1.2)].knots)
+    mirror = mirror_map(TaskCore(config.as_test(), 1))
+    np.testing.assert_array_equal(refined.knots[2, 1], mirror.actions(results[("left", 1.2)].knots))
+    with pytest.raises(ValueError, match="knot_steps"):
+        refine_prior(config, prior, [1.2], PriorSearch(knot_steps=3, span=6))
