@@ -22,7 +22,11 @@ It prints samples per second of the whole training loop and of the collection ph
 to the env's own rate at the same number of worlds (goal: the whole loop at ≥ 60 %), and the update's
 share of the time. Usage::
 
-    python benchmarks/train.py [--worlds N ...] [--steps-per-env T ...] [--iterations K]
+    python benchmarks/train.py [--worlds N ...] [--steps-per-env T ...] [--iterations K] [--skills]
+        [--shipped dive]
+
+``--shipped NAME`` adds a row that trains with the shipped policy's own configuration (``ogmp/policies``):
+the setup whose throughput the skills issue's goal is about.
 """
 
 from __future__ import annotations
@@ -111,13 +115,30 @@ def measure(worlds: int, steps_per_env: int, iterations: int, **overrides) -> di
     }
 
 
+def shipped_config(name: str) -> dict:
+    """The training configuration of the shipped policy ``name`` as ``measure`` overrides (its learner, PPO
+    settings and env options, its prior; the run's length, budget and checkpoints are the benchmark's)."""
+    from ogmp.policies import policy_dir
+    from ogmp.train import load_policy
+
+    cfg = load_policy(policy_dir(name), num_envs=1)[2]
+    skip = {"num_envs", "steps_per_env", "iterations", "eval_episodes", "save_interval", "time_budget", "init_from"}
+    return {key: value for key, value in cfg.__dict__.items() if key not in skip}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--worlds", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--steps-per-env", type=int, nargs="+", default=[24, 64])
     parser.add_argument("--iterations", type=int, default=4)
     parser.add_argument("--skills", action="store_true", help="add the skills setup's rows (history, RSI, symmetry)")
+    parser.add_argument(
+        "--shipped", nargs="+", default=[], metavar="NAME",
+        help="add a row per shipped policy (ogmp/policies): its own training configuration (learner, PPO, env options)",
+    )  # fmt: skip
     args = parser.parse_args()
+    rows = ROWS + (SKILL_ROWS if args.skills else [])
+    rows += [(f"shipped {name}", shipped_config(name)) for name in args.shipped]
     print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches; LSTM 2×128 or MLP 256×256")
     print(
         f"{'worlds':>6} {'steps/env':>9} {'update':>13} {'env rate':>9} {'training':>9} {'ratio':>6} "
@@ -126,7 +147,7 @@ def main() -> None:
     for worlds in args.worlds:
         for steps in args.steps_per_env:
             baseline = None
-            for label, overrides in ROWS + (SKILL_ROWS if args.skills else []):
+            for label, overrides in rows:
                 r = measure(worlds, steps, args.iterations, **overrides)
                 baseline = baseline or r["train_rate"]
                 print(
