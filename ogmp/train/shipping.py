@@ -4,8 +4,10 @@
 policy folder: ``config.json`` (the run's, its encoder path made relative to the folder), ``last.pt`` (the
 actor and critic weights, observation normaliser included; the optimiser state is dropped to keep it
 small), ``encoder.pt`` if the policy observes a trained latent, ``action_prior.npz`` if it has an open-loop
-prior, ``eval.json`` and ``MODEL_CARD.md``
-(command, seed, oracle, samples, wall clock, measured metrics). Each file is written atomically.
+prior, ``eval.json``, ``lineage.json`` (the runs that trained it: :func:`training_lineage`) and
+``MODEL_CARD.md`` (command, seed, oracle, samples, wall clock, measured metrics). Each file is written
+atomically. A run started from a shipped policy's checkpoint (``--init-from ogmp/policies/NAME/last.pt``)
+continues that policy's lineage, also when it is shipped over the same folder.
 """
 
 from __future__ import annotations
@@ -23,19 +25,31 @@ from ogmp.io import write_atomic, write_json, write_text
 from ogmp.policies import policies_root
 from ogmp.train.trainer import PRIOR_FILE, RunSetupError, _read_config, evaluate
 
-__all__ = ["ship_policy", "training_lineage"]
+__all__ = ["LINEAGE_FILE", "ship_policy", "training_lineage"]
+
+#: a shipped policy's record of the runs that trained it, the first first
+LINEAGE_FILE = "lineage.json"
 
 
 def training_lineage(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
     """The stages that trained ``run_dir``, the first first: each run that a later one started from
     (``init_from``, a checkpoint in an earlier run's directory), with its ``run_dir``, ``command`` (its
     ``command.txt``; None if absent) and its ``progress.json``'s ``iteration``, ``samples`` and
-    ``wall_clock_s`` (None where not recorded). The chain stops at a checkpoint outside a run directory."""
+    ``wall_clock_s`` (None where not recorded). A start from a shipped policy's checkpoint takes that
+    policy's recorded lineage (its ``lineage.json``). The chain stops at a checkpoint outside a run
+    directory."""
     stages: list[dict[str, Any]] = []
     seen: set[pathlib.Path] = set()
     folder: pathlib.Path | None = pathlib.Path(run_dir).resolve()
     while folder is not None and folder not in seen and (folder / "config.json").is_file():
         seen.add(folder)
+        if (folder / LINEAGE_FILE).is_file() and not (folder / "progress.json").is_file():  # a shipped policy
+            try:
+                recorded = json.loads((folder / LINEAGE_FILE).read_text())
+            except (ValueError, UnicodeDecodeError):
+                break
+            stages += [dict(stage) for stage in reversed(recorded) if isinstance(stage, dict)]
+            break
         try:
             config = json.loads((folder / "config.json").read_text())
             progress = (
@@ -73,6 +87,7 @@ def ship_policy(
     if not source.is_file():
         raise RunSetupError(f"checkpoint: no file {str(source)!r}")
     cfg = _read_config(run_dir)
+    lineage = training_lineage(run_dir)  # before the folder is written: the run may start from its old policy
     result = evaluate(run_dir, episodes=episodes, checkpoint=checkpoint, seed=seed)
     summary = result.summary()
     folder = pathlib.Path(root) if root is not None else policies_root()
@@ -93,18 +108,20 @@ def ship_policy(
         config["action_prior"] = PRIOR_FILE
     write_json(folder / "config.json", config)
     write_json(folder / "eval.json", summary)
+    write_json(folder / LINEAGE_FILE, lineage)
     progress_file = run_dir / "progress.json"
     progress = json.loads(progress_file.read_text()) if progress_file.is_file() else {}
     if command is None and (run_dir / "command.txt").is_file():
         command = (run_dir / "command.txt").read_text().strip()
     write_text(
-        folder / "MODEL_CARD.md", _card(name, run_dir, cfg, summary, progress, command, checkpoint, saved, notes)
+        folder / "MODEL_CARD.md",
+        _card(name, cfg, summary, progress, command, checkpoint, saved, notes, lineage),
     )
     return folder
 
 
-def _card(name: str, run_dir: pathlib.Path, cfg: Any, summary: dict[str, Any], progress: dict[str, Any],
-          command: str | None, checkpoint: str, saved: dict[str, Any], notes: str) -> str:  # fmt: skip
+def _card(name: str, cfg: Any, summary: dict[str, Any], progress: dict[str, Any], command: str | None,
+          checkpoint: str, saved: dict[str, Any], notes: str, lineage: list[dict[str, Any]]) -> str:  # fmt: skip
     iteration = int(saved.get("iter", progress.get("iteration", -1)))
     samples = cfg.samples(iteration)
     wall = progress.get("wall_clock_s")
@@ -130,7 +147,6 @@ def _card(name: str, run_dir: pathlib.Path, cfg: Any, summary: dict[str, Any], p
         "|---|---|",
     ]
     lines += [f"| {k} | {v:.3f} |" if isinstance(v, float) else f"| {k} | {v} |" for k, v in summary.items()]
-    lineage = training_lineage(run_dir)
     if len(lineage) > 1:  # a chain of runs, each started from the one before (init_from)
         total_samples = sum(stage["samples"] or 0 for stage in lineage)
         total_wall = sum(stage["wall_clock_s"] or 0.0 for stage in lineage)

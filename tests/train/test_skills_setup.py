@@ -89,6 +89,18 @@ def test_a_skills_run_trains_records_its_progress_and_ships_with_a_model_card(tm
     assert "Training lineage (2 runs" in card and "In all: 64 samples" in card and "prior: searched" in card
     # the shipped folder does not point back at this machine's runs (it loads where they do not exist)
     assert json.loads((chained / "config.json").read_text())["init_from"] is None
+    assert [pathlib.Path(stage["run_dir"]).name for stage in json.loads((chained / "lineage.json").read_text())] == [
+        "run",
+        "second",
+    ]
+    # a run started from the shipped policy, shipped over it: the lineage goes on through the shipped record
+    third = tmp_path / "third"
+    train_main([*TINY, *SKILLS, "--iterations", "1", "--run-dir", str(third), "--init-from", str(chained / "last.pt")])
+    ship_policy(third, "chained", episodes=2, root=tmp_path / "policies")
+    card = (chained / "MODEL_CARD.md").read_text()
+    assert "Training lineage (3 runs" in card and "In all: 80 samples" in card
+    names = [pathlib.Path(stage["run_dir"]).name for stage in json.loads((chained / "lineage.json").read_text())]
+    assert names == ["run", "second", "third"]
     (run / "last.pt").unlink()
     assert InferencePipeline.from_run(chained, num_envs=1).rollout(2, seed=0).base_position.shape == (3, 1, 3)
     assert training_lineage(tmp_path / "nowhere") == []
