@@ -72,6 +72,7 @@ def timing_item(text: str) -> tuple[str, float | str]:
 REWARD_FIELDS: tuple[str, ...] = (
     "orientation_weight", "orientation_scale", "position_weight", "position_scale", "torque_weight",
     "torque_scale", "contact_penalty", "angular_velocity_scale", "angular_momentum_weight", "angular_momentum_scale",
+    "stance_air_penalty",
 )  # fmt: skip
 
 

@@ -252,6 +252,10 @@ class TaskConfig:
     # survival on the feet, whatever the oracle's reference does there. Eq. 12's reward rule applies to the
     # reward without it
     upright_bonus: float = 0.0
+    # − stance_air_penalty · [the reference plans a foot on the ground and no foot of the robot touches it at
+    # the state after the step] (0, the paper's, leaves it out): a landing that bounces, or hops, off the
+    # planned stance. Eq. 12's reward rule applies to the sum
+    stance_air_penalty: float = 0.0
     # episode end (Eq. 12) in training: a reward below this, or ‖x − x_ref‖_W > ρ
     min_reward: float = 0.5
     # a dive has landed when the trunk is tilted less than this [deg] on the ground below the platform
@@ -308,7 +312,7 @@ class TaskConfig:
         for name in (
             "orientation_weight", "orientation_scale", "position_weight", "position_scale", "torque_weight",
             "torque_scale", "contact_penalty", "angular_velocity_weight", "angular_velocity_scale",
-            "angular_momentum_weight", "angular_momentum_scale", "upright_bonus",
+            "angular_momentum_weight", "angular_momentum_scale", "upright_bonus", "stance_air_penalty",
         ):  # fmt: skip
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {getattr(self, name)!r}")
@@ -486,6 +490,7 @@ class TaskCore:
         self._ref_angular_momentum = np.zeros((N, 1, 3))  # SRB, world frame [N·m·s]
         self._ref_phase = np.zeros((N, 1))
         self._ref_grace = np.zeros((N, 1), dtype=bool)  # samples within transition_grace of a contact change
+        self._ref_planted = np.zeros((N, 1), dtype=bool)  # samples with a planned foot contact
         self._ref_joints = np.zeros((N, 1, self.sim.nu))  # the reference's leg pose (action_offset "reference")
         self._mode_codes = np.zeros((N, self._mode_size()))
         self._start_x = np.zeros(N)
@@ -957,6 +962,7 @@ class TaskCore:
             self._ref_angular_momentum = np.pad(self._ref_angular_momentum, (*grow, (0, 0)))
             self._ref_phase = np.pad(self._ref_phase, grow)
             self._ref_grace = np.pad(self._ref_grace, grow)
+            self._ref_planted = np.pad(self._ref_planted, grow)
             self._ref_joints = np.pad(self._ref_joints, (*grow, (0, 0)))
         self._ref_horizon[i] = ref.horizon
         self._ref_position[i, :n1] = ref.position
@@ -966,6 +972,7 @@ class TaskCore:
             self._ref_angular_momentum[i, :n1] = self.reference_angular_momentum(ref)
         self._ref_phase[i, :n1] = ref.phase
         self._ref_grace[i] = False
+        self._ref_planted[i, :n1] = ref.contact.any(axis=1)
         if self.config.action_offset == "reference":
             self._ref_joints[i, :n1] = self.reference_joints(ref, i) if joints is None else joints
         before, after = self.config.transition_grace
@@ -1063,7 +1070,8 @@ class TaskCore:
         """Paper Eq. 11 with the config's named weights (defaults the paper's code's: 0.475 e^{-5 e_o} +
         0.475 e^{-5 e_p} + 0.05 e^{-0.01 ‖τ‖} − 0.3 · [a non-foot body touches the ground]; maximum 1), plus
         ``angular_velocity_weight`` e^{-k_ω ‖ω − ω_ref‖} (world-frame base angular velocity; 0 by default)
-        and ``angular_momentum_weight`` e^{-k_L ‖L − L_ref‖} (whole-body angular momentum; 0 by default).
+        and ``angular_momentum_weight`` e^{-k_L ‖L − L_ref‖} (whole-body angular momentum; 0 by default),
+        less ``stance_air_penalty`` where the reference plans a foot contact and no foot touches the ground.
 
         ``τ`` are the actuator forces at the state after the step; body contact counts if it happens at
         any physics substep of the control period (so a brief touch is not missed between samples)."""
@@ -1099,6 +1107,11 @@ class TaskCore:
             terms["angular_momentum"] = cfg.angular_momentum_weight * np.exp(-cfg.angular_momentum_scale * e_L)
             terms["angular_momentum_error"] = e_L
             reward = reward + terms["angular_momentum"]
+        if cfg.stance_air_penalty > 0:
+            feet = np.array([self.sim.feet_on_ground(int(i)) for i in self._rows], dtype=bool)
+            off = self._ref_planted[self._rows, j] & ~feet
+            terms["stance_air"] = -cfg.stance_air_penalty * off.astype(float)
+            reward = reward + terms["stance_air"]
         if cfg.upright_bonus > 0:
             quat = self.sim.state[:, self.sim.qpos_columns][:, 3:7]
             upright = 1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2) > np.cos(np.radians(cfg.landed_tilt))

@@ -238,6 +238,36 @@ def test_the_upright_bonus_rewards_an_upright_trunk_and_leaves_eq12_alone():
         TaskConfig.dive(upright_bonus=-1.0)
 
 
+def test_the_stance_air_penalty_fires_only_off_the_ground_in_a_planned_stance():
+    """``stance_air_penalty`` p subtracts p where the reference plans a foot on the ground and the robot has
+    none there: 0 standing on the platform at the start (planned stance), p with the robot lifted 0.2 m
+    over it, 0 lifted at a flight sample of the reference (none planned); the paper's reward has no such
+    term, and the penalty comes out of the reward otherwise unchanged."""
+    paper = TaskCore(TaskConfig.dive(), 1, nthread=0)
+    core = TaskCore(TaskConfig.dive(stance_air_penalty=0.4), 1, nthread=0)
+    for c in (paper, core):
+        c.reset_world(0, seed=0, options={"height": 1.2, "direction": "back"})
+    ref = core.worlds[0].ref
+    flight = ref.takeoff_sample() + 3
+    assert ref.contact[0].any() and not ref.contact[flight].any()
+    start = core.sim.state[0, core.sim.qpos_columns].copy()
+    for sample, lift, expected in ((0, 0.0, 0.0), (0, 0.2, -0.4), (flight, 0.2, 0.0)):
+        for c in (paper, core):
+            qpos = start.copy()
+            qpos[2] += lift
+            c.sim.reset(0, qpos=qpos)
+            c.steps[0] = sample
+        assert core.sim.feet_on_ground(0) == (lift == 0.0)
+        r_paper, _ = paper.reward(np.zeros((1, 10)))
+        reward, terms = core.reward(np.zeros((1, 10)))
+        assert terms["stance_air"][0] == expected
+        assert reward[0] == pytest.approx(r_paper[0] + expected, rel=1e-12)
+    _, terms = paper.reward(np.zeros((1, 10)))
+    assert "stance_air" not in terms
+    with pytest.raises(ValueError, match="stance_air_penalty"):
+        TaskConfig.dive(stance_air_penalty=-0.1)
+
+
 def test_termination_fires_exactly_at_rho():
     config = TaskConfig.dive()
     core = TaskCore(config, 1, nthread=0)
