@@ -363,9 +363,10 @@ def refine_prior(
     for each of its directions, from the prior's knots interpolated there (what the env runs at that height),
     and the search's best kept (never worse than the interpolation: the search always scores its mean). The
     prior's own heights keep their knots, which a policy trained on it relies on. With ``mirror_right``
-    (and the prior holding ``left``) the right flip's new knots are the left's mirrored. A take-off that the
-    reference schedules at a different control step on either side of a grid height is why interpolating
-    in the height alone can miss it. Returns the refined prior and each new height's search result."""
+    (and the prior holding ``left``) the right flip's new knots are the left's mirrored. (Interpolated
+    between grid heights 0.25 m apart, the shipped dive prior's take-off left with up to 0.93 N·m·s of
+    angular-momentum error, against 0.005-0.11 at its grid heights.) Returns the refined prior and each new
+    height's search result."""
     search = search or PriorSearch()
     if search.knot_steps != prior.knot_steps or search.n_knots != prior.knots.shape[2]:
         raise ValueError(
