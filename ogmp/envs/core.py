@@ -618,8 +618,9 @@ class TaskCore:
     #: per-world arrays of the task state, copied whole by :meth:`copy_world` (padded reference arrays too)
     _WORLD_ARRAYS = (
         "steps", "ref_starts", "_ref_horizon", "_ref_position", "_ref_quaternion", "_ref_angular_velocity",
-        "_ref_phase", "_ref_grace", "_ref_joints", "_mode_codes", "_start_x", "_turned", "_turn_axis",
-        "_last_quaternion", "_history", "_last_proprio", "_prior_actions", "_prior_origin",
+        "_ref_angular_momentum", "_ref_phase", "_ref_grace", "_ref_planted", "_ref_joints", "_mode_codes",
+        "_start_x", "_turned", "_turn_axis", "_last_quaternion", "_history", "_last_proprio", "_prior_actions",
+        "_prior_origin",
     )  # fmt: skip
 
     def copy_world(self, source: TaskCore, world: int, targets: Any) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,8 +26,10 @@ def _config() -> TaskConfig:
 def test_a_copied_world_steps_on_bitwise_as_its_source(task):
     """A world copied mid-episode into another core (whose worlds held another variant) gives the same
     observations, rewards, turns and modes as its source, bit for bit, for the same actions: through the
-    dive's flight and touchdown, and through parkour's re-plans every Δt on its own track."""
-    config = _config() if task == "dive" else TaskConfig.parkour().as_test()
+    dive's flight and touchdown (with the reward options that keep per-sample reference arrays: the
+    angular momentum, the planned stance), and through parkour's re-plans every Δt on its own track."""
+    options = {"angular_momentum_weight": 0.5, "stance_air_penalty": 0.3}
+    config = replace(_config(), **options) if task == "dive" else TaskConfig.parkour().as_test()
     source, copies = TaskCore(config, 1), TaskCore(config, 3)
     if task == "dive":
         source.reset_world(0, seed=0, options={"height": 1.2, "direction": "left"})
