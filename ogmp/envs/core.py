@@ -1109,8 +1109,9 @@ class TaskCore:
             terms["angular_momentum_error"] = e_L
             reward = reward + terms["angular_momentum"]
         if cfg.stance_air_penalty > 0:
-            feet = np.array([self.sim.feet_on_ground(int(i)) for i in self._rows], dtype=bool)
-            off = self._ref_planted[self._rows, j] & ~feet
+            off = self._ref_planted[self._rows, j].copy()  # a planned stance; then the feet read where it is
+            for i in np.flatnonzero(off):
+                off[i] = not self.sim.feet_on_ground(int(i))
             terms["stance_air"] = -cfg.stance_air_penalty * off.astype(float)
             reward = reward + terms["stance_air"]
         if cfg.upright_bonus > 0:
