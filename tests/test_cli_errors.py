@@ -37,6 +37,10 @@ def _rejects(main, argv, capsys, *fragments: str) -> str:
         (["--oracle", "no/such/file.py:Cls"], ("oracle: cannot import",)),
         (["--reward", "position_weight=-1"], ("--reward", "position_weight")),
         (["--reward", "rho=1"], ("--reward", "orientation_weight")),
+        (["--task", "parkour", "--track", "kinds=flat,wall"], ("training_track_options", "kinds")),
+        (["--task", "parkour", "--track", "block_height=a,b"], ("--track", "block_height")),
+        (["--task", "dive", "--pace-speeds", "0", "1"], ("pace_speeds", "parkour")),
+        (["--task", "parkour", "--pace-speeds", "1", "0.5"], ("pace_speeds",)),
     ],
 )
 def test_ogmp_train_rejects_a_bad_argument_and_leaves_no_run_directory(tmp_path, capsys, argv, fragments):
@@ -102,6 +106,17 @@ def test_ogmp_train_reward_sets_the_named_weights_of_the_run():
     args = parser.parse_args(["--task", "dive", "--reward", "angular_momentum_weight=0.5", "angular_momentum_scale=2"])
     task = config_from_args(args, parser)[0].task_config()
     assert (task.angular_momentum_weight, task.angular_momentum_scale) == (0.5, 2.0)
+
+
+def test_ogmp_train_track_and_pace_speeds_set_the_training_curriculum():
+    """``--pace-speeds LOW HIGH --track FIELD=VALUE ...``: the run's training env gets them, its test env not."""
+    from ogmp.cli.train import build_parser, config_from_args
+
+    parser = build_parser()
+    argv = ["--task", "parkour", "--pace-speeds", "0", "0.5", "--track", "kinds=flat,block", "block_height=0.1,0.2"]
+    task = config_from_args(parser.parse_args(argv), parser)[0].task_config()
+    assert task.pace_speeds == (0.0, 0.5)
+    assert task.training_track_options == {"kinds": ("flat", "block"), "block_height": (0.1, 0.2)}
 
 
 def test_ogmp_train_lr_schedule_reaches_rsl_rl():

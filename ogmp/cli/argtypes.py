@@ -6,7 +6,15 @@ from __future__ import annotations
 import argparse
 import math
 
-__all__ = ["non_negative_float", "non_negative_int", "positive_float", "positive_int", "reward_item", "timing_item"]
+__all__ = [
+    "non_negative_float",
+    "non_negative_int",
+    "positive_float",
+    "positive_int",
+    "reward_item",
+    "timing_item",
+    "track_item",
+]
 
 
 def _integer(text: str, least: int, kind: str) -> int:
@@ -85,3 +93,22 @@ def reward_item(text: str) -> tuple[str, float]:
         return name, non_negative_float(value)
     except argparse.ArgumentTypeError as err:
         raise argparse.ArgumentTypeError(f"{name}: {err}") from None
+
+
+def track_item(text: str) -> tuple[str, float | tuple[float, ...] | tuple[str, ...]]:
+    """``FIELD=VALUE`` for ``--track``: a :meth:`~ogmp.oracles.Track.random` option; ``kinds`` a comma list
+    of element kinds (``kinds=flat,block``), a range two comma-separated numbers (``block_height=0.1,0.2``),
+    else one number (``gap_depth=0.3``). The env checks the names and values."""
+    name, sep, value = text.partition("=")
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE (a Track.random option), got {text!r}")
+    parts = value.split(",")
+    if name == "kinds":
+        return name, tuple(parts)
+    try:
+        numbers = tuple(float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name}: expected a number or LOW,HIGH, got {value!r}") from None
+    if not all(math.isfinite(v) for v in numbers):
+        raise argparse.ArgumentTypeError(f"{name}: expected finite numbers, got {value!r}")
+    return name, numbers[0] if len(numbers) == 1 else numbers

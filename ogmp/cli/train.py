@@ -17,6 +17,7 @@ from ogmp.cli.argtypes import (
     positive_int,
     reward_item,
     timing_item,
+    track_item,
     unit_fraction,
 )
 from ogmp.envs.core import ACTION_OFFSETS, FLIGHT_POSES, LANDING_POSES, OBSERVATION_PARTS
@@ -263,6 +264,16 @@ def build_parser(
         "--platform-heights", type=positive_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
         help="dive: the training env's platform heights [m] (the test env keeps the paper's 1.0-1.75)",
     )  # fmt: skip
+    parser.add_argument(
+        "--pace-speeds", type=non_negative_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+        help="parkour curriculum: each training episode commands a pace speed [m/s] drawn from [LOW, HIGH] "
+        "(the test env keeps the paper's 1 m/s)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--track", nargs="+", default=[], metavar="FIELD=VALUE", type=track_item,
+        help="parkour curriculum: the training env's tracks drawn with these Track.random options, e.g. "
+        "kinds=flat or kinds=flat,block block_height=0.1,0.2 (the test env keeps the paper's tracks)",
+    )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -330,7 +341,11 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         zero_init_actor=args.zero_init_actor,
         init_from=args.init_from,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
-        env_overrides=dict(args.reward),
+        env_overrides={
+            **dict(args.reward),
+            **({} if args.pace_speeds is None else {"pace_speeds": tuple(args.pace_speeds)}),
+            **({"training_track_options": dict(args.track)} if args.track else {}),
+        },
     )
     if not args.paper:
         fields.update(

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import inspect
 import math
 import pathlib
 from dataclasses import dataclass, field, fields, replace
@@ -27,7 +28,7 @@ from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
 from ogmp.models import RobotModel
 from ogmp.models.limits import force_profile
-from ogmp.oracles import MODES, ModeTiming, Reference, make_oracle
+from ogmp.oracles import MODES, ModeTiming, Reference, Track, make_oracle
 from ogmp.rotations import (
     heading_yaw,
     quat_conjugate,
@@ -125,7 +126,10 @@ class TaskConfig:
     :data:`OBSERVATION_PARTS`; ``kp``, ``kv`` the joint PD gains [N·m/rad, N·m·s/rad]; ``test``
     switches to the paper's test environment (only a fall, terrain-relative base height below
     ``fall_height``, or the time limit ends an episode). ``track_options`` are passed to
-    :meth:`Track.random` (element length, height and depth ranges); ``encoder`` is the path of a
+    :meth:`Track.random` (element length, height and depth ranges); ``training_track_options`` change them
+    for the training env only and ``pace_speeds`` ``(low, high)`` draws each training episode's commanded
+    pace speed [m/s] (a curriculum: e.g. flat tracks at 0-1 m/s first; the test env keeps the paper's
+    tracks at ``pace_speed``); ``encoder`` is the path of a
     :func:`~ogmp.encoder.save_encoder` file whose latent becomes the mode command (else the documented
     one-hot + parameters encoding). ``robot_file`` is the robot's MJCF for the simulation and the
     oracle's model (default: the packaged biped; another file must have its joints, actuators, feet and
@@ -223,6 +227,11 @@ class TaskConfig:
     track_options: dict[str, Any] = field(default_factory=dict)
     encoder: str | None = None
     pace_speed: float = 1.0
+    # parkour curriculum (training env only; the test env runs the paper's tracks at ``pace_speed``):
+    # each training episode commands a pace speed drawn uniformly from ``pace_speeds`` [m/s] (None:
+    # ``pace_speed``) on a track drawn with ``training_track_options`` over ``track_options``
+    pace_speeds: tuple[float, float] | None = None
+    training_track_options: dict[str, Any] = field(default_factory=dict)
     platform_heights: tuple[float, float] = (1.0, 1.75)
     platform_edge: float = 0.15
     fall_height: float = 0.3
@@ -365,6 +374,24 @@ class TaskConfig:
                 f"platform_heights: expected (low, high) [m] with 0 < low <= high, got {self.platform_heights!r}"
             )
         object.__setattr__(self, "platform_heights", (float(heights[0]), float(heights[1])))
+        if self.pace_speeds is not None:
+            speeds = tuple(self.pace_speeds) if isinstance(self.pace_speeds, list | tuple) else ()
+            valid = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in speeds)
+            if len(speeds) != 2 or not valid or not (0.0 <= speeds[0] <= speeds[1]) or self.task != "parkour":
+                raise ValueError(
+                    f"pace_speeds: expected (low, high) [m/s] with 0 <= low <= high, for parkour "
+                    f"(task {self.task!r}), got {self.pace_speeds!r}"
+                )
+            object.__setattr__(self, "pace_speeds", (float(speeds[0]), float(speeds[1])))
+        if not isinstance(self.training_track_options, dict):
+            raise ValueError(
+                "training_track_options: expected a dict of Track.random's options, "
+                f"got {self.training_track_options!r}"
+            )
+        if self.training_track_options:
+            if self.task != "parkour":
+                raise ValueError(f"training_track_options: tracks are parkour's; task is {self.task!r}")
+            _check_track_options("training_track_options", {**self.track_options, **self.training_track_options})
         if not (isinstance(self.action_lead, int) and not isinstance(self.action_lead, bool) and self.action_lead >= 0):
             raise ValueError(f"action_lead: must be a non-negative integer of samples, got {self.action_lead!r}")
         if self.landing_pose not in LANDING_POSES:
@@ -414,6 +441,19 @@ class TaskConfig:
         return replace(self, test=True, **get_task(self.task).test_overrides())
 
 
+def _check_track_options(name: str, options: dict[str, Any]) -> None:
+    """``ValueError`` naming ``name`` unless ``options`` are keyword options of :meth:`Track.random` that
+    draw a track (e.g. ``kinds=("flat",)``, ``block_height=(0.1, 0.2)``)."""
+    accepted = set(inspect.signature(Track.random).parameters) - {"cls", "rng", "length"}
+    unknown = sorted(set(options) - accepted)
+    if unknown:
+        raise ValueError(f"{name}: unknown track options {unknown}; expected some of {sorted(accepted)}")
+    try:
+        Track.random(np.random.default_rng(0), 1.0, **options)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name}: these track options draw no track ({err}): {options!r}") from err
+
+
 def _load_states(path: str, sim: BatchedSim) -> dict[str, Any]:
     """The recorded states of ``TaskConfig.rsi_states``; ``ValueError`` naming the file if malformed."""
     try:
@@ -440,6 +480,7 @@ class _World:
     # rsi_reuse: the last freshly drawn variant, its first reference and that reference's leg pose
     first: tuple[Any, Reference, Array] | None = None
     reused: int = 0  # RSI episodes started on ``first`` since it was drawn
+    pace_speed: float | None = None  # parkour: the episode's commanded pace speed (None: the config's)
 
 
 class TaskCore:
@@ -563,6 +604,8 @@ class TaskCore:
             world.reused += 1
         else:
             world.variant = self.task.draw_variant(world.rng, self.config, options)
+            speeds = None if cfg.test else cfg.pace_speeds
+            world.pace_speed = None if speeds is None else float(world.rng.uniform(*speeds))
         self.sim.set_terrain(i, *self.task.scene_boxes(world.variant, self.config))
         self.terrain.set(i, world.variant)
         qpos = self.task.start_qpos(self.nominal_q, world.variant)
@@ -643,7 +686,7 @@ class TaskCore:
                 self.sim.set_terrain(int(j), *self.task.scene_boxes(src.variant, self.config))
                 self.terrain.set(int(j), src.variant)
             dst.variant, dst.ref, dst.command, dst.latent = src.variant, src.ref, src.command, src.latent
-            dst.first, dst.reused = src.first, src.reused
+            dst.first, dst.reused, dst.pace_speed = src.first, src.reused, src.pace_speed
             dst.rng = copy.deepcopy(src.rng)
         self.sim.copy_world(source.sim, int(world), rows)
         for name in self._WORLD_ARRAYS:
@@ -945,7 +988,9 @@ class TaskCore:
         if world.command is not None:
             mode, params = world.command
         else:
-            mode, params = self.task.next_command(world.variant, state, world.ref is None, self.config, self.robot)
+            mode, params = self.task.next_command(
+                world.variant, state, world.ref is None, self.config, self.robot, pace_speed=world.pace_speed
+            )
         self._install_reference(i, self.oracle.query(state, mode, params, terrain=terrain, feet_down=feet_down))
 
     def _install_reference(self, i: int, ref: Reference, joints: Array | None = None) -> None:

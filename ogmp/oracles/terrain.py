@@ -166,7 +166,20 @@ class Track:
         start_flat: float = 0.45,
         kinds: Sequence[str] = ELEMENT_KINDS,
     ) -> Track:
-        """A random track of about ``length`` m (facts.md §3 ranges): flat run-ups between blocks and gaps."""
+        """A random track of about ``length`` m (facts.md §3 ranges): flat run-ups between blocks and gaps,
+        elements drawn uniformly from ``kinds`` (a subset of :data:`ELEMENT_KINDS`)."""
+        if not kinds or isinstance(kinds, str) or not set(kinds) <= set(ELEMENT_KINDS):
+            raise ValueError(f"kinds: expected a non-empty sequence of {ELEMENT_KINDS}, got {kinds!r}")
+        ranges = {"flat_length": flat_length, "gap_length": gap_length, "block_length": block_length,
+                  "block_height": block_height}  # fmt: skip
+        for name, span in ranges.items():
+            pair = tuple(span) if isinstance(span, list | tuple) else ()
+            if len(pair) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in pair) \
+                    or not (0 < pair[0] <= pair[1]):  # fmt: skip
+                raise ValueError(f"{name}: expected (low, high) [m] with 0 < low <= high, got {span!r}")
+        for name, value in (("gap_depth", gap_depth), ("start_flat", start_flat)):
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: expected a positive number of metres, got {value!r}")
         elements = [TrackElement("flat", start_flat)]
         total = start_flat
         while total < length:

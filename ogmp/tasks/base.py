@@ -137,9 +137,11 @@ class Task(ABC):
 
     @abstractmethod
     def next_command(
-        self, variant: Any, state: Array, first: bool, config: Any, robot: Any
+        self, variant: Any, state: Array, first: bool, config: Any, robot: Any, *, pace_speed: float | None = None
     ) -> tuple[str, dict[str, Any]]:
-        """The ``(mode, params)`` to query from base state ``state (13,)``; ``first`` at the episode's start."""
+        """The ``(mode, params)`` to query from base state ``state (13,)``; ``first`` at the episode's start;
+        ``pace_speed`` [m/s] the episode's commanded pace speed where a curriculum drew one (None: the
+        config's; tasks without a pace ignore it)."""
 
     # ------------------------------------------------------- canonical queries
     def start_state(self, robot: Any, mode: str, params: Mapping[str, Any]) -> Array:

@@ -107,7 +107,7 @@ class DiveTask(Task):
         return qpos
 
     def next_command(
-        self, variant: Platform, state: Array, first: bool, config: Any, robot: Any
+        self, variant: Platform, state: Array, first: bool, config: Any, robot: Any, *, pace_speed: float | None = None
     ) -> tuple[str, dict[str, Any]]:
         if first:
             return "flip", {"direction": variant.direction, "h": variant.height}

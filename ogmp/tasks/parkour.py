@@ -81,7 +81,13 @@ class ParkourTask(Task):
             )
 
     def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Track:
-        return options.get("track") or Track.random(rng, config.track_length, **config.track_options)
+        """``options["track"]``, or a random track (the training env's with ``training_track_options``)."""
+        if options.get("track") is not None:
+            return options["track"]
+        track_options = dict(config.track_options)
+        if not config.test:
+            track_options.update(config.training_track_options)
+        return Track.random(rng, config.track_length, **track_options)
 
     def scene_boxes(self, variant: Track, config: Any) -> tuple[Array, float]:
         return track_boxes(variant)
@@ -98,12 +104,11 @@ class ParkourTask(Task):
         return qpos
 
     def next_command(
-        self, variant: Track, state: Array, first: bool, config: Any, robot: Any
+        self, variant: Track, state: Array, first: bool, config: Any, robot: Any, *, pace_speed: float | None = None
     ) -> tuple[str, dict[str, Any]]:
         com_x = state[0] + robot.com_offset_base[0]
-        return select_mode(
-            variant, com_x, pace_speed=config.pace_speed, horizon_time=config.horizon * config.control_dt
-        )
+        speed = config.pace_speed if pace_speed is None else pace_speed
+        return select_mode(variant, com_x, pace_speed=speed, horizon_time=config.horizon * config.control_dt)
 
     def query_cases(self, robot: Any, n_per_mode: int, rng: np.random.Generator, horizon: int = 30) -> list[QueryCase]:
         """Pace, jump and leap from the standing state; jumps and leaps on a track that matches them."""
