@@ -988,9 +988,10 @@ class TaskCore:
         if world.command is not None:
             mode, params = world.command
         else:
-            mode, params = self.task.next_command(
-                world.variant, state, world.ref is None, self.config, self.robot, pace_speed=world.pace_speed
-            )
+            # a drawn pace speed only where a curriculum drew one (a task written before it need not take it)
+            speed = {} if world.pace_speed is None else {"pace_speed": world.pace_speed}
+            first = world.ref is None
+            mode, params = self.task.next_command(world.variant, state, first, self.config, self.robot, **speed)
         self._install_reference(i, self.oracle.query(state, mode, params, terrain=terrain, feet_down=feet_down))
 
     def _install_reference(self, i: int, ref: Reference, joints: Array | None = None) -> None:
