@@ -274,6 +274,11 @@ def build_parser(
         help="parkour curriculum: the training env's tracks drawn with these Track.random options, e.g. "
         "kinds=flat or kinds=flat,block block_height=0.1,0.2 (the test env keeps the paper's tracks)",
     )  # fmt: skip
+    parser.add_argument(
+        "--encoder", default=None, metavar="FILE",
+        help="the mode command is this trained mode encoder's latent (an ogmp-encoder encoder.pt; the paper's "
+        "parkour observes it), instead of the one-hot mode and its parameters; the run keeps a copy",
+    )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
@@ -345,6 +350,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
             **dict(args.reward),
             **({} if args.pace_speeds is None else {"pace_speeds": tuple(args.pace_speeds)}),
             **({"training_track_options": dict(args.track)} if args.track else {}),
+            **({} if args.encoder is None else {"encoder": args.encoder}),
         },
     )
     if not args.paper:

@@ -363,6 +363,8 @@ class TaskConfig:
                 f"transition_grace: expected (before, after) non-negative control steps, got {self.transition_grace!r}"
             )
         object.__setattr__(self, "transition_grace", grace)
+        if self.encoder is not None and not pathlib.Path(self.encoder).is_file():
+            raise ValueError(f"encoder: no mode encoder file (ogmp-encoder's encoder.pt) at {self.encoder!r}")
         if self.robot_file is not None and not pathlib.Path(self.robot_file).is_file():
             raise ValueError(f"robot_file: no MJCF file at {self.robot_file!r}")
         if not math.isfinite(self.min_reward):

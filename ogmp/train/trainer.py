@@ -35,6 +35,8 @@ from ogmp.train.rsl_env import RslVecEnv
 PRIOR_FILE = "action_prior.npz"
 #: the name of a run's own copy of its recorded RSI states (TrainConfig.rsi_states)
 STATES_FILE = "rsi_states.npz"
+#: the name of a run's own copy of its mode encoder (TaskConfig.encoder, through env_overrides)
+ENCODER_FILE = "encoder.pt"
 
 __all__ = [
     "EvalResult",
@@ -469,8 +471,8 @@ def _read_config(run_dir: pathlib.Path, **overrides: Any) -> TrainConfig:
 def write_run_setup(
     cfg: TrainConfig, run_dir: pathlib.Path, *, resume: bool = False, command: str | None = None
 ) -> None:
-    """Create ``run_dir`` with the run's ``config.json`` (and its copies of the action prior and recorded
-    states) unless ``resume``, and its ``command.txt`` (a resume appends its command)."""
+    """Create ``run_dir`` with the run's ``config.json`` (and its copies of the action prior, the recorded
+    states and the mode encoder) unless ``resume``, and its ``command.txt`` (a resume appends its command)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     if not resume:
         saved = asdict(cfg)
@@ -481,6 +483,12 @@ def write_run_setup(
                 if pathlib.Path(source).resolve() != copy.resolve():
                     write_atomic(copy, lambda tmp, source=source: shutil.copyfile(source, tmp))
                 saved[key] = name
+        encoder = cfg.env_overrides.get("encoder")
+        if encoder is not None:  # the mode encoder too (a shipped policy's folder gets it the same way)
+            copy = run_dir / ENCODER_FILE
+            if pathlib.Path(encoder).resolve() != copy.resolve():
+                write_atomic(copy, lambda tmp: shutil.copyfile(encoder, tmp))
+            saved["env_overrides"] = {**saved["env_overrides"], "encoder": ENCODER_FILE}
         write_json(run_dir / "config.json", saved)
     if command:
         before = (run_dir / "command.txt").read_text() if resume and (run_dir / "command.txt").is_file() else ""

@@ -281,3 +281,39 @@ def test_the_reward_bound_of_eq12_is_an_option_and_the_papers_by_default():
     assert TrainConfig(min_reward=-100.0).task_config().min_reward == -100.0
     with pytest.raises(ValueError, match="min_reward"):
         TrainConfig(min_reward=float("nan")).task_config()
+
+
+def test_a_parkour_run_observes_its_encoders_latent_keeps_a_copy_and_ships_it(tmp_path):
+    """``ogmp-train --encoder FILE``: the mode command is the encoder's 2-D latent (the paper's parkour
+    observation), the run keeps its own copy (config.json names it relative to the run), so evaluation and
+    shipping work after the original is gone; the shipped folder carries it too."""
+    import shutil
+
+    from ogmp.encoder import EncoderConfig, build_dataset, load_encoder, save_encoder, train_encoder
+    from ogmp.envs.core import TaskCore
+    from ogmp.oracles import make_oracle
+    from ogmp.train.shipping import ship_policy
+    from ogmp.train.trainer import ENCODER_FILE, _read_config
+
+    dataset = build_dataset("parkour", make_oracle("prev"), n_variants=2, n_states=1)
+    trained, _ = train_encoder(dataset, EncoderConfig(epochs=2, latent=2))
+    original = save_encoder(tmp_path / "elsewhere.pt", trained)
+    run = tmp_path / "run"
+    train_main([
+        *("--task", "parkour", "--num-envs", "2", "--mini-batches", "1", "--steps-per-env", "4", "--iterations", "1"),
+        *("--encoder", str(original), "--eval-episodes", "0", "--run-dir", str(run)),
+    ])  # fmt: skip
+    shutil.move(original, tmp_path / "gone.pt")
+    assert json.loads((run / "config.json").read_text())["env_overrides"]["encoder"] == ENCODER_FILE
+    config = _read_config(run).task_config()
+    assert config.encoder == str(run / ENCODER_FILE)
+    core = TaskCore(config.as_test(), 1, nthread=0)
+    core.reset_world(0, seed=0)
+    mode = dict(core.layout)["mode"]
+    latent = load_encoder(tmp_path / "gone.pt").encode(core.worlds[0].ref)
+    assert latent.shape == (2,) and mode.stop - mode.start == 2
+    np.testing.assert_allclose(core.observations()[0][mode], latent, rtol=1e-5)
+    eval_main(["--run-dir", str(run), "--episodes", "2", "--num-envs", "2"])
+    shipped = ship_policy(run, "tiny", episodes=2, root=tmp_path / "policies")
+    assert json.loads((shipped / "config.json").read_text())["env_overrides"]["encoder"] == ENCODER_FILE
+    assert _read_config(shipped).task_config().encoder == str(shipped / ENCODER_FILE)
