@@ -27,6 +27,9 @@ def test_training_episodes_pace_at_drawn_speeds_on_flat_tracks_and_the_test_env_
     test_modes, test_tracks = _first_commands(config.as_test(), 8)
     assert all(m.params.get("v", 1.0) == pytest.approx(1.0) for m in test_modes if m.mode == "pace")
     assert {e.kind for t in test_tracks for e in t.elements} == {"flat", "block", "gap"}
+    # on flat test tracks (track_options apply to both envs) every first command is the paper's 1 m/s pace
+    flat_test = TaskConfig.parkour(pace_speeds=(0.2, 0.6), track_options={"kinds": ("flat",)}).as_test()
+    assert [(m.mode, m.params["v"]) for m in _first_commands(flat_test, 4)[0]] == [("pace", 1.0)] * 4
     # the curriculum leaves the test env exactly the plain config's: same tracks, same commands (no extra draw)
     plain_modes, plain_tracks = _first_commands(TaskConfig.parkour().as_test(), 8)
     assert plain_tracks == test_tracks
