@@ -477,22 +477,24 @@ def write_run_setup(
     if not resume:
         saved = asdict(cfg)
         for key, name in (("action_prior", PRIOR_FILE), ("rsi_states", STATES_FILE)):  # the run keeps copies
-            source = getattr(cfg, key)
-            if source is not None:
-                copy = run_dir / name
-                if pathlib.Path(source).resolve() != copy.resolve():
-                    write_atomic(copy, lambda tmp, source=source: shutil.copyfile(source, tmp))
-                saved[key] = name
+            if getattr(cfg, key) is not None:
+                saved[key] = _keep_copy(getattr(cfg, key), run_dir, name)
         encoder = cfg.env_overrides.get("encoder")
         if encoder is not None:  # the mode encoder too (a shipped policy's folder gets it the same way)
-            copy = run_dir / ENCODER_FILE
-            if pathlib.Path(encoder).resolve() != copy.resolve():
-                write_atomic(copy, lambda tmp: shutil.copyfile(encoder, tmp))
-            saved["env_overrides"] = {**saved["env_overrides"], "encoder": ENCODER_FILE}
+            saved["env_overrides"] = {**saved["env_overrides"], "encoder": _keep_copy(encoder, run_dir, ENCODER_FILE)}
         write_json(run_dir / "config.json", saved)
     if command:
         before = (run_dir / "command.txt").read_text() if resume and (run_dir / "command.txt").is_file() else ""
         write_text(run_dir / "command.txt", before + command + "\n")
+
+
+def _keep_copy(source: str, run_dir: pathlib.Path, name: str) -> str:
+    """Copy file ``source`` to ``run_dir / name`` (atomically; nothing if it is that file already) and
+    return ``name``, the run's own reference to it in ``config.json``."""
+    copy = run_dir / name
+    if pathlib.Path(source).resolve() != copy.resolve():
+        write_atomic(copy, lambda tmp: shutil.copyfile(source, tmp))
+    return name
 
 
 def _load_checkpoint(runner: OnPolicyRunner, path: pathlib.Path, **kwargs: Any) -> None:
