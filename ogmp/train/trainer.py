@@ -336,7 +336,7 @@ def ppo_config(cfg: TrainConfig) -> dict[str, Any]:
         "save_interval": cfg.save_interval,
         "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
         "algorithm": {
-            "class_name": "PPO",
+            "class_name": "ogmp.train.ppo:MirrorPPO",  # rsl_rl's PPO; its augmentation skips a logging pass
             "num_learning_epochs": cfg.epochs,
             "num_mini_batches": cfg.mini_batches,
             "clip_param": 0.2,

@@ -41,6 +41,45 @@ def test_symmetry_appends_mirrored_samples_and_needs_a_feed_forward_learner():
         TrainConfig(policy="mlp", symmetry="mirror")
 
 
+def test_the_logged_mirror_loss_under_augmentation_is_rsl_rls_without_its_second_actor_pass():
+    """Under augmentation alone the mirror loss is logged from the PPO step's own forward over the augmented
+    batch: the value rsl_rl's extra pass computes, with no gradient, and no actor call of its own; with the
+    mirror loss in the objective it is rsl_rl's (differentiable) loss."""
+    from types import SimpleNamespace
+
+    from rsl_rl.extensions import Symmetry
+
+    from ogmp.train import TrainConfig, ppo_config
+    from ogmp.train.ppo import MirrorPPO, ReusedForwardSymmetry
+    from ogmp.train.rsl_env import RslVecEnv
+    from ogmp.train.trainer import _make_env, _mirror_batch
+
+    cfg = TrainConfig(policy="mlp", mlp_hidden=(16, 16), history=1, symmetry="augment", num_envs=3, mini_batches=1)
+    env = RslVecEnv(_make_env(cfg), seed=0)
+    for _ in range(3):  # states that differ from their mirrors
+        env.step(0.3 * torch.randn(3, env.num_actions))
+    obs = env.get_observations()
+    ppo = MirrorPPO.construct_algorithm(obs, env, ppo_config(cfg), "cpu")
+    assert isinstance(ppo.symmetry, ReusedForwardSymmetry)
+    augmented, _ = _mirror_batch(env, obs, None)
+    batch = SimpleNamespace(observations=augmented)
+    ppo.actor(augmented, stochastic_output=True)  # the PPO step's forward over the augmented batch
+    expected = Symmetry.compute_loss(ppo.symmetry, ppo.actor, batch, 3)  # rsl_rl's, with its own pass
+    calls = []
+    hook = ppo.actor.register_forward_hook(lambda *args: calls.append(1))
+    try:
+        logged = ppo.symmetry.compute_loss(ppo.actor, batch, 3)
+    finally:
+        hook.remove()
+    assert calls == [] and not logged.requires_grad
+    assert float(expected) > 1e-6
+    torch.testing.assert_close(logged, expected)
+    loss_cfg = TrainConfig(**{**cfg.__dict__, "symmetry": "both"})
+    ppo = MirrorPPO.construct_algorithm(obs, env, ppo_config(loss_cfg), "cpu")
+    ppo.actor(augmented, stochastic_output=True)
+    assert ppo.symmetry.compute_loss(ppo.actor, batch, 3).requires_grad  # in the objective: rsl_rl's own
+
+
 def test_a_skills_run_trains_records_its_progress_and_ships_with_a_model_card(tmp_path, capsys):
     from ogmp.policies import policy_dir
     from ogmp.train.pipeline import InferencePipeline
