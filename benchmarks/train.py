@@ -26,7 +26,9 @@ share of the time. Usage::
         [--shipped dive]
 
 ``--shipped NAME`` adds a row that trains with the shipped policy's own configuration (``ogmp/policies``):
-the setup whose throughput the skills issue's goal is about.
+the setup whose throughput the skills issue's goal is about; and, before it, the same configuration with
+rsl_rl's own ``PPO`` class in place of :class:`ogmp.train.ppo.MirrorPPO` (whose augmentation-only update
+skips rsl_rl's logging pass of the actor), the baseline of that saving in the same run.
 """
 
 from __future__ import annotations
@@ -36,12 +38,15 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import contextlib
 import tempfile
 import time
+from collections.abc import Iterator
 
 from rsl_rl.algorithms import PPO
 from rsl_rl.runners import OnPolicyRunner
 
+import ogmp.train.trainer as trainer
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.train import TrainConfig, train
 
@@ -83,8 +88,26 @@ SKILL_ROWS = [
 ]
 
 
-def measure(worlds: int, steps_per_env: int, iterations: int, **overrides) -> dict[str, float]:
-    """Time ``iterations`` of dive training (preview oracle) with ``TrainConfig`` ``overrides``."""
+@contextlib.contextmanager
+def algorithm_class(name: str | None) -> Iterator[None]:
+    """Within the block, runs train with the PPO class ``name`` (rsl_rl's ``class_name``; None: ogmp's own)."""
+    original = trainer.ppo_config
+    if name is not None:
+        trainer.ppo_config = lambda cfg: {
+            **original(cfg),
+            "algorithm": {**original(cfg)["algorithm"], "class_name": name},
+        }
+    try:
+        yield
+    finally:
+        trainer.ppo_config = original
+
+
+def measure(
+    worlds: int, steps_per_env: int, iterations: int, algorithm: str | None = None, **overrides
+) -> dict[str, float]:
+    """Time ``iterations`` of dive training (preview oracle) with ``TrainConfig`` ``overrides`` (and the PPO
+    class ``algorithm``, by default ogmp's)."""
     cfg = TrainConfig(
         **{
             "task": "dive",
@@ -97,9 +120,10 @@ def measure(worlds: int, steps_per_env: int, iterations: int, **overrides) -> di
             **overrides,
         }
     )
-    with tempfile.TemporaryDirectory() as run_dir:
+    with tempfile.TemporaryDirectory() as run_dir, algorithm_class(algorithm):
         train(TrainConfig(**{**cfg.__dict__, "iterations": 1}), run_dir)  # warm-up: compile, caches
     with (
+        algorithm_class(algorithm),
         tempfile.TemporaryDirectory() as run_dir,
         Clock(OnPolicyRunner, "learn") as loop,
         Clock(BipedTaskVectorEnv, "step") as env,
@@ -138,7 +162,11 @@ def main() -> None:
     )  # fmt: skip
     args = parser.parse_args()
     rows = ROWS + (SKILL_ROWS if args.skills else [])
-    rows += [(f"shipped {name}", shipped_config(name)) for name in args.shipped]
+    for name in args.shipped:
+        rows += [
+            (f"{name} rsl PPO", {**shipped_config(name), "algorithm": "PPO"}),
+            (f"shipped {name}", shipped_config(name)),
+        ]
     print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches; LSTM 2×128 or MLP 256×256")
     print(
         f"{'worlds':>6} {'steps/env':>9} {'update':>13} {'env rate':>9} {'training':>9} {'ratio':>6} "
