@@ -79,6 +79,14 @@ TUCK_RELEASE = 2
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample", "momentum_scale", "record")
 
 
+def _number_pair(value: Any) -> tuple[float, float] | None:
+    """``value`` as ``(low, high)`` floats if it is a list or tuple of two finite real numbers (no bools), else
+    None: the shape check of TaskConfig's range fields, each of which then checks its own bounds."""
+    pair = tuple(value) if isinstance(value, list | tuple) else ()
+    real = all(isinstance(v, int | float | np.number) and not isinstance(v, bool) and math.isfinite(v) for v in pair)
+    return (float(pair[0]), float(pair[1])) if len(pair) == 2 and real else None
+
+
 def discrete_code(index: int, n_choices: int) -> float:
     """The mode command's code of a discrete parameter's ``index``-th of ``n_choices`` choices: spread
     evenly over [−1, 1]."""
@@ -333,27 +341,19 @@ class TaskConfig:
             isinstance(self.rsi_steps, int) and not isinstance(self.rsi_steps, bool) and self.rsi_steps >= 1
         ):
             raise ValueError(f"rsi_steps: must be a positive integer of control steps or None, got {self.rsi_steps!r}")
-        window = tuple(self.rsi_window) if isinstance(self.rsi_window, list | tuple) else ()
-        if (
-            len(window) != 2
-            or not all(isinstance(w, int | float) and not isinstance(w, bool) for w in window)
-            or not (0.0 <= window[0] < window[1] <= 1.0)
-        ):
+        window = _number_pair(self.rsi_window)
+        if window is None or not (0.0 <= window[0] < window[1] <= 1.0):
             raise ValueError(
                 f"rsi_window: expected (low, high) fractions of the RSI span with 0 <= low < high <= 1, "
                 f"got {self.rsi_window!r}"
             )
-        object.__setattr__(self, "rsi_window", (float(window[0]), float(window[1])))
-        scale = tuple(self.rsi_momentum_scale) if isinstance(self.rsi_momentum_scale, list | tuple) else ()
-        if (
-            len(scale) != 2
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in scale)
-            or not (0.0 <= scale[0] <= scale[1])
-        ):
+        object.__setattr__(self, "rsi_window", window)
+        scale = _number_pair(self.rsi_momentum_scale)
+        if scale is None or not (0.0 <= scale[0] <= scale[1]):
             raise ValueError(
                 f"rsi_momentum_scale: expected (low, high) with 0 <= low <= high, got {self.rsi_momentum_scale!r}"
             )
-        object.__setattr__(self, "rsi_momentum_scale", (float(scale[0]), float(scale[1])))
+        object.__setattr__(self, "rsi_momentum_scale", scale)
         reuse = self.rsi_reuse
         if not (isinstance(reuse, int) and not isinstance(reuse, bool) and reuse >= 0):
             raise ValueError(f"rsi_reuse: must be a non-negative integer of episodes, got {self.rsi_reuse!r}")
@@ -369,22 +369,20 @@ class TaskConfig:
             raise ValueError(f"robot_file: no MJCF file at {self.robot_file!r}")
         if not math.isfinite(self.min_reward):
             raise ValueError(f"min_reward: must be finite, got {self.min_reward!r}")
-        heights = tuple(self.platform_heights) if isinstance(self.platform_heights, list | tuple) else ()
-        valid = all(isinstance(h, int | float) and math.isfinite(h) and h > 0 for h in heights)
-        if len(heights) != 2 or not valid or heights[0] > heights[1]:
+        heights = _number_pair(self.platform_heights)
+        if heights is None or not (0.0 < heights[0] <= heights[1]):
             raise ValueError(
                 f"platform_heights: expected (low, high) [m] with 0 < low <= high, got {self.platform_heights!r}"
             )
-        object.__setattr__(self, "platform_heights", (float(heights[0]), float(heights[1])))
+        object.__setattr__(self, "platform_heights", heights)
         if self.pace_speeds is not None:
-            speeds = tuple(self.pace_speeds) if isinstance(self.pace_speeds, list | tuple) else ()
-            valid = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in speeds)
-            if len(speeds) != 2 or not valid or not (0.0 <= speeds[0] <= speeds[1]) or self.task != "parkour":
+            speeds = _number_pair(self.pace_speeds)
+            if speeds is None or not (0.0 <= speeds[0] <= speeds[1]) or self.task != "parkour":
                 raise ValueError(
                     f"pace_speeds: expected (low, high) [m/s] with 0 <= low <= high, for parkour "
                     f"(task {self.task!r}), got {self.pace_speeds!r}"
                 )
-            object.__setattr__(self, "pace_speeds", (float(speeds[0]), float(speeds[1])))
+            object.__setattr__(self, "pace_speeds", speeds)
         if not isinstance(self.training_track_options, dict):
             raise ValueError(
                 "training_track_options: expected a dict of Track.random's options, "

@@ -96,7 +96,7 @@ def test_the_test_env_keeps_the_papers_platforms_whatever_the_training_range():
 @pytest.mark.parametrize(
     ("field", "value"),
     [("action_offset", "residual"), ("platform_heights", (1.5, 1.0)), ("platform_heights", (0.0, 1.0)),
-     ("platform_heights", (1.0,)), ("platform_heights", (1.0, float("nan")))],
+     ("platform_heights", (1.0,)), ("platform_heights", (1.0, float("nan"))), ("platform_heights", (True, 1.5))],
 )  # fmt: skip
 def test_bad_offset_and_heights_are_named(field, value):
     with pytest.raises(ValueError, match=field):
