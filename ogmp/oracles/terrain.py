@@ -174,11 +174,12 @@ class Track:
                   "block_height": block_height}  # fmt: skip
         for name, span in ranges.items():
             pair = tuple(span) if isinstance(span, list | tuple) else ()
-            if len(pair) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in pair) \
-                    or not (0 < pair[0] <= pair[1]):  # fmt: skip
+            real = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in pair)
+            if len(pair) != 2 or not real or not (0 < pair[0] <= pair[1]):
                 raise ValueError(f"{name}: expected (low, high) [m] with 0 < low <= high, got {span!r}")
         for name, value in (("gap_depth", gap_depth), ("start_flat", start_flat)):
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            real = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+            if not (real and value > 0):
                 raise ValueError(f"{name}: expected a positive number of metres, got {value!r}")
         elements = [TrackElement("flat", start_flat)]
         total = start_flat

@@ -108,7 +108,8 @@ def test_random_track_is_seeded():
 
 def test_random_track_draws_only_the_kinds_asked_for_and_names_bad_options():
     """``kinds`` restricts the elements (a flat-only track has height 0 everywhere); an unknown kind, a range
-    that is not (low, high) or a non-positive depth is refused by name (an unknown kind used to become a block)."""
+    that is not (low, high) of real numbers (a bool is not one) or a non-positive depth is refused by name (an
+    unknown kind used to become a block)."""
     for seed in range(5):
         track = Track.random(np.random.default_rng(seed), 4.0, kinds=("flat",))
         assert {e.kind for e in track.elements} == {"flat"} and track.length >= 4.0
@@ -117,7 +118,8 @@ def test_random_track_draws_only_the_kinds_asked_for_and_names_bad_options():
         assert all(0.1 <= e.height <= 0.12 for e in blocks.elements if e.kind == "block")
     for bad, field in [({"kinds": ("wall",)}, "kinds"), ({"kinds": ()}, "kinds"), ({"kinds": "flat"}, "kinds"),
                        ({"block_height": (0.3,)}, "block_height"), ({"gap_length": (0.3, 0.2)}, "gap_length"),
-                       ({"gap_depth": -0.5}, "gap_depth")]:  # fmt: skip
+                       ({"gap_depth": -0.5}, "gap_depth"), ({"block_height": (True, 0.3)}, "block_height"),
+                       ({"gap_depth": True}, "gap_depth")]:  # fmt: skip
         with pytest.raises(ValueError, match=field):
             Track.random(np.random.default_rng(0), 3.0, **bad)
 
