@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ogmp.envs.core import TaskConfig
+from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.envs.scene import Scene
 from ogmp.oracles import Reference, Track, select_mode
 from ogmp.tasks import get_task
@@ -60,8 +60,9 @@ def replay_reference(
 ) -> ReplayReport:
     """Replay ``reference`` kinematically in the scene of ``task``'s ``variant`` (a track, a platform).
 
-    ``joints (nu,)`` [rad] poses the legs (default the nominal pose); ``config`` gives the scene's
-    settings (default the task's training configuration)."""
+    ``joints`` [rad] poses the legs: ``(nu,)`` at every sample or ``(n+1, nu)`` per sample (e.g. a policy
+    env's reference leg pose, :meth:`TaskCore.reference_joints`); default the nominal pose. ``config`` gives
+    the scene's settings (default the task's training configuration)."""
     spec = get_task(task)
     config = config if config is not None else TaskConfig.for_task(task)
     scene = Scene(max_boxes=spec.max_boxes, timestep=config.timestep)
@@ -70,15 +71,21 @@ def replay_reference(
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("nominal").id)
     qpos = data.qpos.copy()
+    n1, nj = len(reference.t), model.nq - 7
+    poses = np.broadcast_to(qpos[7:], (n1, nj))
     if joints is not None:
         pose = np.asarray(joints, dtype=float)
-        if pose.shape != (model.nq - 7,) or not np.isfinite(pose).all():
-            raise ValueError(f"joints: expected {model.nq - 7} finite joint angles [rad], got {pose.tolist()}")
-        qpos[7:] = pose
+        if pose.shape not in ((nj,), (n1, nj)) or not np.isfinite(pose).all():
+            raise ValueError(
+                f"joints: expected {nj} finite joint angles [rad], or {n1} rows of them (one per sample), "
+                f"got shape {pose.shape}"
+            )
+        poses = np.broadcast_to(pose, (n1, nj))
     touch = scene.touch_sensor_slice
     contact, bodies = [], []
-    for k in range(len(reference.t)):
+    for k in range(n1):
         data.qpos[:] = qpos
+        data.qpos[7:] = poses[k]
         data.qpos[0:3] = reference.position[k]
         data.qpos[3:7] = reference.quaternion[k]
         data.qvel[:] = 0.0
@@ -91,12 +98,20 @@ def replay_reference(
 
 
 def replay_track_queries(
-    oracle: Any, tracks: int, *, seed: int = 0, length: float = 3.0, queries: int = 12
+    oracle: Any, tracks: int, *, seed: int = 0, length: float = 3.0, queries: int = 12, leg_pose: str = "nominal"
 ) -> dict[str, tuple[int, int, int, int]]:
     """Chain ``oracle``'s queries along ``tracks`` seeded random parkour tracks (``length`` m; each query
     from the previous reference's end state, the mode from :func:`ogmp.oracles.select_mode`, at most
-    ``queries`` per track) and replay every reference in the parkour scene. Per mode: (samples with a
-    non-foot body in contact, samples, flight samples in contact, flight samples)."""
+    ``queries`` per track) and replay every reference in the parkour scene, the legs at the nominal pose
+    (``leg_pose`` "nominal") or at the leg pose a policy env with ``action_offset`` "reference" gives the
+    reference (``leg_pose`` "reference": :meth:`TaskCore.reference_joints`, the stance legs bent to the
+    planned CoM height). Per mode: (samples with a non-foot body in contact, samples, flight samples in
+    contact, flight samples)."""
+    if leg_pose not in ("nominal", "reference"):
+        raise ValueError(f"leg_pose: expected 'nominal' or 'reference', got {leg_pose!r}")
+    core = None
+    if leg_pose == "reference":
+        core = TaskCore(TaskConfig(task="parkour", action_offset="reference"), 1)
     rng = np.random.default_rng(seed)
     counts: dict[str, list[int]] = {}
     com_x = float(oracle.robot.com_offset_base[0])
@@ -106,7 +121,8 @@ def replay_track_queries(
         for _ in range(queries):
             mode, params = select_mode(track, state[0] + com_x)
             ref = oracle.query(state, mode, params, terrain=track)
-            report = replay_reference(ref, "parkour", track)
+            joints = None if core is None else core.reference_joints(ref, 0)
+            report = replay_reference(ref, "parkour", track, joints=joints)
             c = counts.setdefault(mode, [0, 0, 0, 0])
             c[0] += report.contacts
             c[1] += len(report.contact)

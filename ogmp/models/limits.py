@@ -10,6 +10,8 @@
   Jacobian (``τ = Jᵀ f``).
 * :func:`force_profile` and :func:`landing_limit`: that bound over the legs' extension, and the fastest
   vertical touchdown (the highest drop) the legs can stop within their stroke without saturating.
+* :func:`com_offset`: the CoM relative to the base at any configuration (the envelope of a bent-leg pose is
+  taken from its own CoM).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ __all__ = [
     "BodyEnvelope",
     "ForceProfile",
     "body_envelope",
+    "com_offset",
     "foot_force_bounds",
     "force_profile",
     "joint_torque_limits",
@@ -90,6 +93,19 @@ def body_envelope(robot: RobotModel, q: ArrayLike | None = None) -> BodyEnvelope
     if key not in _ENVELOPES:
         _ENVELOPES[key] = _derive_envelope(robot, q)
     return _ENVELOPES[key]
+
+
+def com_offset(robot: RobotModel, q: ArrayLike) -> Array:
+    """The CoM minus the base origin (3,) [m], base-frame axes, at configuration ``q`` (Pinocchio order)."""
+    model, _ = _geometry(robot)
+    data = model.createData()
+    q = np.asarray(q, dtype=float)
+    if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"q: expected {model.nq} finite values (Pinocchio order), got shape {q.shape}")
+    com = np.array(pin.centerOfMass(model, data, q))
+    pin.framesForwardKinematics(model, data, q)
+    base = data.oMi[1]
+    return np.array(base.rotation).T @ (com - np.array(base.translation))
 
 
 def _derive_envelope(robot: RobotModel, q: Array) -> BodyEnvelope:

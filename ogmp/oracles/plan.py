@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ogmp.models.limits import body_envelope, foot_force_bounds
+from ogmp.models.limits import body_envelope, com_offset, foot_force_bounds, leg_configuration
 from ogmp.models.srb import GRAVITY
 from ogmp.oracles import kernels
 from ogmp.oracles.modes import FLIP_VECTORS, ModeCommand
@@ -37,6 +37,12 @@ if TYPE_CHECKING:
 Array = NDArray[np.float64]
 
 __all__ = ["ModePlan", "ModeTiming", "build_plan", "momentum_about_feet"]
+
+
+#: ModeTiming's fields that name a choice (strings), not a number
+_CHOICE_FIELDS = (
+    "flip_schedule", "hop_profile", "flip_landing_feet", "flip_travel", "hop_touchdown",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,19 @@ class ModeTiming:
     hop_clearance: float = 0.03  # m, the envelope's margin above the terrain in flight and landing
     hop_max_raise: float = 0.3  # m
     hop_max_shift: float = 0.4  # m
+    # where a hop touches down: "extended" (the default: the CoM hop_extension above standing on the
+    # landing surface, legs extended, and the apex the jump's clearance above the higher of the take-off
+    # and landing heights, both extended) or "crouched" (the CoM hop_touchdown_crouch below standing, the
+    # legs bent, and the apex that clearance above the higher of the extended take-off and the crouched
+    # touchdown: a jump onto a block need not lift the CoM to the block's standing height + extension;
+    # the landing stroke then bends the legs further and the recovery stands them up). Only hops that land
+    # higher than they take off crouch; the others touch down extended, to stop their fall over the stroke
+    # (a leap's crouched touchdown left the next pace's calves in the ground)
+    hop_touchdown: str = "extended"
+    hop_touchdown_crouch: float = 0.1  # m
+    # s: before a touchdown the legs reach for it (the envelope there is the touchdown's leg pose; a policy
+    # env's leg pose reaches for a touchdown 4 control steps before it, TaskCore's LANDING_REACH)
+    hop_reach_time: float = 0.12
     settle_time: float = 0.5  # s, time to stop and reach the nominal height
     # m, CoM above its standing height that makes a query state airborne (above the legs' extension at
     # take-off and touchdown, flip_extension and hop_extension, which are stance states)
@@ -135,8 +154,10 @@ class ModeTiming:
             raise ValueError(f"timing.flip_landing_feet: expected 'com' or 'momentum', got {self.flip_landing_feet!r}")
         if self.flip_travel not in ("push", "stance"):
             raise ValueError(f"timing.flip_travel: expected 'push' or 'stance', got {self.flip_travel!r}")
+        if self.hop_touchdown not in ("extended", "crouched"):
+            raise ValueError(f"timing.hop_touchdown: expected 'extended' or 'crouched', got {self.hop_touchdown!r}")
         for name, value in self.__dict__.items():
-            if name in ("flip_schedule", "hop_profile", "flip_landing_feet", "flip_travel"):
+            if name in _CHOICE_FIELDS:
                 continue
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"timing.{name}: must be a finite non-negative number, got {value!r}")
@@ -451,6 +472,8 @@ def hop_keep_out(
     n: int,
     yaw: float,
     reach: float = 0.15,
+    *,
+    dt: float,
 ) -> tuple[NDArray[np.int64], Array, Array] | None:
     """The half-spaces of a level body's flight samples over ``terrain``: at each flight sample within the
     horizon, the CoM's shifts along the heading (within ``reach`` m either way, on a 1 cm grid) for which
@@ -459,17 +482,23 @@ def hop_keep_out(
     where every shift clears, adds none. None without any."""
     cy, sy = math.cos(yaw), math.sin(yaw)
     normal = np.array([cy, sy, 0.0])
-    low = _lower_profile(robot)  # as world offsets at the heading:
-    ax, ay, az = low[:, 0] * cy - low[:, 1] * sy, low[:, 0] * sy + low[:, 1] * cy, low[:, 2]
     shifts = np.arange(-reach, reach + 1e-9, 0.01)
     flight = [k for k in range(1, min(n, len(pose) - 1) + 1) if not contact[k].any()]
     if not flight:
         return None
     ks = np.array(flight)
-    px = pose[ks, 0][:, None, None] + shifts[None, :, None] * cy + ax[None, None, :]
-    py = pose[ks, 1][:, None, None] + shifts[None, :, None] * sy + ay[None, None, :]
-    ground = terrain_height(terrain, px.ravel(), py.ravel()).reshape(px.shape)
-    margin = (pose[ks, 2][:, None, None] + az[None, None, :] - ground).min(axis=2)  # (nk, ns)
+    margin = np.empty((len(ks), len(shifts)))
+    reaching = _reaching_samples(contact, dt, timing, pose, terrain, robot)[ks]
+    for profile, rows in ((_lower_profile(robot), ~reaching), (_touchdown_profile(robot, timing), reaching)):
+        if not rows.any():
+            continue
+        # the profile as world offsets at the heading
+        ax, ay, az = profile[:, 0] * cy - profile[:, 1] * sy, profile[:, 0] * sy + profile[:, 1] * cy, profile[:, 2]
+        kr = ks[rows]
+        px = pose[kr, 0][:, None, None] + shifts[None, :, None] * cy + ax[None, None, :]
+        py = pose[kr, 1][:, None, None] + shifts[None, :, None] * sy + ay[None, None, :]
+        ground = terrain_height(terrain, px.ravel(), py.ravel()).reshape(px.shape)
+        margin[rows] = (pose[kr, 2][:, None, None] + az[None, None, :] - ground).min(axis=2)  # (nk, ns)
     ok = margin >= timing.hop_clearance
     centre = len(shifts) // 2
     ns = len(shifts)
@@ -488,6 +517,34 @@ def hop_keep_out(
     normals = np.concatenate([np.tile(normal, (int(below.sum()), 1)), np.tile(-normal, (int(above.sum()), 1))])
     bounds = np.concatenate([lower[below], -upper[above]])
     return steps, normals, bounds
+
+
+def _reaching_samples(
+    contact: NDArray[np.bool_], dt: float, timing: ModeTiming, pose: Array, terrain: Terrain, robot: RobotModel
+) -> NDArray[np.bool_]:
+    """Per sample of a contact schedule ``(m, n_feet)`` at ``dt`` [s]: whether it is a flight sample within
+    ``timing.hop_reach_time`` of a crouched touchdown (the demand's CoM, ``pose (m, 6)``, more than half of
+    ``hop_touchdown_crouch`` below standing over the terrain there), where the legs reach for it bent (a
+    flight still going at the last sample is taken to touch down at the next). All False unless
+    ``timing.hop_touchdown`` is "crouched"."""
+    airborne = ~np.asarray(contact, dtype=bool).any(axis=1)
+    reaching = np.zeros(len(airborne), dtype=bool)
+    if timing.hop_touchdown != "crouched":
+        return reaching
+    k = 0
+    while k < len(airborne):
+        if not airborne[k]:
+            k += 1
+            continue
+        end = k
+        while end + 1 < len(airborne) and airborne[end + 1]:
+            end += 1
+        td = min(end + 1, len(airborne) - 1)
+        ground = float(terrain_height(terrain, pose[td : td + 1, 0], pose[td : td + 1, 1])[0])
+        if pose[td, 2] - ground < robot.nominal_com_height - 0.5 * timing.hop_touchdown_crouch:
+            reaching[k : end + 1] = (end + 1 - np.arange(k, end + 1)) * dt < timing.hop_reach_time + 1e-9
+        k = end + 1
+    return reaching
 
 
 def reference_keep_out(
@@ -518,7 +575,7 @@ def reference_keep_out(
         return keep_out(robot, timing, pose, contact, n, R0, (top, (dx, dy), float(edge)))
     if terrain is None or type(terrain) is FlatTerrain:
         return None
-    return hop_keep_out(robot, timing, terrain, pose, contact, n, yaw)
+    return hop_keep_out(robot, timing, terrain, pose, contact, n, yaw, dt=ref.dt)
 
 
 def _eased(t0: float, t1: float, x0: float, x1: float, kind: str, samples: int = 12) -> list[tuple[float, float]]:
@@ -538,12 +595,13 @@ def _eased(t0: float, t1: float, x0: float, x1: float, kind: str, samples: int =
 class Hop:
     """A take-off stance, ballistic flight and landing along the heading: knots ``(t, x)`` of the travel
     ``along`` [m] and of the CoM height ``z`` [m] (absolute), the take-off time ``takeoff`` [s] and the
-    flight time ``flight`` [s]."""
+    flight time ``flight`` [s]; ``crouched`` whether it touches down crouched (``ModeTiming.hop_touchdown``)."""
 
     along: list[tuple[float, float]]
     z: list[tuple[float, float]]
     takeoff: float
     flight: float
+    crouched: bool = False
 
 
 def ballistic_hop(
@@ -558,24 +616,32 @@ def ballistic_hop(
     the take-off speed follows from the flight time."""
     g = GRAVITY
     stroke, e = timing.hop_push_stroke, timing.hop_extension
-    # the apex is given for standing heights: the legs' extension at take-off and touchdown raises it
-    z_apex = max(z_apex, z_to + 1e-3, z_land + 1e-3) + e
+    # a crouched touchdown only where the hop lands higher than it took off (onto a block: a short fall);
+    # a level or downward landing touches down extended, to stop its fall over the whole stroke
+    crouched = timing.hop_touchdown == "crouched" and z_land > z_to + 0.01
+    # the apex is given for standing heights: the legs' extension at take-off and touchdown raises it (a
+    # crouched touchdown: the apex clears the extended take-off and the crouched touchdown instead)
+    clearance = max(z_apex - max(z_to, z_land), 1e-3)
+    td_offset = -timing.hop_touchdown_crouch if crouched else e
+    z_apex = max(z_to + e, z_land + td_offset) + clearance
     e_used = e
     for _ in range(8):  # the push's stroke and extension: a fixed point where the stance is too short
-        v_z = math.sqrt(2.0 * g * (z_apex - z_to - e_used))
+        v_z = math.sqrt(2.0 * g * max(z_apex - z_to - e_used, 1e-6))
         T_p = min(2.0 * stroke / max(v_z, 1e-6), 0.8 * T_s)
         e_used = min(e, 0.5 * v_z * T_p)
     z_off, z_low = z_to + e_used, z_to + e_used - 0.5 * v_z * T_p
-    z_td = z_land + e_used
+    z_td = z_land + (td_offset if crouched else e_used)
     t_fl = v_z / g + math.sqrt(2.0 * max(z_apex - z_td, 0.0) / g)
     if dt > 0:  # take-off and touchdown on control steps (a transition inside a step is no step's to make)
         T_s = math.ceil(T_s / dt - 1e-9) * dt
         t_fl = math.ceil(t_fl / dt - 1e-9) * dt
-        v_z = (z_land - z_to + 0.5 * g * t_fl * t_fl) / t_fl
-        for _ in range(8):
+        for _ in range(8):  # the take-off speed that flies from the take-off to the touchdown height in t_fl
+            z_td = z_land + (td_offset if crouched else e_used)
+            v_z = (z_td - z_to - e_used + 0.5 * g * t_fl * t_fl) / t_fl
             T_p = min(2.0 * stroke / max(v_z, 1e-6), 0.8 * T_s)
             e_used = min(e, 0.5 * v_z * T_p)
-        z_off, z_low, z_td = z_to + e_used, z_to + e_used - 0.5 * v_z * T_p, z_land + e_used
+        z_off, z_low = z_to + e_used, z_to + e_used - 0.5 * v_z * T_p
+        z_td = z_land + (td_offset if crouched else e_used)
     v_td = g * t_fl - v_z
     T_d = min(2.0 * timing.hop_landing_stroke / max(v_td, 1e-6), 0.2)
     s_a = v0 * (T_s - T_p) + 0.5 * v0 * T_p  # the approach's travel, and the push's at v0
@@ -594,37 +660,72 @@ def ballistic_hop(
     x_to = push[-1][1]
     along = [(0.0, 0.0), (T_s - T_p, x_p), *push, (t_td, x_to + v_h * t_fl)]
     along += _eased(t_td, t_td + T_d, x_to + v_h * t_fl, x_to + v_h * t_fl + 0.5 * v_h * T_d, "decelerate", 6)
-    return Hop(along, z, T_s, t_fl)
+    return Hop(along, z, T_s, t_fl, crouched)
 
 
 _PROFILES: dict[tuple, Array] = {}
 
 
-def _lower_profile(robot: RobotModel) -> Array:
+def _lower_profile(robot: RobotModel, pose: str = "nominal", crouch: float = 0.0) -> Array:
     """The body envelope's lowest point per 1 cm of its length ``(k, 3)`` [m, from the CoM, base frame]: what
-    a level body can touch first over a terrain that varies along the heading (a track's blocks and gaps)."""
-    key = (robot.source, robot.foot_names, np.asarray(robot.nominal_q).tobytes())
+    a level body can touch first over a terrain that varies along the heading (a track's blocks and gaps).
+    ``pose`` "nominal" (the nominal pose) or "crouch" (the legs bent to lower the base by ``crouch`` m with
+    the feet in place, :func:`ogmp.models.limits.leg_configuration`), each from its own CoM."""
+    key = (robot.source, robot.foot_names, np.asarray(robot.nominal_q).tobytes(), pose, round(crouch, 4))
     if key not in _PROFILES:
-        rel = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
+        if pose == "nominal":
+            rel = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
+        else:
+            q = leg_configuration(robot, -crouch)[0]
+            rel = body_envelope(robot, q).points - com_offset(robot, q)
         bins = np.round(rel[:, 0] / 0.01).astype(np.int64)
         order = np.lexsort((rel[:, 2], bins))
         _PROFILES[key] = rel[order[np.r_[True, bins[order][1:] != bins[order][:-1]]]]
     return _PROFILES[key]
 
 
-def _hop_margin(robot: RobotModel, terrain: Terrain, com0: Array, yaw: float, hop: Hop, dt: float) -> float:
+def _touchdown_profile(robot: RobotModel, timing: ModeTiming) -> Array:
+    """The envelope profile (:func:`_lower_profile`) of the legs reaching for a hop's touchdown: the nominal
+    pose, or the crouched touchdown's bent legs."""
+    if timing.hop_touchdown == "crouched" and timing.hop_touchdown_crouch > 0:
+        return _lower_profile(robot, "crouch", timing.hop_touchdown_crouch)
+    return _lower_profile(robot)
+
+
+def _hop_margin(
+    robot: RobotModel, timing: ModeTiming, terrain: Terrain, com0: Array, yaw: float, hop: Hop, dt: float
+) -> float:
     """The least height [m] of the body envelope (level, at the heading) above the terrain under it, over
-    the hop's flight and landing (from take-off to the end of its knots)."""
-    low = _lower_profile(robot)
-    cy, sy = math.cos(yaw), math.sin(yaw)
+    the hop's flight and landing (from take-off to the end of its knots). For a crouched touchdown
+    (``hop.crouched``), the legs reaching for the touchdown (its last ``hop_reach_time``) have the crouched pose and
+    must only stay out of the terrain (their shins are a few cm over the soles: the margin counts
+    ``hop_clearance`` more), and the stance after the touchdown, on the surface the feet were planned on
+    (checked by :func:`clear_hop`), is not checked."""
     t1 = max(hop.along[-1][0], hop.z[-1][0])
     t = np.arange(hop.takeoff, t1 + 1e-9, 0.5 * dt)
     ta, xa = np.array(hop.along).T
     tz, za = np.array(hop.z).T
     a = np.interp(t, ta, xa)
     z = np.interp(t, tz, za)
-    px = com0[0] + a[:, None] * cy + low[None, :, 0] * cy - low[None, :, 1] * sy
-    py = com0[1] + a[:, None] * sy + low[None, :, 0] * sy + low[None, :, 1] * cy
+    if not hop.crouched:
+        return _profile_margin(_lower_profile(robot), terrain, com0, yaw, a, z)
+    since = t - hop.takeoff
+    reaching = (since > hop.flight - timing.hop_reach_time + 1e-9) & (since <= hop.flight + 1e-9)
+    margin = np.inf
+    rows_of = ((_lower_profile(robot), since < hop.flight - timing.hop_reach_time + 1e-9, 0.0),
+               (_touchdown_profile(robot, timing), reaching, timing.hop_clearance))  # fmt: skip
+    for profile, rows, extra in rows_of:
+        if rows.any():
+            margin = min(margin, _profile_margin(profile, terrain, com0, yaw, a[rows], z[rows]) + extra)
+    return float(margin)
+
+
+def _profile_margin(low: Array, terrain: Terrain, com0: Array, yaw: float, along: Array, z: Array) -> float:
+    """The least height [m] of the envelope profile ``low (k, 3)`` above the terrain, for the CoM ``along``
+    [m] the heading from ``com0`` at heights ``z`` [m] (both ``(t,)``)."""
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    px = com0[0] + along[:, None] * cy + low[None, :, 0] * cy - low[None, :, 1] * sy
+    py = com0[1] + along[:, None] * sy + low[None, :, 0] * sy + low[None, :, 1] * cy
     ground = terrain_height(terrain, px.ravel(), py.ravel()).reshape(px.shape)
     return float((z[:, None] + low[None, :, 2] - ground).min())
 
@@ -661,14 +762,14 @@ def clear_hop(
             ground = terrain_height(terrain, fx.ravel(), fy.ravel())
             if np.any(np.abs(ground - surface) > 0.02):
                 continue
-            margin = _hop_margin(robot, terrain, com0, yaw, hop, dt)
+            margin = _hop_margin(robot, timing, terrain, com0, yaw, hop, dt)
             if margin >= timing.hop_clearance:
                 return hop, margin
             if best is None or margin > best[0]:
                 best = (margin, hop)
     if best is None:  # no landing on the planned surface within the limits: the one asked for
         hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, v0, dt)
-        return hop, _hop_margin(robot, terrain, com0, yaw, hop, dt)
+        return hop, _hop_margin(robot, timing, terrain, com0, yaw, hop, dt)
     return best[1], best[0]
 
 
@@ -1000,7 +1101,7 @@ def build_plan(
         keep_out=(
             keep_out(robot, timing, pose, contact, n, R0, flip_edge)
             if flip_edge is not None
-            else hop_keep_out(robot, timing, terrain, pose, contact, n, yaw)
+            else hop_keep_out(robot, timing, terrain, pose, contact, n, yaw, dt=dt)
             if timing.hop_profile == "ballistic" and type(terrain) is not FlatTerrain
             else None
         ),

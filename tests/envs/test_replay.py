@@ -41,3 +41,23 @@ def test_a_body_inside_the_platform_is_found(standing_ref):
     assert replay_reference(on_top, "dive", Platform(1.2, "back")).contacts == 0
     with pytest.raises(ValueError, match="joints"):
         replay_reference(standing_ref, "dive", Platform(1.2, "back"), joints=np.zeros(3))
+
+
+def test_per_sample_joints_pose_each_sample(standing_ref):
+    """``joints (n+1, nu)`` poses every sample on its own: a base lowered by 0.15 m touches the ground with
+    the calves under straight legs, not with the knees bent to the leg pose that holds it there
+    (:meth:`TaskCore.reference_joints` of the lowered reference)."""
+    from ogmp.envs.core import TaskConfig, TaskCore
+
+    lowered = dataclasses.replace(standing_ref, position=standing_ref.position - np.array([0.0, 0.0, 0.15]),
+                                  com_position=standing_ref.com_position - np.array([0.0, 0.0, 0.15]))  # fmt: skip
+    core = TaskCore(TaskConfig(task="parkour", action_offset="reference"), 1)
+    bent = core.reference_joints(lowered, 0)
+    assert replay_reference(lowered, "parkour", FLAT).contacts == len(lowered.t)
+    assert replay_reference(lowered, "parkour", FLAT, joints=bent).contacts == 0
+    mixed = bent.copy()
+    mixed[3] = 0.0  # one sample back at the nominal pose
+    report = replay_reference(lowered, "parkour", FLAT, joints=mixed)
+    assert report.contact.tolist() == [k == 3 for k in range(len(lowered.t))]
+    with pytest.raises(ValueError, match="joints"):
+        replay_reference(lowered, "parkour", FLAT, joints=bent[:-1])

@@ -36,3 +36,66 @@ def test_the_papers_straight_segment_hops_go_through_the_blocks():
     paper = make_oracle("li", timing=ModeTiming(flip_schedule="fixed", hop_profile="linear"))
     contacts, samples, flight_contacts, _ = chained_contacts(paper, 12)
     assert flight_contacts > 20 and contacts / samples > 0.03
+
+
+CROUCHED = ModeTiming(hop_touchdown="crouched", jump_clearance=0.03)
+
+
+def _block_jump(oracle, h: float):
+    """``oracle``'s jump from the standing start onto a block ``h`` m high whose edge is 0.3 m ahead."""
+    from ogmp.oracles import Track, TrackElement
+    from ogmp.tasks import get_task
+
+    track = Track((TrackElement("flat", 0.45), TrackElement("block", 0.6, h), TrackElement("flat", 2.0)), x0=-0.15)
+    state = get_task("parkour").start_state(oracle.robot, "pace", {})
+    return oracle.query(state, "jump", {"w": 0.45, "h": h}, terrain=track), track
+
+
+@pytest.mark.parametrize("h", [0.2, 0.275, 0.35])
+def test_a_crouched_touchdown_jumps_onto_a_block_with_a_lower_flight_that_still_clears_it(h):
+    """``hop_touchdown="crouched"`` touches down on the block with the legs bent (0.1 m below standing)
+    instead of extended 0.1 m above it, so the flight peaks lower and the take-off is slower; with the legs
+    the policy env gives the reference (its stance legs bent to the planned CoM height) no non-foot body
+    touches the block or the ground at any sample, and the CoM ends standing on the block."""
+    import numpy as np
+
+    from ogmp.envs.core import TaskConfig, TaskCore
+    from ogmp.envs.replay import replay_reference
+
+    core = TaskCore(TaskConfig(task="parkour", action_offset="reference"), 1)
+    standing = make_oracle("prev").robot.nominal_com_height
+    peaks, speeds = {}, {}
+    for name, timing in (("extended", ModeTiming()), ("crouched", CROUCHED)):
+        ref, track = _block_jump(make_oracle("prev", timing=timing), h)
+        flight = ~np.asarray(ref.contact).any(axis=1)
+        z = ref.com_position[:, 2]
+        peaks[name] = float(z[flight].max()) - standing
+        speeds[name] = float(np.gradient(z, ref.dt).max())
+        report = replay_reference(ref, "parkour", track, joints=core.reference_joints(ref, 0))
+        assert report.flight_samples > 3 and report.contacts == 0, (name, report.bodies)
+        assert z[-1] - standing == pytest.approx(h, abs=0.02)  # standing on the block at the end
+    assert peaks["crouched"] < peaks["extended"] - 0.15  # the extended touchdown flies 0.2 m over the block
+    assert speeds["crouched"] < speeds["extended"] - 0.5
+
+
+@pytest.mark.parametrize("name", ["li", "prev"])
+def test_crouched_touchdowns_clear_the_tracks_with_the_envs_leg_pose(name):
+    """Over 12 tracks, with the policy env's reference leg pose: no non-foot contact at any sample. The
+    nominal legs (straight under a lowered base) would put the calves into the blocks: the leg pose the
+    check replays must be the one the plan's CoM height implies."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OracleWarning)
+        posed = replay_track_queries(make_oracle(name, timing=CROUCHED), 12, leg_pose="reference")
+        nominal = replay_track_queries(make_oracle(name, timing=CROUCHED), 12)
+    assert sum(row[3] for row in posed.values()) > 500
+    assert sum(row[0] for row in posed.values()) == 0
+    assert nominal["jump"][0] > 50  # the same references with straight legs: calves in the block
+
+
+def test_bad_hop_touchdown_is_named():
+    with pytest.raises(ValueError, match="hop_touchdown"):
+        ModeTiming(hop_touchdown="kneeling")
+    with pytest.raises(ValueError, match="hop_touchdown_crouch"):
+        ModeTiming(hop_touchdown_crouch=-0.1)
+    with pytest.raises(ValueError, match="leg_pose"):
+        replay_track_queries(make_oracle("li"), 1, leg_pose="tuck")
