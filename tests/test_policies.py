@@ -22,7 +22,8 @@ def test_every_shipped_policy_is_a_run_directory_with_a_model_card(name):
 @pytest.mark.parametrize("name", available_policies())
 def test_every_shipped_policy_loads_by_name_and_runs_its_test_env(name):
     """A shipped policy is self-contained: it loads from the package alone (no path of the machine that
-    trained it), with its prior if it has one, and steps its task's test env to finite returns."""
+    trained it), with its prior and its mode encoder if it has them, and steps its task's test env to finite
+    returns."""
     import json
 
     import numpy as np
@@ -35,5 +36,8 @@ def test_every_shipped_policy_loads_by_name_and_runs_its_test_env(name):
         assert config.get(key) is None
     if config.get("action_prior"):
         assert (folder / config["action_prior"]).is_file()
+    encoder = (config.get("env_overrides") or {}).get("encoder")
+    if encoder:  # a policy that observes a trained latent ships its encoder, by a path inside its folder
+        assert not encoder.startswith("/") and (folder / encoder).is_file()
     out = InferencePipeline.from_policy(name, num_envs=2).rollout(5, seed=0)
     assert np.all(np.isfinite(out.returns))
