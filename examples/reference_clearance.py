@@ -16,7 +16,13 @@ the MPC with 4-step input blocks and a normal force of 4 m·g):
   legs' actuator-derived force bound (the implied ones for Ξ_li), and the feet's moments against the line
   foot (the centre of pressure on the sole).
 
-    python examples/reference_clearance.py [--tracks 50] [--oracles li lqr prev mpc] [--setup default paper]
+``--setup crouched`` is the defaults with the jumps onto blocks touching down crouched
+(``ModeTiming(hop_touchdown="crouched", jump_clearance=0.03)``); ``--leg-pose reference`` replays the parkour
+references with the leg pose a policy env gives them (``TaskCore.reference_joints``: the stance legs bent
+to the planned CoM height) instead of the nominal pose.
+
+    python examples/reference_clearance.py [--tracks 50] [--oracles li lqr prev mpc]
+        [--setup default paper crouched] [--leg-pose nominal|reference]
 """
 
 from __future__ import annotations
@@ -39,12 +45,15 @@ from ogmp.tasks import Platform, get_task
 
 HEIGHTS = (1.0, 1.25, 1.5, 1.75)
 PAPER_TIMING = ModeTiming(flip_schedule="fixed", hop_profile="linear")
+CROUCHED_TIMING = ModeTiming(hop_touchdown="crouched", jump_clearance=0.03)
 
 
 def oracle_for(name: str, setup: str):
-    """The oracle ``name`` with its defaults, or as the paper set it up."""
+    """The oracle ``name`` with its defaults, as the paper set it up, or with crouched block landings."""
     if setup == "default":
         return make_oracle(name)
+    if setup == "crouched":
+        return make_oracle(name, timing=CROUCHED_TIMING)
     options = {"lqr": {"law": "lti"}, "prev": {"law": "lti"}}.get(name, {})
     if name == "mpc":
         robot = make_oracle("li").robot
@@ -122,7 +131,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tracks", type=int, default=50, help="seeded parkour training tracks")
     parser.add_argument("--oracles", nargs="+", default=["li", "lqr", "prev", "mpc"])
-    parser.add_argument("--setup", nargs="+", default=["default", "paper"], choices=["default", "paper"])
+    parser.add_argument("--setup", nargs="+", default=["default", "paper"], choices=["default", "paper", "crouched"])
+    parser.add_argument(
+        "--leg-pose",
+        default="nominal",
+        choices=["nominal", "reference"],
+        help="the legs of the parkour replay: nominal, or the policy env's reference leg pose",
+    )
     args = parser.parse_args()
     warnings.simplefilter("ignore", OracleWarning)
     start = time.perf_counter()
@@ -144,7 +159,7 @@ def main() -> None:
         print(f"\nparkour: {args.tracks} seeded 3 m training tracks, each query from the last reference's end")
         print(f"{'oracle':>7} {'mode':>6} {'samples in contact':>24} {'flight samples in contact':>27}")
         for name in args.oracles:
-            rows = replay_track_queries(oracle_for(name, setup), args.tracks)
+            rows = replay_track_queries(oracle_for(name, setup), args.tracks, leg_pose=args.leg_pose)
             total = [sum(v[i] for v in rows.values()) for i in range(4)]
             for mode, (c, n, fc, fn) in [*sorted(rows.items()), ("all", tuple(total))]:
                 print(f"{name:>7} {mode:>6} {c:>8d} of {n:<6d} ({c / max(n, 1):5.1%}) {fc:>11d} of {fn:<6d}")
