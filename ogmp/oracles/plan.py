@@ -653,7 +653,14 @@ def ballistic_hop(
     arc = np.linspace(0.0, t_fl, max(13, math.ceil(4.0 * t_fl / dt) + 1) if dt > 0 else 25)[1:]
     z += [(T_s + float(a), float(z_off + v_z * a - 0.5 * g * a * a)) for a in arc]
     z += _eased(t_td, t_td + T_d, z_td, z_bottom, "decelerate", 6)
-    z += _eased(t_td + T_d, t_td + T_d + timing.hop_recovery, z_bottom, z_land, "smooth", 6)
+    # the rise back to standing; from a crouched touchdown's deeper bottom it takes long enough that the
+    # cosine's deceleration stays within g / 2 (the legs never pull on the ground): T >= π sqrt(Δz / g)
+    T_r = (
+        max(timing.hop_recovery, math.pi * math.sqrt(max(z_land - z_bottom, 0.0) / g))
+        if crouched
+        else timing.hop_recovery
+    )
+    z += _eased(t_td + T_d, t_td + T_d + T_r, z_bottom, z_land, "smooth", 12 if crouched else 6)
     x_p = v0 * (T_s - T_p)  # where the push starts
     push = [(T_s - T_p + float(a), x_p + v0 * float(a) + 0.5 * (v_h - v0) / T_p * float(a) ** 2)
             for a in np.linspace(0.0, T_p, 13)[1:]]  # fmt: skip

@@ -48,7 +48,7 @@ def _block_jump(oracle, h: float):
 
     track = Track((TrackElement("flat", 0.45), TrackElement("block", 0.6, h), TrackElement("flat", 2.0)), x0=-0.15)
     state = get_task("parkour").start_state(oracle.robot, "pace", {})
-    return oracle.query(state, "jump", {"w": 0.45, "h": h}, terrain=track), track
+    return oracle.query(state, "jump", {"w": 0.45, "h": h}, terrain=track, horizon=45), track
 
 
 @pytest.mark.parametrize("h", [0.2, 0.275, 0.35])
@@ -56,7 +56,8 @@ def test_a_crouched_touchdown_jumps_onto_a_block_with_a_lower_flight_that_still_
     """``hop_touchdown="crouched"`` touches down on the block with the legs bent (0.1 m below standing)
     instead of extended 0.1 m above it, so the flight peaks lower and the take-off is slower; with the legs
     the policy env gives the reference (its stance legs bent to the planned CoM height) no non-foot body
-    touches the block or the ground at any sample, and the CoM ends standing on the block."""
+    touches the block or the ground at any sample, and the CoM ends standing on the block (1.35 s on: the rise
+    from the crouch takes long enough that the legs never pull on the ground)."""
     import numpy as np
 
     from ogmp.envs.core import TaskConfig, TaskCore
@@ -99,3 +100,21 @@ def test_bad_hop_touchdown_is_named():
         ModeTiming(hop_touchdown_crouch=-0.1)
     with pytest.raises(ValueError, match="leg_pose"):
         replay_track_queries(make_oracle("li"), 1, leg_pose="tuck")
+
+
+@pytest.mark.parametrize("h", [0.2, 0.35])
+def test_a_crouched_touchdown_asks_a_push_within_the_legs_bound_and_never_pulls_on_landing(h):
+    """Ξ_li's implied wrenches of a jump onto a block (``consistency.phase_wrenches``): with the crouched
+    touchdown the take-off needs no force over the legs' actuator-derived bound (extended: up to 87 N over
+    it) and the landing never pulls on the ground (the rise from the crouch's bottom is slow enough)."""
+    from ogmp.oracles.consistency import phase_wrenches
+    from ogmp.tasks import get_task
+
+    oracle = make_oracle("li", timing=CROUCHED)
+    start = get_task("parkour").start_state(oracle.robot, "pace", {})
+    ref = oracle.query(start, "jump", {"w": 0.45, "h": h}, horizon=45)
+    report = phase_wrenches(ref, oracle.robot)
+    assert report.takeoff["normal_limit"] == 0.0 and report.takeoff["negative_normal"] == 0.0
+    assert report.landing["negative_normal"] == 0.0
+    extended = phase_wrenches(make_oracle("li").query(start, "jump", {"w": 0.45, "h": h}, horizon=45), oracle.robot)
+    assert extended.takeoff["normal_limit"] > 0.0
