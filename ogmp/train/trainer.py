@@ -389,7 +389,7 @@ class _Runner(OnPolicyRunner):
             write_json(pathlib.Path(path).parent / "progress.json", {
                 "iteration": it,
                 "samples": cfg.samples(it),
-                "wall_clock_s": round(wall, 1),
+                "wall_clock_s": round(wall, 3),  # ms: a resumed run of a few ms still adds to it
             })  # fmt: skip
         if cfg is not None and cfg.eval_episodes > 0 and self.logger.writer is not None and it != self._last_eval:
             self._last_eval = it
