@@ -92,11 +92,13 @@ SKILL_ROWS = [
 def algorithm_class(name: str | None) -> Iterator[None]:
     """Within the block, runs train with the PPO class ``name`` (rsl_rl's ``class_name``; None: ogmp's own)."""
     original = trainer.ppo_config
+
+    def with_class(cfg: TrainConfig) -> dict:
+        config = original(cfg)
+        return {**config, "algorithm": {**config["algorithm"], "class_name": name}}
+
     if name is not None:
-        trainer.ppo_config = lambda cfg: {
-            **original(cfg),
-            "algorithm": {**original(cfg)["algorithm"], "class_name": name},
-        }
+        trainer.ppo_config = with_class
     try:
         yield
     finally:

@@ -528,23 +528,15 @@ def _reaching_samples(
     flight still going at the last sample is taken to touch down at the next). All False unless
     ``timing.hop_touchdown`` is "crouched"."""
     airborne = ~np.asarray(contact, dtype=bool).any(axis=1)
-    reaching = np.zeros(len(airborne), dtype=bool)
+    m = len(airborne)
     if timing.hop_touchdown != "crouched":
-        return reaching
-    k = 0
-    while k < len(airborne):
-        if not airborne[k]:
-            k += 1
-            continue
-        end = k
-        while end + 1 < len(airborne) and airborne[end + 1]:
-            end += 1
-        td = min(end + 1, len(airborne) - 1)
-        ground = float(terrain_height(terrain, pose[td : td + 1, 0], pose[td : td + 1, 1])[0])
-        if pose[td, 2] - ground < robot.nominal_com_height - 0.5 * timing.hop_touchdown_crouch:
-            reaching[k : end + 1] = (end + 1 - np.arange(k, end + 1)) * dt < timing.hop_reach_time + 1e-9
-        k = end + 1
-    return reaching
+        return np.zeros(m, dtype=bool)
+    k = np.arange(m)
+    touchdown = np.minimum.accumulate(np.where(airborne, m, k)[::-1])[::-1]  # the first contact sample from k on
+    td = np.minimum(touchdown, m - 1)
+    ground = terrain_height(terrain, pose[td, 0], pose[td, 1])
+    crouched = pose[td, 2] - ground < robot.nominal_com_height - 0.5 * timing.hop_touchdown_crouch
+    return airborne & crouched & ((touchdown - k) * dt < timing.hop_reach_time + 1e-9)
 
 
 def reference_keep_out(
@@ -673,18 +665,18 @@ def ballistic_hop(
 _PROFILES: dict[tuple, Array] = {}
 
 
-def _lower_profile(robot: RobotModel, pose: str = "nominal", crouch: float = 0.0) -> Array:
+def _lower_profile(robot: RobotModel, crouch: float = 0.0) -> Array:
     """The body envelope's lowest point per 1 cm of its length ``(k, 3)`` [m, from the CoM, base frame]: what
     a level body can touch first over a terrain that varies along the heading (a track's blocks and gaps).
-    ``pose`` "nominal" (the nominal pose) or "crouch" (the legs bent to lower the base by ``crouch`` m with
-    the feet in place, :func:`ogmp.models.limits.leg_configuration`), each from its own CoM."""
-    key = (robot.source, robot.foot_names, np.asarray(robot.nominal_q).tobytes(), pose, round(crouch, 4))
+    ``crouch`` > 0: with the legs bent to lower the base by that much [m], the feet in place
+    (:func:`ogmp.models.limits.leg_configuration`), from that pose's own CoM; 0 the nominal pose."""
+    key = (robot.source, robot.foot_names, np.asarray(robot.nominal_q).tobytes(), round(crouch, 4))
     if key not in _PROFILES:
-        if pose == "nominal":
-            rel = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
-        else:
+        if crouch > 0:
             q = leg_configuration(robot, -crouch)[0]
             rel = body_envelope(robot, q).points - com_offset(robot, q)
+        else:
+            rel = body_envelope(robot).points - np.asarray(robot.com_offset_base, dtype=float)
         bins = np.round(rel[:, 0] / 0.01).astype(np.int64)
         order = np.lexsort((rel[:, 2], bins))
         _PROFILES[key] = rel[order[np.r_[True, bins[order][1:] != bins[order][:-1]]]]
@@ -694,9 +686,7 @@ def _lower_profile(robot: RobotModel, pose: str = "nominal", crouch: float = 0.0
 def _touchdown_profile(robot: RobotModel, timing: ModeTiming) -> Array:
     """The envelope profile (:func:`_lower_profile`) of the legs reaching for a hop's touchdown: the nominal
     pose, or the crouched touchdown's bent legs."""
-    if timing.hop_touchdown == "crouched" and timing.hop_touchdown_crouch > 0:
-        return _lower_profile(robot, "crouch", timing.hop_touchdown_crouch)
-    return _lower_profile(robot)
+    return _lower_profile(robot, timing.hop_touchdown_crouch if timing.hop_touchdown == "crouched" else 0.0)
 
 
 def _hop_margin(
