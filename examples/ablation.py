@@ -4,7 +4,7 @@ stratified test episodes (``ogmp-eval``: 25 per direction, platform heights U[1.
 of flips landed and test return is written with the command of every row.
 
     python examples/ablation.py --budget 1200 --seeds 0 1 --out runs/ablation
-        [--rows paper rsi mlp symmetry skills] [--oracles li lqr prev mpc --chosen skills] [--episodes 100]
+        [--rows paper rsi mlp symmetry skills prior] [--oracles li lqr prev mpc --chosen skills] [--episodes 100]
         [--extra "--platform-heights 1.0 1.4"]
 
 Rows, each adding to the one before (the issue's order; rsl_rl's symmetry needs a feed-forward learner,
@@ -16,9 +16,13 @@ so the mirror row comes after the MLP one):
 * ``mlp``: the feed-forward learner instead of the LSTM (MLP 256×256, observation normalisation, a
   2-step history; 5 epochs, learning rate 3e-4, 64 × 32 samples per iteration);
 * ``symmetry``: + mirror augmentation;
-* ``skills``: + the action offset from the reference's leg pose, lead 2, the straight landing pose, a
-  grace of 3 / 30 steps around contact changes, the actor starting at the prior, the action std at
-  0.02 (the paper's torque noise at ogmp's PD gains; the fourth session's landing setup).
+* ``skills``: + the shipped dive policy's training flags, in one run from scratch instead of its chain:
+  the action offset from the reference's leg pose, the straight landing pose, a grace of 6 / 60 steps
+  around contact changes, the later, softer landing timing, RSI over the whole flip with its momentum,
+  the whole body's angular-momentum reward, the actor starting at the reference (zero output), the
+  action std from 0.05 floored at 0.02, 64 × 24 samples per iteration, the adaptive learning rate;
+* ``prior``: + the shipped policy's open-loop take-off prior (``ogmp/policies/dive/action_prior.npz``,
+  searched against prev's flight state), driving alone over the stance (``--prior-exclusive``).
 
 ``--oracles`` then trains the ``--chosen`` row once per oracle (seed ``--seeds[0]``). A row whose
 evaluation (``eval_last.json`` in its run directory) exists is not run again, so an interrupted ablation
@@ -39,15 +43,21 @@ import shlex
 
 from ogmp.cli import eval_main, train_main
 from ogmp.io import write_text
+from ogmp.policies import policy_dir
 
+SHIPPED_PRIOR = policy_dir("dive") / "action_prior.npz"
 ROWS: dict[str, list[str]] = {"paper": ["--min-std", "0.13"]}  # the paper's std: 0.13 (a floor here)
 ROWS["rsi"] = [*ROWS["paper"], "--rsi", "0.5", "--rsi-reuse", "3"]
 ROWS["mlp"] = [*ROWS["rsi"], "--policy", "mlp", "--history", "2", "--epochs", "5", "--learning-rate", "3e-4",
                "--steps-per-env", "32"]  # fmt: skip
 ROWS["symmetry"] = [*ROWS["mlp"], "--symmetry", "augment"]
-ROWS["skills"] = [*ROWS["symmetry"], "--action-offset", "reference", "--action-lead", "2", "--landing-pose",
-                  "straight", "--transition-grace", "3", "30", "--zero-init-actor", "--init-std", "0.02",
-                  "--min-std", "0.02"]  # fmt: skip
+ROWS["skills"] = [*ROWS["symmetry"], "--action-offset", "reference", "--landing-pose", "straight",
+                  "--transition-grace", "6", "60", "--timing", "flip_landing=1.5", "flip_landing_stroke=0.05",
+                  "--rsi-window", "0", "0.42", "--rsi-momentum-scale", "1", "1", "--reward",
+                  "angular_momentum_weight=0.5", "angular_momentum_scale=0.5", "--zero-init-actor",
+                  "--init-std", "0.05", "--min-std", "0.02", "--steps-per-env", "24",
+                  "--lr-schedule", "adaptive"]  # fmt: skip
+ROWS["prior"] = [*ROWS["skills"], "--action-prior", str(SHIPPED_PRIOR), "--prior-exclusive"]
 COMMON = ["--task", "dive", "--iterations", "100000", "--save-interval", "50", "--eval-episodes", "0"]
 COLUMNS = (
     "return_mean",
