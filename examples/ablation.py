@@ -26,7 +26,8 @@ so the mirror row comes after the MLP one):
 
 ``--oracles`` then trains the ``--chosen`` row once per oracle (seed ``--seeds[0]``). A row whose
 evaluation (``eval_last.json`` in its run directory) exists is not run again, so an interrupted ablation
-resumes where it stopped; ``ablation.md`` in ``--out`` holds the table, rewritten after every row.
+resumes where it stopped (an evaluation that lacks a column of the table is run again, the training not);
+``ablation.md`` in ``--out`` holds the table, rewritten after every row.
 Timed rows own the machine: run nothing beside them.
 """
 
@@ -64,6 +65,8 @@ COLUMNS = (
     "length_mean",
     "flips_landed",
     *(f"flips_landed_{d}" for d in ("front", "back", "left", "right")),
+    "landed_upright",
+    "flip_turn_mean",
 )
 
 
@@ -77,6 +80,8 @@ def run_row(out: pathlib.Path, name: str, flags: list[str], oracle: str, seed: i
     result = run_dir / "eval_last.json"
     if not result.is_file():
         train_main(train_args)
+        eval_main(eval_args)
+    elif not set(COLUMNS) <= set(json.loads(result.read_text())):  # evaluated by an older ogmp: again
         eval_main(eval_args)
     progress = json.loads((run_dir / "progress.json").read_text())
     return {

@@ -67,7 +67,7 @@ def trial_of(record: dict[str, Any]) -> Trial:
         return_mean=summary["return_mean"],
         return_std=summary["return_std"],
         length_mean=summary["length_mean"],
-        flips_landed=summary["flips_landed"],
+        flips_landed=summary.get("flips_landed", math.nan),  # a dive figure: parkour summaries have none
         samples=int(record["samples"]),
         seconds=float(record["seconds"]),
     )

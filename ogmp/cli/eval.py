@@ -106,9 +106,10 @@ def _curve(args: argparse.Namespace) -> None:
 
     rows = evaluate_checkpoints(args.run_dir, episodes=args.episodes, num_envs=args.num_envs)
     for row in rows:
+        flips = f", flips landed {row['flips_landed']:.2f}" if "flips_landed" in row else ""
         print(
             f"iteration {row['iteration']:6d}: return {row['return_mean']:7.2f} ± {row['return_std']:.2f}"
-            f", length {row['length_mean']:6.1f}, flips landed {row['flips_landed']:.2f}"
+            f", length {row['length_mean']:6.1f}{flips}"
         )
     csv = write_csv(args.run_dir / "eval_curve.csv", rows)
     plot_eval_curve(rows, args.episodes, args.run_dir / "eval_curve.png")

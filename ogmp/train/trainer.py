@@ -413,7 +413,7 @@ class _Runner(OnPolicyRunner):
                     policy.reset(hidden_state=saved)
         summary = result.summary()
         for key in ("return_mean", "length_mean", "displacement_mean", "flips_landed"):
-            if np.isfinite(summary[key]):
+            if key in summary and np.isfinite(summary[key]):
                 self.logger.writer.add_scalar(f"Eval/{key}", summary[key], it)
         csv = run_dir / "eval_periodic.csv"
         keys = ["iteration", *summary]
@@ -625,7 +625,10 @@ class EvalResult:
     fraction of the episodes of each direction, and of each platform-height bin of :data:`HEIGHT_BINS`);
     ``max_heading_speeds`` each episode's largest speed along the base's heading [m/s] (their mean is the
     paper's M.H.S.) and (parkour) ``completed`` the fraction of episodes whose base travelled the track's
-    length."""
+    length; (dive) ``flip_turns`` each episode's turn about the commanded axis at its end [rad] and
+    ``landed_upright`` the fraction that reached the time limit upright on the ground below the platform,
+    flip or not (a graded view of a dive policy that lands no flip yet). A summary holds only its task's
+    figures (no dive keys for parkour, no parkour keys for the dive)."""
 
     returns: list[float]
     lengths: list[int]
@@ -635,6 +638,8 @@ class EvalResult:
     landed_by_height: dict[str, float] = field(default_factory=dict)
     max_heading_speeds: list[float] = field(default_factory=list)
     completed: float = float("nan")
+    flip_turns: list[float] = field(default_factory=list)
+    landed_upright: float = float("nan")
 
     def summary(self) -> dict[str, float]:
         out = {
@@ -643,8 +648,13 @@ class EvalResult:
             "return_std": float(np.std(self.returns)),
             "length_mean": float(np.mean(self.lengths)),
             "displacement_mean": float(np.mean(self.displacements)),
-            "flips_landed": self.landed,
         }
+        if not np.isnan(self.landed):
+            out["flips_landed"] = self.landed
+        if not np.isnan(self.landed_upright):
+            out["landed_upright"] = self.landed_upright
+        if self.flip_turns:
+            out["flip_turn_mean"] = float(np.mean(self.flip_turns))
         if self.max_heading_speeds:  # M.H.S. (paper Table II): each episode's largest heading speed, averaged
             out["max_heading_speed_mean"] = float(np.mean(self.max_heading_speeds))
         if not np.isnan(self.completed):
@@ -729,7 +739,9 @@ def evaluate_controller(
     core = env if isinstance(env, TaskCore) else env.core if isinstance(env, BipedTaskVectorEnv) else env.env.core
     stratify = (lambda k: {"direction": FLIP_DIRECTIONS[k % len(FLIP_DIRECTIONS)]}) if task == "dive" else None
     done = collect_episodes(core, controller, episodes, seed=seed, episode_options=stratify, every_started=True)
-    landed, by_direction, by_height = flips_landed(done) if task == "dive" else (float("nan"), {}, {})
+    dive = task == "dive"
+    landed, by_direction, by_height = flips_landed(done) if dive else (float("nan"), {}, {})
+    upright = float(np.mean([e.truncated and e.landed for e in done])) if dive and done else float("nan")
     # parkour: a track is completed when the base has travelled its length (the test env's 10 m)
     length = core.config.track_length
     completed = float(np.mean([e.displacement >= length - 0.05 for e in done])) if task == "parkour" else float("nan")
@@ -742,4 +754,6 @@ def evaluate_controller(
         landed_by_height=by_height,
         max_heading_speeds=[e.max_heading_speed for e in done],
         completed=completed,
+        flip_turns=[e.flip_turn for e in done] if dive else [],
+        landed_upright=upright,
     )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from ogmp.envs import TaskConfig, TaskCore
@@ -129,3 +131,6 @@ def test_heading_speed_and_the_parkour_summary():
     summary = evaluate_controller(lambda obs: np.zeros((len(obs), 10)), core, 2, "parkour", seed=0).summary()
     assert summary["tracks_completed"] == 0.0  # standing still completes no track
     assert 0.0 <= summary["max_heading_speed_mean"] < 0.5
+    # a parkour summary holds no dive figure, so its eval.json is strict JSON (no NaN)
+    assert not {"flips_landed", "landed_upright", "flip_turn_mean"} & set(summary)
+    json.dumps(summary, allow_nan=False)

@@ -167,6 +167,10 @@ def test_standing_still_outscores_the_jumping_prior_on_return_but_lands_no_flip(
     assert stand["flips_landed"] == prior["flips_landed"] == 0.0
     assert stand["length_mean"] > 2 * prior["length_mean"] and stand["return_mean"] > 3 * prior["return_mean"]
     assert abs(stand["displacement_mean"]) < 0.3  # it stayed near its start
+    # the graded dive figures: standing on the platform is no upright landing below it and turns nothing
+    assert stand["landed_upright"] == 0.0 and abs(stand["flip_turn_mean"]) < 0.2
+    assert 0.0 <= prior["landed_upright"] <= 1.0 and np.isfinite(prior["flip_turn_mean"])
+    assert "tracks_completed" not in stand and "max_heading_speed_mean" in stand
 
 
 def test_zero_init_actor_starts_the_residual_policy_at_the_prior(tmp_path):
