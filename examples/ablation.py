@@ -4,11 +4,11 @@ stratified test episodes (``ogmp-eval``: 25 per direction, platform heights U[1.
 of flips landed and test return is written with the command of every row.
 
     python examples/ablation.py --budget 1200 --seeds 0 1 --out runs/ablation
-        [--rows paper rsi mlp symmetry skills prior] [--oracles li lqr prev mpc --chosen skills] [--episodes 100]
+        [--rows paper rsi mlp symmetry skills light prior] [--oracles li lqr prev mpc --chosen skills] [--episodes 100]
         [--extra "--platform-heights 1.0 1.4"]
 
-Rows, each adding to the one before (the issue's order; rsl_rl's symmetry needs a feed-forward learner,
-so the mirror row comes after the MLP one):
+Rows, each adding to the one before up to ``skills`` (the issue's order; rsl_rl's symmetry needs a
+feed-forward learner, so the mirror row comes after the MLP one):
 
 * ``paper``: the paper's learner and rules (LSTM 2×128, action std 0.13, here a floor under the learned
   one, Eq. 12's ends, no RSI);
@@ -21,7 +21,10 @@ so the mirror row comes after the MLP one):
   around contact changes, the later, softer landing timing, RSI over the whole flip with its momentum,
   the whole body's angular-momentum reward, the actor starting at the reference (zero output), the
   action std from 0.05 floored at 0.02, 64 × 24 samples per iteration, the adaptive learning rate;
-* ``prior``: + the shipped policy's open-loop take-off prior (``ogmp/policies/dive/action_prior.npz``,
+* ``light``: the skills row with a lighter learner, MLP 128×128 and 3 PPO epochs (the throughput goal's
+  candidate: ``benchmarks/train.py`` measured it at 0.81 of the env's rate, the 256×256 5-epoch one at
+  0.46-0.62); ``light`` and ``prior`` each branch off ``skills``;
+* ``prior``: the skills row with the shipped policy's open-loop take-off prior (``ogmp/policies/dive/action_prior.npz``,
   searched against prev's flight state), driving alone over the stance (``--prior-exclusive``).
 
 ``--oracles`` then trains the ``--chosen`` row once per oracle (seed ``--seeds[0]``). A row whose
@@ -58,6 +61,7 @@ ROWS["skills"] = [*ROWS["symmetry"], "--action-offset", "reference", "--landing-
                   "angular_momentum_weight=0.5", "angular_momentum_scale=0.5", "--zero-init-actor",
                   "--init-std", "0.05", "--min-std", "0.02", "--steps-per-env", "24",
                   "--lr-schedule", "adaptive"]  # fmt: skip
+ROWS["light"] = [*ROWS["skills"], "--mlp-hidden", "128", "128", "--epochs", "3"]
 ROWS["prior"] = [*ROWS["skills"], "--action-prior", str(SHIPPED_PRIOR), "--prior-exclusive"]
 COMMON = ["--task", "dive", "--iterations", "100000", "--save-interval", "50", "--eval-episodes", "0"]
 COLUMNS = (
