@@ -1,4 +1,4 @@
-"""Search an open-loop prior for the dive (``ogmp.train.open_loop``) and replay it in the test env.
+"""Search an open-loop prior for the dive or parkour's jumps (``ogmp.train.open_loop``) and replay it.
 
     python examples/open_loop_prior.py --heights 1.0 1.25 1.5 1.75 --out out/prior.npz
     python examples/open_loop_prior.py --replay out/prior.npz       # replay a prior only
@@ -13,6 +13,14 @@ and ``--landing-pose``); then the prior alone (a zero policy action) is replayed
 height of ``--replay-heights`` (by default the grid and the midpoints between its heights) for the test
 episode's 150 steps: landed flips, turn about the commanded axis, steps before a fall. Train on it with
 ``ogmp-train --task dive --action-offset reference --action-prior out/prior.npz ...``.
+
+``--task parkour`` searches parkour's hops (``--directions jump leap``, ``--heights`` their height changes
+or gap lengths [m]) from standing before the edge, with the ``takeoff`` objective; the replay then runs
+the prior alone on that track and reports whether the robot stands on the far side (on the block, or
+beyond the gap) after ``--replay-steps``:
+
+    python examples/open_loop_prior.py --task parkour --directions jump --heights 0.2 0.275 0.35 \
+        --objective takeoff --span 12 --rollout-steps 16 --symmetric --out out/jump_prior.npz
 
 ``--objective takeoff`` searches the take-off alone (offsets over the first ``--span`` steps, scored by the
 state ``--takeoff-after`` samples after the reference's take-off against the reference's: angular momentum,
@@ -34,7 +42,15 @@ from ogmp.envs.core import LANDING_POSES, TaskConfig, TaskCore
 from ogmp.envs.prior import OpenLoopPrior
 from ogmp.io import write_json
 from ogmp.train import load_policy
-from ogmp.train.open_loop import OBJECTIVES, PriorSearch, build_prior, record_states, refine_prior, save_states
+from ogmp.train.open_loop import (
+    OBJECTIVES,
+    PriorSearch,
+    build_prior,
+    record_states,
+    refine_prior,
+    save_states,
+    variant_options,
+)
 
 
 def replay(config: TaskConfig, path: str, directions: list[str], heights: list[float]) -> list[dict]:
@@ -58,10 +74,41 @@ def replay(config: TaskConfig, path: str, directions: list[str], heights: list[f
     ]
 
 
+def replay_hops(config: TaskConfig, path: str, modes: list[str], sizes: list[float], steps: int,
+                search: PriorSearch) -> list[dict]:  # fmt: skip
+    """Parkour: the prior alone (a zero action) from standing before each hop's edge in the test env; per
+    mode × size whether the robot is alive after ``steps`` with its base beyond the edge on the far
+    surface (the block's top, or the ground past the gap), and its base's highest point [m]."""
+    test = replace(config.as_test(), action_prior=path)
+    cases = [(m, h) for m in modes for h in sizes]
+    core = TaskCore(test, len(cases))
+    tracks = []
+    for i, (m, h) in enumerate(cases):
+        options = variant_options(core, m, h, search)
+        tracks.append(options["track"])
+        core.reset_world(i, seed=0, options=options)
+    alive = np.ones(len(cases), dtype=bool)
+    top = np.zeros(len(cases))
+    for _ in range(steps):
+        _, _, terminated, _, _ = core.step(np.zeros((len(cases), core.sim.nu)))
+        alive &= ~terminated
+        top = np.maximum(top, core.sim.state[:, core.sim.qpos_columns][:, 2])
+    rows = []
+    for i, ((m, h), track) in enumerate(zip(cases, tracks, strict=True)):
+        x = float(core.sim.state[i, core.sim.qpos_columns][0])
+        far = float(track.edges[1] + (track.elements[1].length if m == "leap" else 0.05))
+        on_far = bool(x > far and (m == "leap" or abs(float(track.height_at(np.array([x]))[0]) - h) < 1e-6))
+        rows.append({"mode": m, "size": h, "across": bool(alive[i] and on_far), "top": float(top[i]), "x": x})
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--heights", type=float, nargs="+", default=[1.0, 1.25, 1.5, 1.75])
-    parser.add_argument("--directions", nargs="+", default=["front", "back", "left"])
+    parser.add_argument("--task", choices=["dive", "parkour"], default="dive")
+    parser.add_argument("--heights", type=float, nargs="+", help="dive: 1.0 1.25 1.5 1.75; parkour: 0.2 0.275 0.35")
+    parser.add_argument("--directions", nargs="+", help="dive: front back left; parkour: jump")
+    parser.add_argument("--approach", type=float, default=PriorSearch.approach, help="parkour: CoM to edge [m]")
+    parser.add_argument("--replay-steps", type=int, default=60, help="parkour: steps of the replay")
     parser.add_argument("--oracle", default="prev")
     parser.add_argument("--landing-pose", choices=LANDING_POSES, default="straight")
     parser.add_argument("--samples", type=int, default=PriorSearch.samples)
@@ -91,19 +138,24 @@ def main() -> None:
     parser.add_argument("--record-episodes", type=int, default=64)
     parser.add_argument("--record-steps", type=int, nargs=2, default=[15, 45], metavar=("LOW", "HIGH"))
     args = parser.parse_args()
+    parkour = args.task == "parkour"
+    args.heights = args.heights or ([0.2, 0.275, 0.35] if parkour else [1.0, 1.25, 1.5, 1.75])
+    args.directions = args.directions or (["jump"] if parkour else ["front", "back", "left"])
     if args.run_dir is not None:
         run_config = load_policy(args.run_dir, num_envs=1)[2].task_config()
         config = replace(run_config, action_prior=None, prior_exclusive=False)
+    elif parkour:
+        config = TaskConfig.parkour(oracle=args.oracle, action_offset="reference")
     else:
         config = TaskConfig.dive(oracle=args.oracle, action_offset="reference", landing_pose=args.landing_pose)
     path = args.replay or args.out
+    search = PriorSearch(
+        samples=args.samples, elites=args.elites, iterations=args.iterations, knot_steps=args.knot_steps,
+        span=args.span, rollout_steps=args.rollout_steps, symmetric=None if args.symmetric else False,
+        height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed, objective=args.objective,
+        takeoff_after=args.takeoff_after, approach=args.approach,
+    )  # fmt: skip
     if args.replay is None:
-        search = PriorSearch(
-            samples=args.samples, elites=args.elites, iterations=args.iterations, knot_steps=args.knot_steps,
-            span=args.span, rollout_steps=args.rollout_steps, symmetric=None if args.symmetric else False,
-            height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed, objective=args.objective,
-            takeoff_after=args.takeoff_after,
-        )  # fmt: skip
         started = time.monotonic()
 
         def progress(direction: str, height: float, result) -> None:
@@ -159,6 +211,14 @@ def main() -> None:
     prior = OpenLoopPrior.load(path)
     grid = list(prior.heights)
     heights = args.replay_heights or sorted(grid + [0.5 * (a + b) for a, b in itertools.pairwise(grid)])
+    if parkour:
+        hops = replay_hops(config, str(path), list(prior.directions), heights, args.replay_steps, search)
+        print("mode   size [m]  across  base top [m]  base x [m]")
+        for row in hops:
+            across, top, x = int(row["across"]), row["top"], row["x"]
+            print(f"{row['mode']:5s}  {row['size']:8.3f}  {across:6d}  {top:12.2f}  {x:10.2f}")
+        print(f"hops across by the prior alone: {sum(r['across'] for r in hops)} of {len(hops)}")
+        return
     rows = replay(config, str(path), list(prior.directions), heights)
     print("direction  height  flipped  turn [rad]  |turn-2pi|  steps")
     for row in rows:

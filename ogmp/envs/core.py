@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.envs import kernels
-from ogmp.envs.prior import OpenLoopPrior
+from ogmp.envs.prior import MODE_SIZE_PARAMS, OpenLoopPrior
 from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
 from ogmp.models import RobotModel
@@ -192,8 +192,9 @@ class TaskConfig:
     samples before the reach window, where the legs unfold): the body turns faster on the same take-off
     momentum.
 
-    ``action_prior``: the path of an open-loop prior (:class:`~ogmp.envs.prior.OpenLoopPrior`, a dive's
-    joint-target offsets per direction and platform height from the true start), added to the action
+    ``action_prior``: the path of an open-loop prior (:class:`~ogmp.envs.prior.OpenLoopPrior`: a dive's
+    joint-target offsets per direction and platform height from the true start, or parkour's per hop mode
+    and its height change or gap length from the first step of each reference of that mode), added to the action
     on top of ``action_offset``, so that a zero action replays the prior (a direction it does not hold
     gets none); ``None`` (the paper's) adds none. With ``prior_exclusive`` the prior drives alone while it
     runs (its ``span`` control steps from the true start: the policy's action is taken as 0 there, and
@@ -411,8 +412,8 @@ class TaskConfig:
         if not isinstance(self.end_on_platform, bool) or (self.end_on_platform and self.task != "dive"):
             raise ValueError(f"end_on_platform: a dive's option (True or False), got {self.end_on_platform!r}")
         if self.action_prior is not None:
-            if self.task != "dive":
-                raise ValueError(f"action_prior: open-loop priors are per dive variant; task is {self.task!r}")
+            if self.task not in ("dive", "parkour"):
+                raise ValueError(f"action_prior: open-loop priors are the dive's and parkour's; task is {self.task!r}")
             if not pathlib.Path(self.action_prior).is_file():
                 raise ValueError(f"action_prior: no prior file at {self.action_prior!r}")
         if not isinstance(self.prior_exclusive, bool) or (self.prior_exclusive and self.action_prior is None):
@@ -552,6 +553,13 @@ class TaskCore:
         self._stance_pose = None  # joint positions over the legs' extension, for RSI in stance (lazy)
         # the open-loop prior: each world's offsets per step from its true start, and that start's step
         self.prior = None if config.action_prior is None else OpenLoopPrior.load(config.action_prior)
+        if self.prior is not None:
+            wanted = "start" if config.task == "dive" else "mode"
+            if self.prior.trigger != wanted:
+                raise ValueError(
+                    f"action_prior: a {config.task} prior runs with trigger {wanted!r}; {config.action_prior!r} "
+                    f"has trigger {self.prior.trigger!r}"
+                )
         if self.prior is not None and self.prior.n_actions != self.sim.nu:
             raise ValueError(
                 f"action_prior: the prior has {self.prior.n_actions} joint targets, the robot {self.sim.nu}"
@@ -560,6 +568,7 @@ class TaskCore:
         self._rsi_records = None if config.rsi_states is None else _load_states(config.rsi_states, self.sim)
         self._prior_actions = np.zeros((N, span + 1, self.sim.nu))
         self._prior_origin = np.zeros(N, dtype=np.int64)
+        self._prior_active = np.zeros(N, dtype=bool)  # the world runs a prior sequence (a variant it holds)
         self._legs = None  # each leg's actuators and geometry at the nominal pose, the control ranges (lazy)
         self._tuck: Array | None = None  # flight_pose "tuck": its joint targets, clipped (lazy)
 
@@ -613,9 +622,14 @@ class TaskCore:
         self.sim.reset(i, qpos=qpos, qvel=options.get("qvel"))
         self.steps[i] = 0
         self._prior_origin[i] = 0
-        if self.prior is not None:  # a direction the prior does not hold gets no offset
+        self._prior_active[i] = False
+        if self.prior is not None:
+            self._prior_actions[i] = 0.0
+        if self.prior is not None and self.prior.trigger == "start":  # a direction it does not hold gets none
             held = world.variant.direction in self.prior.directions
-            self._prior_actions[i] = self.prior.sequence(world.variant.direction, world.variant.height) if held else 0.0
+            self._prior_active[i] = held
+            if held:
+                self._prior_actions[i] = self.prior.sequence(world.variant.direction, world.variant.height)
         self._start_x[i] = self.sim.state[i, self.sim.qpos_columns][0]
         axis = self.task.commanded_turn_axis(world.variant)
         self._turn_axis[i] = 0.0 if axis is None else axis
@@ -663,7 +677,7 @@ class TaskCore:
         "steps", "ref_starts", "_ref_horizon", "_ref_position", "_ref_quaternion", "_ref_angular_velocity",
         "_ref_angular_momentum", "_ref_phase", "_ref_grace", "_ref_planted", "_ref_joints", "_mode_codes",
         "_start_x", "_turned", "_turn_axis", "_last_quaternion", "_history", "_last_proprio", "_prior_actions",
-        "_prior_origin",
+        "_prior_origin", "_prior_active",
     )  # fmt: skip
 
     def copy_world(self, source: TaskCore, world: int, targets: Any) -> None:
@@ -728,6 +742,8 @@ class TaskCore:
             j -= ref.horizon
             self._replan(i, state=ref.states()[-1])
             ref = world.ref
+        if self.prior is not None and self.prior.trigger == "mode":  # the mode's sequence from sample j on
+            self._prior_origin[i] = -j
         pos, quat = ref.position[j], ref.quaternion[j]
         omega, velocity = ref.angular_velocity[j], ref.linear_velocity[j]
         low_s, high_s = self.config.rsi_momentum_scale
@@ -1022,6 +1038,14 @@ class TaskCore:
         self._ref_planted[i, :n1] = ref.contact.any(axis=1)
         if self.config.action_offset == "reference":
             self._ref_joints[i, :n1] = self.reference_joints(ref, i) if joints is None else joints
+        if self.prior is not None and self.prior.trigger == "mode":  # the mode's sequence from this step
+            mode = ref.mode.mode
+            held = mode in self.prior.directions and MODE_SIZE_PARAMS.get(mode, "") in ref.mode.params
+            self._prior_active[i] = held
+            self._prior_origin[i] = self.steps[i]
+            self._prior_actions[i] = 0.0
+            if held:
+                self._prior_actions[i] = self.prior.sequence(mode, float(ref.mode.params[MODE_SIZE_PARAMS[mode]]))
         before, after = self.config.transition_grace
         if before or after:
             contact = ref.contact.any(axis=1)
@@ -1054,7 +1078,7 @@ class TaskCore:
         if self.prior is not None:
             k = np.minimum(self.steps - self._prior_origin, self._prior_actions.shape[1] - 1)
             if self.config.prior_exclusive:  # the prior alone within its span
-                actions = np.where((k < self.prior.span)[:, None], 0.0, actions)
+                actions = np.where(((k < self.prior.span) & self._prior_active)[:, None], 0.0, actions)
         if self.config.action_offset == "reference":  # the pose of the sample this step heads for
             j = np.minimum(self.steps + 1 + self.config.action_lead - self.ref_starts, self._ref_horizon)
             targets = actions + self._ref_joints[self._rows, j]

@@ -1,15 +1,21 @@
-"""Open-loop action priors: joint-target sequences, per dive variant, added to the policy's action.
+"""Open-loop action priors: joint-target sequences, per task variant, added to the policy's action.
 
-A prior holds, for each flip direction and each platform height of a grid, a sequence of joint-target
-offsets [rad] at knots every ``knot_steps`` control steps from the episode's true start; between knots the
-offset is interpolated linearly, after the last knot it is zero. For a height between two grid heights the
-two sequences are interpolated linearly in the height; outside the grid the nearest is taken. A world
-that starts at sample ``j`` of its first reference (reference state initialisation) takes the prior from
-its step ``j``, as if it had run from the true start.
+A prior holds, for each of its variants and each size of a grid, a sequence of joint-target offsets [rad]
+at knots every ``knot_steps`` control steps; between knots the offset is interpolated linearly, after the
+last knot it is zero. For a size between two grid sizes the two sequences are interpolated linearly in
+the size; outside the grid the nearest is taken. Its ``trigger`` says when a sequence runs:
 
-The file is a NumPy ``.npz``: ``directions (D,)`` strings, ``heights (H,)`` [m] increasing, ``knot_steps``
-(int), ``knots (D, H, K, nu)`` [rad]. :func:`ogmp.train.open_loop.build_prior` makes one by
-sampling-based trajectory optimisation in the task's test scene.
+* ``"start"`` (the dive's): the variants are flip directions, the sizes platform heights [m], and the
+  sequence runs from the episode's true start. A world that starts at sample ``j`` of its first reference
+  (reference state initialisation) takes the prior from its step ``j``, as if it had run from the true start.
+* ``"mode"`` (parkour's): the variants are modes (``jump``, ``leap``), the sizes the mode's parameter (a
+  jump's height change ``h``, a leap's gap length ``d`` [m]), and the sequence runs from the first step of
+  every reference of that mode (from its sample ``j`` for a reference entered at sample ``j``).
+
+The file is a NumPy ``.npz``: ``directions (D,)`` strings (the variants), ``heights (H,)`` [m] increasing,
+``knot_steps`` (int), ``knots (D, H, K, nu)`` [rad] and ``trigger`` (absent: ``"start"``).
+:func:`ogmp.train.open_loop.build_prior` makes one by sampling-based trajectory optimisation in the task's
+test scene.
 """
 
 from __future__ import annotations
@@ -25,7 +31,12 @@ from ogmp.io import write_atomic
 
 Array = NDArray[np.float64]
 
-__all__ = ["OpenLoopPrior", "interpolate_knots"]
+__all__ = ["MODE_SIZE_PARAMS", "PRIOR_TRIGGERS", "OpenLoopPrior", "interpolate_knots"]
+
+#: when a prior's sequence runs (module docstring)
+PRIOR_TRIGGERS = ("start", "mode")
+#: the mode parameter that sizes a "mode" prior's sequence, per mode
+MODE_SIZE_PARAMS = {"jump": "h", "leap": "d"}
 
 
 def interpolate_knots(knots: Array, knot_steps: int, steps: int) -> Array:
@@ -44,13 +55,15 @@ def interpolate_knots(knots: Array, knot_steps: int, steps: int) -> Array:
 
 @dataclass(frozen=True)
 class OpenLoopPrior:
-    """Joint-target offsets ``knots (D, H, K, nu)`` [rad] for ``directions`` × ``heights`` [m], one knot
-    every ``knot_steps`` control steps from the true start (see the module docstring)."""
+    """Joint-target offsets ``knots (D, H, K, nu)`` [rad] for ``directions`` × ``heights`` [m] (the variants
+    and sizes: flip directions × platform heights, or with ``trigger`` "mode" modes × their size parameter),
+    one knot every ``knot_steps`` control steps from where the sequence starts (see the module docstring)."""
 
     directions: tuple[str, ...]
     heights: Array
     knot_steps: int
     knots: Array
+    trigger: str = "start"
 
     def __post_init__(self) -> None:
         heights = np.asarray(self.heights, dtype=float)
@@ -64,6 +77,12 @@ class OpenLoopPrior:
             )
         if not np.all(np.isfinite(knots)):
             raise ValueError("knots: joint-target offsets must be finite")
+        if self.trigger not in PRIOR_TRIGGERS:
+            raise ValueError(f"trigger: expected one of {PRIOR_TRIGGERS}, got {self.trigger!r}")
+        if self.trigger == "mode" and not set(self.directions) <= set(MODE_SIZE_PARAMS):
+            raise ValueError(
+                f"directions: a 'mode' prior holds modes of {sorted(MODE_SIZE_PARAMS)}, got {list(self.directions)}"
+            )
         if not (isinstance(self.knot_steps, int | np.integer) and self.knot_steps >= 1):
             raise ValueError(f"knot_steps: must be a positive integer of control steps, got {self.knot_steps!r}")
         object.__setattr__(self, "heights", heights)
@@ -94,7 +113,7 @@ class OpenLoopPrior:
         return (1.0 - w) * knots[upper - 1] + w * knots[upper]
 
     def sequence(self, direction: str, height: float) -> Array:
-        """The offsets ``(span + 1, nu)`` [rad] at each control step from the true start (the last row 0)."""
+        """The offsets ``(span + 1, nu)`` [rad] at each control step from the sequence's start (the last row 0)."""
         return interpolate_knots(self.knots_at(direction, height), self.knot_steps, self.span + 1)
 
     def save(self, path: str | os.PathLike) -> pathlib.Path:
@@ -106,6 +125,7 @@ class OpenLoopPrior:
             "heights": self.heights,
             "knot_steps": np.array(self.knot_steps),
             "knots": self.knots,
+            "trigger": np.array(self.trigger),
         }
         return write_atomic(path, lambda tmp: np.savez(tmp, **arrays))
 
@@ -119,6 +139,7 @@ class OpenLoopPrior:
                     heights=data["heights"],
                     knot_steps=int(data["knot_steps"]),
                     knots=data["knots"],
+                    trigger=str(data["trigger"]) if "trigger" in data else "start",
                 )
         except (OSError, KeyError, ValueError) as exc:
             raise ValueError(f"action_prior: cannot read an open-loop prior from {str(path)!r}: {exc}") from exc

@@ -1,4 +1,4 @@
-"""Open-loop priors for the dive by sampling-based trajectory optimisation in the test scene.
+"""Open-loop priors for the dive and parkour by sampling-based trajectory optimisation in the test scene.
 
 For one flip direction and platform height, the cross-entropy method searches the joint-target offsets
 added to the policy's action (on top of the config's ``action_offset``) at knots every ``knot_steps``
@@ -25,6 +25,13 @@ projected onto the mirror's fixed points, ``(a + mirror(a)) / 2``), which halves
 The search is deterministic for a seed. :func:`build_prior` runs it over a grid of directions and heights (a right flip
 as the mirror image of a left one) and returns an :class:`~ogmp.envs.prior.OpenLoopPrior` for
 ``TaskConfig.action_prior``.
+
+For parkour the variants are the hop modes (``jump``, ``leap``) and the sizes their parameter (a jump's
+height change ``h``, a leap's gap length ``d`` [m]); each candidate starts standing ``approach`` m before
+the edge on a track that matches the mode (:func:`ogmp.tasks.parkour.case_track`: where the parkour
+task's approach ends, the oracle's first query is that jump or leap), only the ``"takeoff"`` objective
+applies, the offsets are left-right symmetric by default, and the prior runs from the start of each
+reference of its mode (trigger ``"mode"``).
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ from ogmp.envs.prior import OpenLoopPrior, interpolate_knots
 from ogmp.envs.symmetry import mirror_map
 from ogmp.io import write_atomic
 from ogmp.oracles import FLIP_DIRECTIONS
+from ogmp.tasks.parkour import case_track
 
 Array = NDArray[np.float64]
 
@@ -60,6 +68,7 @@ __all__ = [
     "refine_prior",
     "rollout_scores",
     "save_states",
+    "variant_options",
 ]
 
 
@@ -94,8 +103,11 @@ class PriorSearch:
     position_weight: float = 2.0  # per m
     orientation_weight: float = 1.0  # per rad
     fall_penalty: float = 10.0
-    # left-right symmetric offsets (each leg's the other's mirrored): None = for front and back flips
+    # left-right symmetric offsets (each leg's the other's mirrored): None = for front and back flips (and
+    # parkour's jumps and leaps)
     symmetric: bool | None = False
+    # parkour: the CoM's distance to the edge at the standing start [m] (select_mode's approach)
+    approach: float = 0.45
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -115,7 +127,7 @@ class PriorSearch:
             raise ValueError(f"takeoff_after: must be a non-negative integer, got {self.takeoff_after!r}")
         for name in ("sigma", "std_floor", "height_spread", "length_weight", "turn_weight", "flip_bonus",
                      "alive_bonus", "momentum_weight", "velocity_weight", "position_weight",
-                     "orientation_weight", "fall_penalty"):  # fmt: skip
+                     "orientation_weight", "fall_penalty", "approach"):  # fmt: skip
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {value!r}")
@@ -160,14 +172,15 @@ def rollout_scores(
 ) -> dict[str, Array]:
     """Roll out every candidate ``knots (S, K, nu)`` at every height in ``core`` (``S · len(heights)``
     worlds, a test-env config) from the true start; per candidate, the means over the heights of
-    ``score``, ``return``, ``length``, ``turn`` [rad], ``flipped`` and ``alive`` ``(S,)``."""
+    ``score``, ``return``, ``length``, ``turn`` [rad], ``flipped`` and ``alive`` ``(S,)``. For parkour,
+    ``direction`` is a hop mode and ``heights`` its sizes (module docstring)."""
     n_candidates, n_heights = knots.shape[0], len(heights)
     n = n_candidates * n_heights
     if core.n_worlds != n:
         raise ValueError(f"core: expected {n} worlds (candidates × heights), it has {core.n_worlds}")
     actions = np.repeat(interpolate_knots(knots, search.knot_steps, search.rollout_steps), n_heights, axis=0)
     for i in range(n):
-        core.reset_world(i, seed=0, options={"height": float(heights[i % n_heights]), "direction": direction})
+        core.reset_world(i, seed=0, options=variant_options(core, direction, float(heights[i % n_heights]), search))
     if search.objective == "takeoff":
         return _takeoff_scores(core, actions, search, n_candidates, n_heights)
     ret, length, turn = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -196,6 +209,28 @@ def rollout_scores(
         "flipped": mean(flipped),
         "alive": mean(alive),
     }
+
+
+def variant_options(core: TaskCore, variant: str, size: float, search: PriorSearch) -> dict[str, Any]:
+    """The reset options of one search world: the dive's platform ``size`` [m] and flip direction
+    ``variant``; parkour's track for hop mode ``variant`` of ``size`` (a jump's height change, a leap's gap
+    length [m]) with the CoM standing ``search.approach`` m before its edge."""
+    if core.config.task == "dive":
+        return {"height": size, "direction": variant}
+    if variant == "jump":
+        params = {"w": search.approach + _LANDING_MARGIN, "h": size}
+    elif variant == "leap":
+        params = {"w": search.approach, "d": size}
+    else:
+        raise ValueError(f"direction: parkour's priors are for the modes jump and leap, got {variant!r}")
+    track = case_track(core.robot, variant, params, landing_margin=_LANDING_MARGIN)
+    if track is None:
+        raise ValueError(f"height: a {variant} of size {size!r} m has no track (a jump needs a height change)")
+    return {"track": track}
+
+
+#: ``select_mode``'s landing margin beyond a jump's edge [m]
+_LANDING_MARGIN = 0.15
 
 
 def _mean_over_heights(values: Array, n_candidates: int, n_heights: int) -> Array:
@@ -245,10 +280,16 @@ def _takeoff_scores(
     return {"score": mean(score), "alive": mean(alive), **{k: mean(errors[:, c]) for c, k in enumerate(names)}}
 
 
-def _search_config(config: TaskConfig) -> TaskConfig:
-    if config.task != "dive":
-        raise ValueError(f"config.task: open-loop priors are searched for the dive, got {config.task!r}")
+def _search_config(config: TaskConfig, search: PriorSearch | None = None) -> TaskConfig:
+    if config.task not in ("dive", "parkour"):
+        raise ValueError(f"config.task: open-loop priors are searched for the dive and parkour, got {config.task!r}")
+    if config.task == "parkour" and search is not None and search.objective != "takeoff":
+        raise ValueError(f"objective: parkour's priors are searched for the take-off, got {search.objective!r}")
     return replace(config.as_test(), action_prior=None, prior_exclusive=False)
+
+
+def _trigger(config: TaskConfig) -> str:
+    return "start" if config.task == "dive" else "mode"
 
 
 def optimise_open_loop(
@@ -263,10 +304,10 @@ def optimise_open_loop(
     """The cross-entropy search for one ``direction`` and platform ``height`` [m] in ``config``'s test
     scene (its oracle, action offset and landing pose); ``initial (K, nu)``: the starting mean (zeros)."""
     search = search or PriorSearch()
-    config = _search_config(config)
+    config = _search_config(config, search)
     spread = search.height_spread * np.linspace(-1.0, 1.0, search.n_heights) if search.n_heights > 1 else [0.0]
     heights = [height + float(s) for s in spread]
-    if min(heights) <= 0:
+    if config.task == "dive" and min(heights) <= 0:
         raise ValueError(f"height: {height!r} less the spread leaves a non-positive platform height")
     core = TaskCore(config, search.samples * len(heights))
     shape = (search.n_knots, core.sim.nu)
@@ -274,7 +315,7 @@ def optimise_open_loop(
     if mean.shape != shape:
         raise ValueError(f"initial: expected knots of shape {shape}, got {mean.shape}")
     std = np.full(shape, search.sigma)
-    symmetric = direction in ("front", "back") if search.symmetric is None else search.symmetric
+    symmetric = direction in ("front", "back", "jump", "leap") if search.symmetric is None else search.symmetric
     mirror = mirror_map(core) if symmetric else None
     rng = np.random.default_rng(search.seed)
     best: SearchResult | None = None
@@ -346,7 +387,7 @@ def build_prior(
         mirror = mirror_map(TaskCore(_search_config(config), 1))
         knots.append([mirror.actions(results[("left", h)].knots) for h in heights])
         names.append("right")
-    prior = OpenLoopPrior(tuple(names), np.array(heights), search.knot_steps, np.array(knots))
+    prior = OpenLoopPrior(tuple(names), np.array(heights), search.knot_steps, np.array(knots), _trigger(config))
     return prior, results
 
 
@@ -398,7 +439,7 @@ def refine_prior(
             else:
                 assert mirror is not None
                 knots[a, b] = mirror.actions(results[("left", h)].knots)
-    return OpenLoopPrior(prior.directions, np.array(grid), prior.knot_steps, knots), results
+    return OpenLoopPrior(prior.directions, np.array(grid), prior.knot_steps, knots, prior.trigger), results
 
 
 def record_states(

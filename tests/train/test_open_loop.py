@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -10,7 +12,14 @@ from hypothesis import strategies as st
 from ogmp.envs.core import TaskConfig, TaskCore
 from ogmp.envs.prior import OpenLoopPrior
 from ogmp.envs.symmetry import mirror_map
-from ogmp.train.open_loop import PriorSearch, build_prior, optimise_open_loop, refine_prior, rollout_scores
+from ogmp.train.open_loop import (
+    PriorSearch,
+    build_prior,
+    optimise_open_loop,
+    refine_prior,
+    rollout_scores,
+    variant_options,
+)
 
 
 def _prior(nu: int = 3, k: int = 4, knot_steps: int = 2, seed: int = 0) -> OpenLoopPrior:
@@ -57,8 +66,13 @@ def test_a_prior_round_trips_through_its_file_and_bad_files_are_named(tmp_path):
         prior.sequence("front", 1.2)
     with pytest.raises(ValueError, match="action_prior"):
         TaskConfig.dive(action_prior=str(tmp_path / "missing.npz"))
-    with pytest.raises(ValueError, match="action_prior"):
-        TaskConfig.parkour(action_prior=str(path))
+    with pytest.raises(ValueError, match="trigger"):  # a dive's prior (from the true start) is not parkour's
+        TaskCore(TaskConfig.parkour(action_prior=str(path)), 1)
+    assert OpenLoopPrior.load(path).trigger == "start"
+    with pytest.raises(ValueError, match="trigger"):
+        OpenLoopPrior(("jump",), np.array([0.2]), 2, np.zeros((1, 1, 3, 3)), trigger="sometimes")
+    with pytest.raises(ValueError, match="directions"):  # a mode prior holds hop modes
+        OpenLoopPrior(("back",), np.array([0.2]), 2, np.zeros((1, 1, 3, 3)), trigger="mode")
 
 
 @pytest.fixture(scope="module")
@@ -114,8 +128,10 @@ def test_the_search_scores_the_zero_prior_first_and_never_loses_it():
     assert all(b >= a for a, b in zip(result.history, result.history[1:], strict=False))
     with pytest.raises(ValueError, match="elites"):
         PriorSearch(samples=2, elites=3)
-    with pytest.raises(ValueError, match="task"):
-        optimise_open_loop(TaskConfig.parkour(), "back", 1.2, search)
+    with pytest.raises(ValueError, match="objective"):  # parkour's priors are take-offs
+        optimise_open_loop(TaskConfig.parkour(), "jump", 0.2, search)
+    with pytest.raises(ValueError, match="direction"):
+        optimise_open_loop(TaskConfig.parkour(), "back", 0.2, replace(search, objective="takeoff"))
 
 
 def test_the_right_flip_is_the_left_one_mirrored():
@@ -444,3 +460,60 @@ def test_refining_a_prior_adds_searched_heights_and_keeps_its_own(prior_file):
     np.testing.assert_array_equal(refined.knots[2, 1], mirror.actions(results[("left", 1.2)].knots))
     with pytest.raises(ValueError, match="knot_steps"):
         refine_prior(config, prior, [1.2], PriorSearch(knot_steps=3, span=6))
+
+
+@pytest.fixture(scope="module")
+def jump_prior_file(tmp_path_factory):
+    nu = TaskCore(TaskConfig.parkour().as_test(), 1).sim.nu
+    knots = 0.1 * np.random.default_rng(3).normal(size=(1, 2, 5, nu))
+    path = tmp_path_factory.mktemp("prior") / "jump.npz"
+    return OpenLoopPrior(("jump",), np.array([0.2, 0.35]), 3, knots, trigger="mode").save(path)
+
+
+def test_a_mode_prior_runs_from_the_start_of_each_jump_reference(jump_prior_file):
+    """Parkour (trigger "mode"): from standing before a 0.3 m block the first reference is that jump, and
+    the env with the prior and a zero action steps exactly as the env without it given the prior's offsets
+    at the jump's height change as actions; on a flat track (pace) the prior adds nothing, and an exclusive
+    prior leaves the policy's action in force there. A dive refuses a mode prior, by its trigger."""
+    base = TaskConfig.parkour(action_offset="reference").as_test()
+    with_prior = TaskCore(replace(base, action_prior=str(jump_prior_file)), 1)
+    without = TaskCore(base, 1)
+    options = variant_options(without, "jump", 0.3, PriorSearch())
+    with_prior.reset_world(0, seed=0, options=options)
+    without.reset_world(0, seed=0, options=options)
+    ref = with_prior.worlds[0].ref
+    assert ref.mode.mode == "jump" and ref.mode.params["h"] == pytest.approx(0.3)
+    prior = OpenLoopPrior.load(jump_prior_file)
+    offsets = prior.sequence("jump", 0.3)
+    assert prior.span + 3 < ref.horizon  # the loop stays within the jump's reference
+    for t in range(prior.span + 3):
+        with_prior.step(np.zeros((1, with_prior.sim.nu)))
+        without.step(offsets[min(t, prior.span)][None])
+        np.testing.assert_array_equal(with_prior.sim.state, without.sim.state)
+    from ogmp.oracles import Track, TrackElement
+
+    flat = {"track": Track((TrackElement("flat", 5.0),), x0=0.0)}
+    exclusive = TaskCore(replace(base, action_prior=str(jump_prior_file), prior_exclusive=True), 1)
+    exclusive.reset_world(0, seed=0, options=flat)
+    assert exclusive.worlds[0].ref.mode.mode == "pace"
+    action = 0.05 * np.ones((1, exclusive.sim.nu))
+    j = exclusive.steps[0] + 1 - exclusive.ref_starts[0]
+    joints = exclusive._ref_joints[0, j].copy()
+    exclusive.step(action)
+    np.testing.assert_allclose(exclusive.sim.ctrl[0] - joints, action[0], atol=1e-12)  # no offset, no zeroing
+    with pytest.raises(ValueError, match="trigger"):
+        TaskCore(TaskConfig.dive(action_offset="reference", action_prior=str(jump_prior_file)), 1)
+
+
+def test_a_parkour_search_builds_a_mode_prior_for_the_jump():
+    """The take-off search runs for parkour's jump from standing before the edge and returns a prior that
+    parkour's env takes (trigger "mode"), its offsets left-right symmetric with ``symmetric`` None."""
+    search = PriorSearch(samples=3, elites=1, iterations=1, knot_steps=4, span=8, rollout_steps=16, n_heights=1,
+                         objective="takeoff", symmetric=None)  # fmt: skip
+    config = TaskConfig.parkour(action_offset="reference")
+    prior, results = build_prior(config, [0.25], directions=("jump",), search=search)
+    assert prior.trigger == "mode" and prior.directions == ("jump",)
+    assert prior.knots.shape == (1, 1, search.n_knots, TaskCore(config.as_test(), 1).sim.nu)
+    mirror = mirror_map(TaskCore(config.as_test(), 1))
+    np.testing.assert_allclose(mirror.actions(prior.knots[0, 0]), prior.knots[0, 0], atol=1e-12)
+    assert np.isfinite(results[("jump", 0.25)].score)
