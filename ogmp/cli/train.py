@@ -229,11 +229,13 @@ def build_parser(
     )  # fmt: skip
     parser.add_argument(
         "--action-prior", default=defaults.action_prior, metavar="FILE",
-        help="dive: an open-loop prior (.npz, examples/open_loop_prior.py) added to the action; the run keeps a copy",
+        help="an open-loop prior (.npz, examples/open_loop_prior.py: the dive's flips, parkour's jumps) added to "
+        "the action; the run keeps a copy",
     )  # fmt: skip
     parser.add_argument(
         "--prior-exclusive", action="store_true",
-        help="with --action-prior: the prior drives alone over its steps from the true start, the policy after",
+        help="with --action-prior: the prior drives alone over its steps (from the true start, or from each "
+        "jump's start), the policy after",
     )  # fmt: skip
     parser.add_argument(
         "--angular-velocity-weight", type=non_negative_float, default=defaults.angular_velocity_weight,
