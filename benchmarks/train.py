@@ -26,9 +26,11 @@ share of the time. Usage::
         [--shipped dive]
 
 ``--shipped NAME`` adds a row that trains with the shipped policy's own configuration (``ogmp/policies``):
-the setup whose throughput the skills issue's goal is about; and, before it, the same configuration with
+the setup whose throughput the skills issue's goal is about; before it, the same configuration with
 rsl_rl's own ``PPO`` class in place of :class:`ogmp.train.ppo.MirrorPPO` (whose augmentation-only update
-skips rsl_rl's logging pass of the actor), the baseline of that saving in the same run.
+skips rsl_rl's logging pass of the actor), the baseline of that saving in the same run; after it, the same
+configuration with the ablation's light learner (MLP 128×128, 3 epochs: ``examples/ablation.py``'s
+``light`` row).
 """
 
 from __future__ import annotations
@@ -168,6 +170,8 @@ def main() -> None:
         rows += [
             (f"{name} rsl PPO", {**shipped_config(name), "algorithm": "PPO"}),
             (f"shipped {name}", shipped_config(name)),
+            # the ablation's light learner on that configuration: MLP 128×128, 3 epochs
+            (f"{name} 128 e3", {**shipped_config(name), "mlp_hidden": (128, 128), "epochs": 3}),
         ]
     print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches; LSTM 2×128 or MLP 256×256")
     print(
