@@ -167,11 +167,12 @@ def main() -> None:
     args = parser.parse_args()
     rows = ROWS + (SKILL_ROWS if args.skills else [])
     for name in args.shipped:
+        shipped = shipped_config(name)  # loads the policy and its env once
         rows += [
-            (f"{name} rsl PPO", {**shipped_config(name), "algorithm": "PPO"}),
-            (f"shipped {name}", shipped_config(name)),
+            (f"{name} rsl PPO", {**shipped, "algorithm": "PPO"}),
+            (f"shipped {name}", shipped),
             # the ablation's light learner on that configuration: MLP 128×128, 3 epochs
-            (f"{name} 128 e3", {**shipped_config(name), "mlp_hidden": (128, 128), "epochs": 3}),
+            (f"{name} 128 e3", {**shipped, "mlp_hidden": (128, 128), "epochs": 3}),
         ]
     print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches; LSTM 2×128 or MLP 256×256")
     print(

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.envs import kernels
-from ogmp.envs.prior import MODE_SIZE_PARAMS, OpenLoopPrior
+from ogmp.envs.prior import MODE_SIZE_PARAMS, TASK_TRIGGERS, OpenLoopPrior
 from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
 from ogmp.models import RobotModel
@@ -412,8 +412,10 @@ class TaskConfig:
         if not isinstance(self.end_on_platform, bool) or (self.end_on_platform and self.task != "dive"):
             raise ValueError(f"end_on_platform: a dive's option (True or False), got {self.end_on_platform!r}")
         if self.action_prior is not None:
-            if self.task not in ("dive", "parkour"):
-                raise ValueError(f"action_prior: open-loop priors are the dive's and parkour's; task is {self.task!r}")
+            if self.task not in TASK_TRIGGERS:
+                raise ValueError(
+                    f"action_prior: open-loop priors are for {sorted(TASK_TRIGGERS)}; task is {self.task!r}"
+                )
             if not pathlib.Path(self.action_prior).is_file():
                 raise ValueError(f"action_prior: no prior file at {self.action_prior!r}")
         if not isinstance(self.prior_exclusive, bool) or (self.prior_exclusive and self.action_prior is None):
@@ -554,7 +556,7 @@ class TaskCore:
         # the open-loop prior: each world's offsets per step from its true start, and that start's step
         self.prior = None if config.action_prior is None else OpenLoopPrior.load(config.action_prior)
         if self.prior is not None:
-            wanted = "start" if config.task == "dive" else "mode"
+            wanted = TASK_TRIGGERS[config.task]
             if self.prior.trigger != wanted:
                 raise ValueError(
                     f"action_prior: a {config.task} prior runs with trigger {wanted!r}; {config.action_prior!r} "
@@ -622,14 +624,9 @@ class TaskCore:
         self.sim.reset(i, qpos=qpos, qvel=options.get("qvel"))
         self.steps[i] = 0
         self._prior_origin[i] = 0
-        self._prior_active[i] = False
-        if self.prior is not None:
-            self._prior_actions[i] = 0.0
-        if self.prior is not None and self.prior.trigger == "start":  # a direction it does not hold gets none
-            held = world.variant.direction in self.prior.directions
-            self._prior_active[i] = held
-            if held:
-                self._prior_actions[i] = self.prior.sequence(world.variant.direction, world.variant.height)
+        if self.prior is not None:  # a "start" prior from here; a "mode" one at each reference of its modes
+            start = self.prior.trigger == "start"
+            self._load_prior(i, world.variant.direction if start else None, world.variant.height if start else 0.0)
         self._start_x[i] = self.sim.state[i, self.sim.qpos_columns][0]
         axis = self.task.commanded_turn_axis(world.variant)
         self._turn_axis[i] = 0.0 if axis is None else axis
@@ -821,6 +818,15 @@ class TaskCore:
         R = quat_to_matrix(ref.quaternion)
         body_rate = np.einsum("kji,kj->ki", R, ref.angular_velocity)
         return np.einsum("kij,jl,kl->ki", R, self.oracle.srb.inertia_body, body_rate)
+
+    def _load_prior(self, i: int, variant: str | None, size: float) -> None:
+        """World ``i`` runs the prior's sequence of ``variant`` and ``size`` (a direction and platform height,
+        or a mode and its parameter); none (zero offsets, not active) if the prior does not hold ``variant``
+        or it is None."""
+        assert self.prior is not None
+        held = variant is not None and variant in self.prior.directions
+        self._prior_active[i] = held
+        self._prior_actions[i] = self.prior.sequence(variant, size) if held else 0.0
 
     def reference_joints(self, ref: Reference, i: int) -> Array:
         """The leg pose ``(n+1, nu)`` [rad] of world ``i``'s reference ``ref`` at each sample.
@@ -1040,12 +1046,9 @@ class TaskCore:
             self._ref_joints[i, :n1] = self.reference_joints(ref, i) if joints is None else joints
         if self.prior is not None and self.prior.trigger == "mode":  # the mode's sequence from this step
             mode = ref.mode.mode
-            held = mode in self.prior.directions and MODE_SIZE_PARAMS.get(mode, "") in ref.mode.params
-            self._prior_active[i] = held
+            size = ref.mode.params.get(MODE_SIZE_PARAMS.get(mode, ""))
             self._prior_origin[i] = self.steps[i]
-            self._prior_actions[i] = 0.0
-            if held:
-                self._prior_actions[i] = self.prior.sequence(mode, float(ref.mode.params[MODE_SIZE_PARAMS[mode]]))
+            self._load_prior(i, mode if size is not None else None, float(size or 0.0))
         before, after = self.config.transition_grace
         if before or after:
             contact = ref.contact.any(axis=1)

@@ -31,12 +31,14 @@ from ogmp.io import write_atomic
 
 Array = NDArray[np.float64]
 
-__all__ = ["MODE_SIZE_PARAMS", "PRIOR_TRIGGERS", "OpenLoopPrior", "interpolate_knots"]
+__all__ = ["MODE_SIZE_PARAMS", "PRIOR_TRIGGERS", "TASK_TRIGGERS", "OpenLoopPrior", "interpolate_knots"]
 
 #: when a prior's sequence runs (module docstring)
 PRIOR_TRIGGERS = ("start", "mode")
 #: the mode parameter that sizes a "mode" prior's sequence, per mode
 MODE_SIZE_PARAMS = {"jump": "h", "leap": "d"}
+#: the trigger of each task's priors (the tasks that take one)
+TASK_TRIGGERS = {"dive": "start", "parkour": "mode"}
 
 
 def interpolate_knots(knots: Array, knot_steps: int, steps: int) -> Array:

@@ -21,7 +21,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "APPROACH",
     "ELEMENT_KINDS",
+    "LANDING_MARGIN",
     "FlatTerrain",
     "PlatformTerrain",
     "Terrain",
@@ -32,6 +34,9 @@ __all__ = [
 ]
 
 ELEMENT_KINDS = ("flat", "block", "gap")
+#: select_mode's defaults: how far before an edge a pace ends [m], and how far beyond it a jump lands [m]
+APPROACH = 0.45
+LANDING_MARGIN = 0.15
 
 
 @runtime_checkable
@@ -207,8 +212,8 @@ def select_mode(
     pace_speed: float = 1.0,
     horizon_time: float = 0.9,
     lookahead: float = 0.6,
-    approach: float = 0.45,
-    landing_margin: float = 0.15,
+    approach: float = APPROACH,
+    landing_margin: float = LANDING_MARGIN,
     resolution: float = 0.01,
 ) -> tuple[str, dict[str, float]]:
     """The ``(mode, params)`` for the next horizon from CoM position ``x`` [m, world] on ``terrain``.

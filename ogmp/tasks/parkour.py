@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.oracles import Track, TrackElement, sample_params, select_mode
+from ogmp.oracles.terrain import LANDING_MARGIN
 from ogmp.tasks.base import QueryCase, Task, TerrainBatch, standing_state
 from ogmp.tasks.geometry import track_boxes
 
@@ -44,7 +45,9 @@ class TrackTerrainBatch(TerrainBatch):
         return np.where(inside, np.take_along_axis(self.heights[worlds], np.maximum(element, 0), 1), 0.0)
 
 
-def case_track(robot: Any, mode: str, params: Mapping[str, Any], landing_margin: float = 0.15) -> Track | None:
+def case_track(
+    robot: Any, mode: str, params: Mapping[str, Any], landing_margin: float = LANDING_MARGIN
+) -> Track | None:
     """A track that matches ``(mode, params)`` from the standing state (the edge ``w`` ahead of the CoM)."""
     com_x = float(robot.com_offset_base[0])
     if mode == "jump":

@@ -49,10 +49,11 @@ from numpy.typing import NDArray
 
 from ogmp.envs import kernels
 from ogmp.envs.core import TaskConfig, TaskCore
-from ogmp.envs.prior import OpenLoopPrior, interpolate_knots
+from ogmp.envs.prior import TASK_TRIGGERS, OpenLoopPrior, interpolate_knots
 from ogmp.envs.symmetry import mirror_map
 from ogmp.io import write_atomic
 from ogmp.oracles import FLIP_DIRECTIONS
+from ogmp.oracles.terrain import APPROACH, LANDING_MARGIN
 from ogmp.tasks.parkour import case_track
 
 Array = NDArray[np.float64]
@@ -107,7 +108,7 @@ class PriorSearch:
     # parkour's jumps and leaps)
     symmetric: bool | None = False
     # parkour: the CoM's distance to the edge at the standing start [m] (select_mode's approach)
-    approach: float = 0.45
+    approach: float = APPROACH
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -218,19 +219,15 @@ def variant_options(core: TaskCore, variant: str, size: float, search: PriorSear
     if core.config.task == "dive":
         return {"height": size, "direction": variant}
     if variant == "jump":
-        params = {"w": search.approach + _LANDING_MARGIN, "h": size}
+        params = {"w": search.approach + LANDING_MARGIN, "h": size}  # the w select_mode gives there
     elif variant == "leap":
         params = {"w": search.approach, "d": size}
     else:
         raise ValueError(f"direction: parkour's priors are for the modes jump and leap, got {variant!r}")
-    track = case_track(core.robot, variant, params, landing_margin=_LANDING_MARGIN)
+    track = case_track(core.robot, variant, params)
     if track is None:
         raise ValueError(f"height: a {variant} of size {size!r} m has no track (a jump needs a height change)")
     return {"track": track}
-
-
-#: ``select_mode``'s landing margin beyond a jump's edge [m]
-_LANDING_MARGIN = 0.15
 
 
 def _mean_over_heights(values: Array, n_candidates: int, n_heights: int) -> Array:
@@ -281,15 +278,11 @@ def _takeoff_scores(
 
 
 def _search_config(config: TaskConfig, search: PriorSearch | None = None) -> TaskConfig:
-    if config.task not in ("dive", "parkour"):
-        raise ValueError(f"config.task: open-loop priors are searched for the dive and parkour, got {config.task!r}")
+    if config.task not in TASK_TRIGGERS:
+        raise ValueError(f"config.task: open-loop priors are searched for {sorted(TASK_TRIGGERS)}, got {config.task!r}")
     if config.task == "parkour" and search is not None and search.objective != "takeoff":
         raise ValueError(f"objective: parkour's priors are searched for the take-off, got {search.objective!r}")
     return replace(config.as_test(), action_prior=None, prior_exclusive=False)
-
-
-def _trigger(config: TaskConfig) -> str:
-    return "start" if config.task == "dive" else "mode"
 
 
 def optimise_open_loop(
@@ -387,7 +380,8 @@ def build_prior(
         mirror = mirror_map(TaskCore(_search_config(config), 1))
         knots.append([mirror.actions(results[("left", h)].knots) for h in heights])
         names.append("right")
-    prior = OpenLoopPrior(tuple(names), np.array(heights), search.knot_steps, np.array(knots), _trigger(config))
+    trigger = TASK_TRIGGERS[config.task]
+    prior = OpenLoopPrior(tuple(names), np.array(heights), search.knot_steps, np.array(knots), trigger)
     return prior, results
 
 
