@@ -4,7 +4,8 @@ stratified test episodes (``ogmp-eval``: 25 per direction, platform heights U[1.
 of flips landed and test return is written with the command of every row.
 
     python examples/ablation.py --budget 1200 --seeds 0 1 --out runs/ablation
-        [--rows paper rsi mlp symmetry skills light prior] [--oracles li lqr prev mpc --chosen skills] [--episodes 100]
+        [--rows paper rsi mlp symmetry skills light lean prior] [--oracles li lqr prev mpc --chosen skills]
+        [--episodes 100]
         [--extra "--platform-heights 1.0 1.4"]
 
 Rows, each adding to the one before up to ``skills`` (the issue's order; rsl_rl's symmetry needs a
@@ -24,6 +25,8 @@ feed-forward learner, so the mirror row comes after the MLP one):
 * ``light``: the skills row with a lighter learner, MLP 128×128 and 3 PPO epochs (the throughput goal's
   candidate: ``benchmarks/train.py`` measured it at 0.81 of the env's rate, the 256×256 5-epoch one at
   0.46-0.62); ``light`` and ``prior`` each branch off ``skills``;
+* ``lean``: the light row without the mirror augmentation and with 2 PPO mini-batches instead of 4 (half
+  the update's samples, half its optimiser steps);
 * ``prior``: the skills row with the shipped policy's open-loop take-off prior (``ogmp/policies/dive/action_prior.npz``,
   searched against prev's flight state), driving alone over the stance (``--prior-exclusive``).
 
@@ -62,6 +65,7 @@ ROWS["skills"] = [*ROWS["symmetry"], "--action-offset", "reference", "--landing-
                   "--init-std", "0.05", "--min-std", "0.02", "--steps-per-env", "24",
                   "--lr-schedule", "adaptive"]  # fmt: skip
 ROWS["light"] = [*ROWS["skills"], "--mlp-hidden", "128", "128", "--epochs", "3"]
+ROWS["lean"] = [*ROWS["light"], "--symmetry", "none", "--mini-batches", "2"]
 ROWS["prior"] = [*ROWS["skills"], "--action-prior", str(SHIPPED_PRIOR), "--prior-exclusive"]
 COMMON = ["--task", "dive", "--iterations", "100000", "--save-interval", "50", "--eval-episodes", "0"]
 COLUMNS = (

@@ -26,6 +26,16 @@ beyond the gap) after ``--replay-steps``:
 state ``--takeoff-after`` samples after the reference's take-off against the reference's: angular momentum,
 velocity, position, orientation); ``--run-dir`` takes a training run's task config (its oracle, timing,
 action offset and poses) instead of ``--oracle`` and ``--landing-pose``.
+
+``--arrivals-from RUN`` (parkour) searches from where RUN's policy arrives at its hops instead of from
+standing: the policy runs ``--arrival-episodes`` test tracks (its prior included), every state where a
+jump or leap reference begins is kept (``ogmp.train.open_loop.record_arrivals``), and each grid size of
+``--sizes MODE=S,S,...`` is searched over the ``--per-size`` arrivals nearest to it; the replay then runs
+the prior alone from the arrivals of as many other tracks and counts the hops that end on the far side:
+
+    python examples/open_loop_prior.py --task parkour --run-dir RUN --arrivals-from RUN \
+        --sizes jump=-0.35,-0.275,-0.2,0.2,0.275,0.35 leap=0.2,0.275,0.35,0.5 --objective takeoff \
+        --span 18 --rollout-steps 20 --symmetric --out out/arrival_prior.npz
 """
 
 from __future__ import annotations
@@ -44,13 +54,17 @@ from ogmp.io import write_json
 from ogmp.train import load_policy
 from ogmp.train.open_loop import (
     OBJECTIVES,
+    Arrival,
     PriorSearch,
+    build_arrival_prior,
     build_prior,
+    record_arrivals,
     record_states,
     refine_prior,
     save_states,
     variant_options,
 )
+from ogmp.train.rollout import policy_controller
 
 
 def replay(config: TaskConfig, path: str, directions: list[str], heights: list[float]) -> list[dict]:
@@ -102,6 +116,64 @@ def replay_hops(config: TaskConfig, path: str, modes: list[str], sizes: list[flo
     return rows
 
 
+def hop_across(arrival: Arrival, x: float) -> bool:
+    """Whether base position ``x`` [m] lies on the far side of the hop that ``arrival`` began: past the
+    gap of a leap, or past the edge on the surface beyond it for a jump."""
+    track = arrival.track
+    edges = np.asarray(track.edges)
+    x0 = float(arrival.qpos[0])
+    here = float(track.height_at(np.array([x0]))[0])
+    k = int(np.searchsorted(edges, x0, side="right"))  # the first edge ahead where the height changes
+    while k < len(track.elements) and abs(track.elements[k].height - here) < 1e-9:
+        k += 1
+    if k >= len(edges):
+        return False
+    if arrival.mode == "leap":
+        return x > float(edges[min(k + 1, len(edges) - 1)])
+    target = track.elements[k].height if k < len(track.elements) else 0.0
+    return x > float(edges[k]) + 0.05 and abs(float(track.height_at(np.array([x]))[0]) - target) < 1e-6
+
+
+def replay_arrivals(config: TaskConfig, path: str, arrivals: list[Arrival], steps: int) -> list[dict]:
+    """Parkour: the prior alone (a zero action) from each recorded arrival in the test env; per arrival
+    whether the robot is alive after ``steps`` on the far side of its hop (:func:`hop_across`)."""
+    test = replace(config.as_test(), action_prior=path)
+    core = TaskCore(test, len(arrivals))
+    for i, arrival in enumerate(arrivals):
+        core.reset_world(i, seed=0, options=arrival.options())
+    alive = np.ones(len(arrivals), dtype=bool)
+    for _ in range(steps):
+        _, _, terminated, _, _ = core.step(np.zeros((len(arrivals), core.sim.nu)))
+        alive &= ~terminated
+    xs = core.sim.state[:, core.sim.qpos_columns][:, 0]
+    return [
+        {"mode": a.mode, "size": a.size, "moving": float(np.linalg.norm(a.qvel[:2])) > 0.2,
+         "across": bool(alive[i] and hop_across(a, float(xs[i])))}
+        for i, a in enumerate(arrivals)
+    ]  # fmt: skip
+
+
+def print_arrival_replay(rows: list[dict], label: str) -> None:
+    for mode in sorted({r["mode"] for r in rows}):
+        for moving in (False, True):
+            mine = [r for r in rows if r["mode"] == mode and r["moving"] == moving]
+            if mine:
+                start = "moving" if moving else "standing"
+                print(f"{label}: {mode} from {start}: {sum(r['across'] for r in mine)} of {len(mine)} across")
+
+
+def parse_sizes(items: list[str]) -> dict[str, list[float]]:
+    """``MODE=S,S,...`` items as {mode: sizes [m]}."""
+    sizes = {}
+    for item in items:
+        mode, _, values = item.partition("=")
+        try:
+            sizes[mode] = [float(v) for v in values.split(",")]
+        except ValueError:
+            raise SystemExit(f"--sizes: expected MODE=S,S,... (sizes in m), got {item!r}") from None
+    return sizes
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", choices=["dive", "parkour"], default="dive")
@@ -137,6 +209,16 @@ def main() -> None:
     parser.add_argument("--record", metavar="FILE", help="also record the prior's states for --rsi-states here")
     parser.add_argument("--record-episodes", type=int, default=64)
     parser.add_argument("--record-steps", type=int, nargs=2, default=[15, 45], metavar=("LOW", "HIGH"))
+    parser.add_argument("--arrivals-from", metavar="RUN", help="parkour: search from this run's policy's arrivals")
+    parser.add_argument("--arrival-episodes", type=int, default=64, help="test tracks to record arrivals on")
+    parser.add_argument("--per-size", type=int, default=6, help="arrivals searched from per grid size")
+    parser.add_argument(
+        "--sizes",
+        nargs="+",
+        default=["jump=-0.35,-0.275,-0.2,0.2,0.275,0.35", "leap=0.2,0.275,0.35"],
+        metavar="MODE=S,S",
+        help="--arrivals-from: each mode's grid of sizes [m]",
+    )
     args = parser.parse_args()
     parkour = args.task == "parkour"
     args.heights = args.heights or ([0.2, 0.275, 0.35] if parkour else [1.0, 1.25, 1.5, 1.75])
@@ -170,7 +252,19 @@ def main() -> None:
                 flush=True,
             )
 
-        if args.refine is not None:
+        if args.arrivals_from is not None:
+            if not parkour:
+                parser.error("--arrivals-from: arrivals are parkour's (--task parkour)")
+            policy, _, run_cfg = load_policy(args.arrivals_from, num_envs=1)
+            arrivals = record_arrivals(
+                run_cfg.task_config(), policy_controller(policy), args.arrival_episodes, seed=args.seed + 1000
+            )
+            counts = {m: sum(a.mode == m for a in arrivals) for m in ("jump", "leap")}
+            print(f"{len(arrivals)} arrivals on {args.arrival_episodes} tracks: {counts}", flush=True)
+            prior, results = build_arrival_prior(
+                config, arrivals, parse_sizes(args.sizes), search, per_size=args.per_size, progress=progress
+            )
+        elif args.refine is not None:
             prior, results = refine_prior(
                 config, OpenLoopPrior.load(args.refine), args.heights, search, progress=progress
             )
@@ -211,6 +305,13 @@ def main() -> None:
     prior = OpenLoopPrior.load(path)
     grid = list(prior.heights)
     heights = args.replay_heights or sorted(grid + [0.5 * (a + b) for a, b in itertools.pairwise(grid)])
+    if parkour and args.arrivals_from is not None:
+        policy, _, run_cfg = load_policy(args.arrivals_from, num_envs=1)
+        held_out = record_arrivals(
+            run_cfg.task_config(), policy_controller(policy), args.arrival_episodes, seed=args.seed + 100_000
+        )
+        print_arrival_replay(replay_arrivals(config, str(path), held_out, args.replay_steps), "the prior alone")
+        return
     if parkour:
         hops = replay_hops(config, str(path), list(prior.directions), heights, args.replay_steps, search)
         print("mode   size [m]  across  base top [m]  base x [m]")

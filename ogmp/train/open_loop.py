@@ -32,6 +32,15 @@ the edge on a track that matches the mode (:func:`ogmp.tasks.parkour.case_track`
 task's approach ends, the oracle's first query is that jump or leap), only the ``"takeoff"`` objective
 applies, the offsets are left-right symmetric by default, and the prior runs from the start of each
 reference of its mode (trigger ``"mode"``).
+
+A parkour hop in a test track seldom starts from standing: the robot arrives from the hop before it, or
+pacing at speed (a leap's reference from standing asks for 1.1 m/s within two samples, which no push
+delivers: the standing search misses its take-off point by 0.26 m). :func:`record_arrivals` runs a policy
+in the test env and keeps the robot's state wherever a reference of a hop mode begins (an
+:class:`Arrival`: the track, ``qpos``, ``qvel``, the mode and its size), which is where the env starts the
+mode's prior; :func:`build_arrival_prior` then searches each grid size over the arrivals nearest to it
+(``starts``: the candidates scored from each of those states, the scores averaged), so that the prior fits
+the states the policy itself brings to the edge.
 """
 
 from __future__ import annotations
@@ -49,21 +58,25 @@ from numpy.typing import NDArray
 
 from ogmp.envs import kernels
 from ogmp.envs.core import TaskConfig, TaskCore
-from ogmp.envs.prior import TASK_TRIGGERS, OpenLoopPrior, interpolate_knots
+from ogmp.envs.prior import MODE_SIZE_PARAMS, TASK_TRIGGERS, OpenLoopPrior, interpolate_knots
 from ogmp.envs.symmetry import mirror_map
 from ogmp.io import write_atomic
 from ogmp.oracles import FLIP_DIRECTIONS
 from ogmp.oracles.terrain import APPROACH, LANDING_MARGIN
 from ogmp.tasks.parkour import case_track
+from ogmp.train.rollout import Controller
 
 Array = NDArray[np.float64]
 
 __all__ = [
+    "Arrival",
     "PriorSearch",
     "SearchResult",
+    "build_arrival_prior",
     "build_prior",
     "optimise_open_loop",
     "prior_from_episodes",
+    "record_arrivals",
     "record_episode_states",
     "record_states",
     "refine_prior",
@@ -169,19 +182,31 @@ class SearchResult:
 
 
 def rollout_scores(
-    core: TaskCore, knots: Array, direction: str, heights: Sequence[float], search: PriorSearch
+    core: TaskCore,
+    knots: Array,
+    direction: str,
+    heights: Sequence[float],
+    search: PriorSearch,
+    starts: Sequence[Arrival] | None = None,
 ) -> dict[str, Array]:
     """Roll out every candidate ``knots (S, K, nu)`` at every height in ``core`` (``S · len(heights)``
     worlds, a test-env config) from the true start; per candidate, the means over the heights of
     ``score``, ``return``, ``length``, ``turn`` [rad], ``flipped`` and ``alive`` ``(S,)``. For parkour,
-    ``direction`` is a hop mode and ``heights`` its sizes (module docstring)."""
+    ``direction`` is a hop mode and ``heights`` its sizes (module docstring); with ``starts`` (one per
+    height) each candidate starts from those recorded arrivals instead of standing before the edge."""
     n_candidates, n_heights = knots.shape[0], len(heights)
+    if starts is not None and len(starts) != n_heights:
+        raise ValueError(f"starts: expected one arrival per height ({n_heights}), got {len(starts)}")
     n = n_candidates * n_heights
     if core.n_worlds != n:
         raise ValueError(f"core: expected {n} worlds (candidates × heights), it has {core.n_worlds}")
     actions = np.repeat(interpolate_knots(knots, search.knot_steps, search.rollout_steps), n_heights, axis=0)
     for i in range(n):
-        core.reset_world(i, seed=0, options=variant_options(core, direction, float(heights[i % n_heights]), search))
+        if starts is not None:
+            options = starts[i % n_heights].options()
+        else:
+            options = variant_options(core, direction, float(heights[i % n_heights]), search)
+        core.reset_world(i, seed=0, options=options)
     if search.objective == "takeoff":
         return _takeoff_scores(core, actions, search, n_candidates, n_heights)
     ret, length, turn = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -293,13 +318,22 @@ def optimise_open_loop(
     *,
     initial: Array | None = None,
     progress: Callable[[int, float], None] | None = None,
+    starts: Sequence[Arrival] | None = None,
 ) -> SearchResult:
     """The cross-entropy search for one ``direction`` and platform ``height`` [m] in ``config``'s test
-    scene (its oracle, action offset and landing pose); ``initial (K, nu)``: the starting mean (zeros)."""
+    scene (its oracle, action offset and landing pose); ``initial (K, nu)``: the starting mean (zeros).
+    ``starts``: parkour arrivals of mode ``direction`` to score every candidate from (their mean), instead
+    of the ``n_heights`` standing starts at ``height`` ± ``height_spread``."""
     search = search or PriorSearch()
     config = _search_config(config, search)
     spread = search.height_spread * np.linspace(-1.0, 1.0, search.n_heights) if search.n_heights > 1 else [0.0]
     heights = [height + float(s) for s in spread]
+    if starts is not None:
+        if config.task != "parkour" or not starts:
+            raise ValueError("starts: recorded arrivals are parkour's, and at least one is needed")
+        if any(a.mode != direction for a in starts):
+            raise ValueError(f"starts: every arrival must be a {direction!r}, got {sorted({a.mode for a in starts})}")
+        heights = [float(a.size) for a in starts]
     if config.task == "dive" and min(heights) <= 0:
         raise ValueError(f"height: {height!r} less the spread leaves a non-positive platform height")
     core = TaskCore(config, search.samples * len(heights))
@@ -318,7 +352,7 @@ def optimise_open_loop(
         if mirror is not None:
             candidates = 0.5 * (candidates + mirror.actions(candidates))
         candidates[0] = mean  # the mean itself is always scored
-        figures = rollout_scores(core, candidates, direction, heights, search)
+        figures = rollout_scores(core, candidates, direction, heights, search, starts)
         order = np.argsort(-figures["score"], kind="stable")
         top = int(order[0])
         if best is None or figures["score"][top] > best.score:
@@ -434,6 +468,122 @@ def refine_prior(
                 assert mirror is not None
                 knots[a, b] = mirror.actions(results[("left", h)].knots)
     return OpenLoopPrior(prior.directions, np.array(grid), prior.knot_steps, knots, prior.trigger), results
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """Where a reference of a parkour hop mode began in a closed-loop run: the world's ``track``
+    (:class:`~ogmp.oracles.terrain.Track`), the robot's ``qpos (nq,)`` and ``qvel (nv,)`` there (world
+    frame [m, rad, m/s, rad/s]), the hop ``mode`` and its ``size`` (a jump's height change ``h`` or a
+    leap's gap length ``d`` [m]), and the control ``step`` of the episode."""
+
+    mode: str
+    size: float
+    track: Any
+    qpos: Array
+    qvel: Array
+    step: int
+
+    def options(self) -> dict[str, Any]:
+        """The reset options that put a test-env world in this state on this track (its oracle then plans
+        the same hop from it)."""
+        return {"track": self.track, "qpos": np.array(self.qpos), "qvel": np.array(self.qvel)}
+
+
+def record_arrivals(
+    config: TaskConfig,
+    controller: Controller,
+    n_episodes: int,
+    *,
+    modes: Sequence[str] = ("jump", "leap"),
+    seed: int = 0,
+) -> list[Arrival]:
+    """Run ``controller`` (a policy's, on its observations) in ``config``'s parkour test env, its prior
+    included, over ``n_episodes`` test tracks (one world each, world ``i`` seeded ``seed + i``) to each
+    episode's end, and return every :class:`Arrival`: the state at the first step of each reference of one
+    of ``modes`` (where the env starts that mode's prior)."""
+    if config.task != "parkour":
+        raise ValueError(f"config.task: arrivals are recorded on parkour tracks, got {config.task!r}")
+    if not (isinstance(n_episodes, int) and not isinstance(n_episodes, bool) and n_episodes >= 1):
+        raise ValueError(f"n_episodes: must be a positive integer, got {n_episodes!r}")
+    unknown = sorted(set(modes) - set(MODE_SIZE_PARAMS))
+    if unknown:
+        raise ValueError(f"modes: arrivals are of the hop modes {sorted(MODE_SIZE_PARAMS)}, got {unknown}")
+    core = TaskCore(config.as_test(), n_episodes)
+    for i in range(n_episodes):
+        core.reset_world(i, seed=seed + i)
+    reset = getattr(controller, "reset", None)
+    if reset is not None:
+        reset(None)
+    arrivals: list[Arrival] = []
+    seen: list[Any] = [None] * n_episodes
+    alive = np.ones(n_episodes, dtype=bool)
+
+    def scan() -> None:
+        for i in np.flatnonzero(alive):
+            ref = core.worlds[i].ref
+            if ref is seen[i]:
+                continue
+            seen[i] = ref
+            mode = ref.mode.mode
+            if mode in modes:
+                state = core.sim.state[i]
+                arrivals.append(Arrival(
+                    mode, float(ref.mode.params[MODE_SIZE_PARAMS[mode]]), core.worlds[i].variant,
+                    state[core.sim.qpos_columns].copy(), state[core.sim.qvel_columns].copy(), int(core.steps[i]),
+                ))  # fmt: skip
+
+    scan()
+    obs = core.observations()
+    for _ in range(core.config.episode_steps):
+        obs, _, terminated, truncated, _ = core.step(controller(obs))
+        alive &= ~(terminated | truncated)
+        if not alive.any():
+            break
+        scan()
+    return arrivals
+
+
+def build_arrival_prior(
+    config: TaskConfig,
+    arrivals: Sequence[Arrival],
+    sizes: dict[str, Sequence[float]],
+    search: PriorSearch | None = None,
+    *,
+    per_size: int = 6,
+    progress: Callable[[str, float, SearchResult], None] | None = None,
+) -> tuple[OpenLoopPrior, dict[tuple[str, float], SearchResult]]:
+    """A parkour prior searched from recorded arrivals: for every mode and grid size of ``sizes`` [m], the
+    search scores each candidate from the ``per_size`` arrivals of that mode nearest in size (their mean),
+    each size from the best knots of the size before. The prior's grid is the union of the modes' sizes;
+    a mode's knots at a size of another mode's grid are those of its own nearest size. Returns the prior
+    (trigger ``"mode"``) and each size's search result."""
+    search = search or PriorSearch()
+    if not (isinstance(per_size, int) and per_size >= 1):
+        raise ValueError(f"per_size: must be a positive integer, got {per_size!r}")
+    if not sizes or any(mode not in MODE_SIZE_PARAMS for mode in sizes):
+        raise ValueError(f"sizes: expected grids for hop modes of {sorted(MODE_SIZE_PARAMS)}, got {sorted(sizes)}")
+    results: dict[tuple[str, float], SearchResult] = {}
+    for mode, grid in sizes.items():
+        own = [a for a in arrivals if a.mode == mode]
+        if not own:
+            raise ValueError(f"arrivals: none of mode {mode!r} recorded")
+        previous = None
+        for size in sorted(float(s) for s in grid):
+            nearest = sorted(own, key=lambda a: (abs(a.size - size), a.step))[:per_size]
+            found = optimise_open_loop(config, mode, size, search, initial=previous, starts=nearest)
+            results[(mode, size)] = found
+            previous = found.knots
+            if progress is not None:
+                progress(mode, size, found)
+    names = list(sizes)
+    union = sorted({float(s) for grid in sizes.values() for s in grid})
+    knots = np.zeros((len(names), len(union), *next(iter(results.values())).knots.shape))
+    for a, mode in enumerate(names):
+        own_sizes = np.array(sorted(float(s) for s in sizes[mode]))
+        for b, size in enumerate(union):
+            knots[a, b] = results[(mode, float(own_sizes[np.argmin(np.abs(own_sizes - size))]))].knots
+    return OpenLoopPrior(tuple(names), np.array(union), search.knot_steps, knots, "mode"), results
 
 
 def record_states(

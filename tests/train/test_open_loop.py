@@ -10,12 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ogmp.envs.core import TaskConfig, TaskCore
-from ogmp.envs.prior import OpenLoopPrior
+from ogmp.envs.prior import MODE_SIZE_PARAMS, OpenLoopPrior
 from ogmp.envs.symmetry import mirror_map
 from ogmp.train.open_loop import (
     PriorSearch,
+    _search_config,
+    build_arrival_prior,
     build_prior,
     optimise_open_loop,
+    record_arrivals,
     refine_prior,
     rollout_scores,
     variant_options,
@@ -517,3 +520,74 @@ def test_a_parkour_search_builds_a_mode_prior_for_the_jump():
     mirror = mirror_map(TaskCore(config.as_test(), 1))
     np.testing.assert_allclose(mirror.actions(prior.knots[0, 0]), prior.knots[0, 0], atol=1e-12)
     assert np.isfinite(results[("jump", 0.25)].score)
+
+
+@pytest.fixture(scope="module")
+def zero_arrivals():
+    """Arrivals of the zero action on 6 parkour test tracks (seeded): both hop modes, from standing at the
+    track's start and moving later."""
+    config = TaskConfig.parkour(action_offset="reference")
+    nu = TaskCore(config.as_test(), 1).sim.nu
+    return config, record_arrivals(config, lambda obs: np.zeros((len(obs), nu)), 6, seed=0)
+
+
+def test_an_arrival_is_where_a_hop_reference_begins_and_a_world_restarts_there(zero_arrivals):
+    """Every recorded arrival is a jump or leap with its size parameter; a test-env world reset from its
+    options stands in exactly that state and its oracle plans the same hop (mode and size). Scored from a
+    moving arrival, the zero candidate's take-off errors are those of the env stepped by hand from that
+    state (the base against the reference 2 samples after its take-off). Bad inputs are named."""
+    config, arrivals = zero_arrivals
+    assert {a.mode for a in arrivals} == {"jump", "leap"}
+    assert any(a.step == 0 for a in arrivals) and any(a.step > 0 and abs(a.qvel[0]) > 0.2 for a in arrivals)
+    search = PriorSearch(samples=2, elites=1, iterations=1, knot_steps=4, span=8, rollout_steps=40, n_heights=1,
+                         objective="takeoff", symmetric=None)  # fmt: skip
+    check = TaskCore(_search_config(config, search), 1)
+    for a in arrivals:
+        check.reset_world(0, seed=0, options=a.options())
+        ref = check.worlds[0].ref
+        assert ref.mode.mode == a.mode
+        assert ref.mode.params[MODE_SIZE_PARAMS[a.mode]] == pytest.approx(a.size, abs=1e-12)
+        np.testing.assert_array_equal(check.sim.state[0, check.sim.qpos_columns], a.qpos)
+    moving = next(a for a in arrivals if a.step > 0 and abs(a.qvel[0]) > 0.2 and a.mode == "leap")
+    core = TaskCore(_search_config(config, search), 1)
+    zero = rollout_scores(core, np.zeros((1, search.n_knots, core.sim.nu)), "leap", [moving.size], search, [moving])
+    check.reset_world(0, seed=0, options=moving.options())
+    ref = check.worlds[0].ref
+    k = ref.takeoff_sample() + search.takeoff_after
+    for _ in range(k):
+        check.step(np.zeros((1, check.sim.nu)))
+    base = check.sim.base_state(0)
+    assert zero["velocity_error"][0] == pytest.approx(np.linalg.norm(base[7:10] - ref.linear_velocity[k]), rel=1e-9)
+    assert zero["position_error"][0] == pytest.approx(np.linalg.norm(base[:3] - ref.position[k]), rel=1e-9)
+    with pytest.raises(ValueError, match="starts"):
+        optimise_open_loop(config, "jump", 0.3, search, starts=[moving])  # a leap's arrival for a jump
+    with pytest.raises(ValueError, match="starts"):
+        optimise_open_loop(TaskConfig.dive(), "back", 1.2, replace(search, objective="flip"), starts=[moving])
+    with pytest.raises(ValueError, match=r"config\.task"):
+        record_arrivals(TaskConfig.dive(), lambda obs: np.zeros((len(obs), 10)), 1)
+    with pytest.raises(ValueError, match="modes"):
+        record_arrivals(config, lambda obs: np.zeros((len(obs), 10)), 1, modes=("pace",))
+
+
+def test_a_prior_from_arrivals_holds_each_mode_on_the_union_of_the_grids(zero_arrivals, tmp_path):
+    """``build_arrival_prior`` searches every mode's sizes from its nearest arrivals and returns a "mode"
+    prior on the union of the grids, a mode's knots at another mode's size those of its own nearest size;
+    parkour's env takes it."""
+    config, arrivals = zero_arrivals
+    search = PriorSearch(samples=2, elites=1, iterations=1, knot_steps=4, span=8, rollout_steps=40, n_heights=1,
+                         objective="takeoff", symmetric=None)  # fmt: skip
+    prior, results = build_arrival_prior(config, arrivals, {"jump": [0.22, 0.5], "leap": [0.24]}, search, per_size=2)
+    assert prior.trigger == "mode" and prior.directions == ("jump", "leap")
+    np.testing.assert_allclose(prior.heights, [0.22, 0.24, 0.5])
+    jump, leap = prior.knots
+    np.testing.assert_array_equal(jump[0], results[("jump", 0.22)].knots)
+    np.testing.assert_array_equal(jump[1], results[("jump", 0.22)].knots)  # nearest own size to 0.24
+    np.testing.assert_array_equal(jump[2], results[("jump", 0.5)].knots)
+    for b in range(3):
+        np.testing.assert_array_equal(leap[b], results[("leap", 0.24)].knots)
+    path = prior.save(tmp_path / "arrival_prior.npz")
+    TaskCore(TaskConfig.parkour(action_offset="reference", action_prior=str(path)), 1)
+    with pytest.raises(ValueError, match="arrivals"):
+        build_arrival_prior(config, [a for a in arrivals if a.mode == "leap"], {"jump": [0.3]}, search)
+    with pytest.raises(ValueError, match="sizes"):
+        build_arrival_prior(config, arrivals, {"pace": [0.3]}, search)
