@@ -195,6 +195,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--objective", choices=OBJECTIVES, default=PriorSearch.objective)
     parser.add_argument("--takeoff-after", type=int, default=PriorSearch.takeoff_after)
+    parser.add_argument(
+        "--offset-weight", type=float, default=PriorSearch.offset_weight,
+        help="takeoff: control cost per rad² of mean squared offset (keeps unconstrained knots at 0)",
+    )  # fmt: skip
     parser.add_argument("--run-dir", help="search in this training run's task config")
     parser.add_argument(
         "--descending", action="store_true", help="search each direction from the highest platform down"
@@ -235,7 +239,7 @@ def main() -> None:
         samples=args.samples, elites=args.elites, iterations=args.iterations, knot_steps=args.knot_steps,
         span=args.span, rollout_steps=args.rollout_steps, symmetric=None if args.symmetric else False,
         height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed, objective=args.objective,
-        takeoff_after=args.takeoff_after, approach=args.approach,
+        takeoff_after=args.takeoff_after, approach=args.approach, offset_weight=args.offset_weight,
     )  # fmt: skip
     if args.replay is None:
         started = time.monotonic()

@@ -15,6 +15,7 @@ mean over those heights of
 reference's first flight sample (the robot then flies ballistically),
 
     − (w_L ‖L − L_ref‖ + w_v ‖v − v_ref‖ + w_p ‖p − p_ref‖ + w_o e_o) − fall_penalty · [fallen by then]
+    − offset_weight · mean(offsets²)
 
 with L the whole body's angular momentum about its CoM [N·m·s] against the SRB reference's, v and p the
 base's velocity [m/s] and position [m], e_o its orientation error [rad]: a push that leaves the platform
@@ -117,6 +118,9 @@ class PriorSearch:
     position_weight: float = 2.0  # per m
     orientation_weight: float = 1.0  # per rad
     fall_penalty: float = 10.0
+    # "takeoff": the score's control cost per rad² of mean squared offset over the knots and joints (0: none);
+    # it keeps at 0 the knots that no start's take-off constrains (after an early take-off, in flight)
+    offset_weight: float = 0.0
     # left-right symmetric offsets (each leg's the other's mirrored): None = for front and back flips (and
     # parkour's jumps and leaps)
     symmetric: bool | None = False
@@ -141,7 +145,7 @@ class PriorSearch:
             raise ValueError(f"takeoff_after: must be a non-negative integer, got {self.takeoff_after!r}")
         for name in ("sigma", "std_floor", "height_spread", "length_weight", "turn_weight", "flip_bonus",
                      "alive_bonus", "momentum_weight", "velocity_weight", "position_weight",
-                     "orientation_weight", "fall_penalty", "approach"):  # fmt: skip
+                     "orientation_weight", "fall_penalty", "approach", "offset_weight"):  # fmt: skip
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be a finite non-negative number, got {value!r}")
@@ -208,7 +212,11 @@ def rollout_scores(
             options = variant_options(core, direction, float(heights[i % n_heights]), search)
         core.reset_world(i, seed=0, options=options)
     if search.objective == "takeoff":
-        return _takeoff_scores(core, actions, search, n_candidates, n_heights)
+        figures = _takeoff_scores(core, actions, search, n_candidates, n_heights)
+        if search.offset_weight > 0:  # the control cost: offsets the take-off does not need stay near 0
+            cost = np.mean(np.asarray(knots, dtype=float) ** 2, axis=(1, 2))
+            figures = {**figures, "score": figures["score"] - search.offset_weight * cost, "offset_cost": cost}
+        return figures
     ret, length, turn = np.zeros(n), np.zeros(n), np.zeros(n)
     flipped, alive = np.zeros(n, dtype=bool), np.ones(n, dtype=bool)
     for t in range(search.rollout_steps):

@@ -569,6 +569,23 @@ def test_an_arrival_is_where_a_hop_reference_begins_and_a_world_restarts_there(z
         record_arrivals(config, lambda obs: np.zeros((len(obs), 10)), 1, modes=("pace",))
 
 
+def test_the_offset_weight_charges_the_mean_squared_offset(zero_arrivals):
+    """``offset_weight``: the take-off score of the same rollouts less the weight times each candidate's mean
+    squared offset over its knots and joints [rad²], computed here from the knots."""
+    config, arrivals = zero_arrivals
+    start = next(a for a in arrivals if a.mode == "jump")
+    search = PriorSearch(samples=3, elites=1, iterations=1, knot_steps=4, span=8, rollout_steps=40, n_heights=1,
+                         objective="takeoff", symmetric=None)  # fmt: skip
+    core = TaskCore(_search_config(config, search), 3)
+    knots = np.random.default_rng(0).normal(scale=0.2, size=(3, search.n_knots, core.sim.nu))
+    plain = rollout_scores(core, knots, "jump", [start.size], search, [start])
+    charged = rollout_scores(core, knots, "jump", [start.size], replace(search, offset_weight=2.0), [start])
+    np.testing.assert_allclose(charged["score"], plain["score"] - 2.0 * (knots**2).mean(axis=(1, 2)), rtol=1e-12)
+    np.testing.assert_array_equal(charged["velocity_error"], plain["velocity_error"])
+    with pytest.raises(ValueError, match="offset_weight"):
+        PriorSearch(offset_weight=-1.0)
+
+
 def test_a_prior_from_arrivals_holds_each_mode_on_the_union_of_the_grids(zero_arrivals, tmp_path):
     """``build_arrival_prior`` searches every mode's sizes from its nearest arrivals and returns a "mode"
     prior on the union of the grids, a mode's knots at another mode's size those of its own nearest size;
