@@ -1,7 +1,7 @@
 """Training throughput: samples per second of oracle-guided PPO against the environment's own rate.
 
-Runs :func:`ogmp.train.train` (dive, preview oracle, the default PPO: 2-layer LSTM(128) actor and
-critic, 8 epochs) for a few iterations at each world count and, in the same run, times
+Runs :func:`ogmp.train.train` (dive, preview oracle) for a few iterations at each world count and, in
+the same run, times
 
 * the environment's own stepping inside the rollouts (``BipedTaskVectorEnv.step``: physics, oracle,
   reward, resets), which gives the env's rate under the policy's actions;
@@ -9,10 +9,12 @@ critic, 8 epochs) for a few iterations at each world count and, in the same run,
 * the PPO update; the rest of the loop is the collection phase (env + policy inference + rsl_rl's
   storage and logging).
 
-Each size runs with rsl_rl's own recurrent model, whose update pass steps the LSTM over episodes padded
-to the rollout length (the baseline), with ogmp's packed update
-(:class:`ogmp.train.packed_rnn.PackedRNNModel`, the default), and with the feed-forward learner
-(``policy="mlp"``: MLP 256×256 actor and critic, observation normalisation); ``--skills`` adds the
+Each size runs the paper's learner (``PAPER_LEARNER``: LSTM 2×128, 8 epochs × 4 mini-batches) with
+rsl_rl's own recurrent model, whose update pass steps the LSTM over episodes padded to the rollout length
+(the baseline), with ogmp's packed update (:class:`ogmp.train.packed_rnn.PackedRNNModel`), with a
+feed-forward learner at the same PPO settings (``policy="mlp"``: MLP 256×256 actor and critic,
+observation normalisation), and with ``TrainConfig``'s default learner (``default``: MLP 128×128, a
+2-step history, 3 epochs × 2 mini-batches: the skills issue's throughput goal is about it); ``--skills`` adds the
 skills setup's rows (MLP with a 2-step history, RSI 0.5 and symmetry augmentation, at 5 and 3 epochs, at
 128×128, and without the symmetry, and the 5-epoch row with torch's threads at every CPU throughout, as
 before ``TrainConfig.torch_threads``, whose default (1, 0) collects on one torch thread and updates on
@@ -23,10 +25,12 @@ to the env's own rate at the same number of worlds (goal: the whole loop at ≥ 
 share of the time. Usage::
 
     python benchmarks/train.py [--worlds N ...] [--steps-per-env T ...] [--iterations K] [--skills]
-        [--shipped dive]
+        [--shipped dive] [--rows default ...]
+
+``--rows`` keeps only the rows of those labels (the last column is then over the first row kept).
 
 ``--shipped NAME`` adds a row that trains with the shipped policy's own configuration (``ogmp/policies``):
-the setup whose throughput the skills issue's goal is about; before it, the same configuration with
+the setup that policy trained with; before it, the same configuration with
 rsl_rl's own ``PPO`` class in place of :class:`ogmp.train.ppo.MirrorPPO` (whose augmentation-only update
 skips rsl_rl's logging pass of the actor), the baseline of that saving in the same run; after it, the same
 configuration with the ablation's light learner (MLP 128×128, 3 epochs: ``examples/ablation.py``'s
@@ -51,6 +55,7 @@ from rsl_rl.runners import OnPolicyRunner
 import ogmp.train.trainer as trainer
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.train import TrainConfig, train
+from ogmp.train.trainer import PAPER_LEARNER
 
 
 class Clock:
@@ -78,8 +83,15 @@ class Clock:
         setattr(self.owner, self.name, self.original)
 
 
-SKILLS = {"policy": "mlp", "history": 2, "rsi_fraction": 0.5, "symmetry": "augment"}
-ROWS = [("padded", {"packed_update": False}), ("packed", {}), ("mlp", {"policy": "mlp"})]
+#: the rows before the default learner changed spell out the learner they measured (the paper's)
+SKILLS = {**PAPER_LEARNER, "policy": "mlp", "mlp_hidden": (256, 256), "history": 2, "rsi_fraction": 0.5,
+          "symmetry": "augment"}  # fmt: skip
+ROWS = [
+    ("padded", {**PAPER_LEARNER, "packed_update": False}),
+    ("packed", PAPER_LEARNER),
+    ("mlp", {**PAPER_LEARNER, "policy": "mlp", "mlp_hidden": (256, 256)}),
+    ("default", {}),  # TrainConfig's default learner (MLP 128×128, history 2, 3 epochs × 2 mini-batches)
+]
 SKILL_ROWS = [
     ("skills e5", {**SKILLS, "epochs": 5}),
     ("skills e5 2/2", {**SKILLS, "epochs": 5, "torch_threads": (0, 0)}),
@@ -164,6 +176,7 @@ def main() -> None:
         "--shipped", nargs="+", default=[], metavar="NAME",
         help="add a row per shipped policy (ogmp/policies): its own training configuration (learner, PPO, env options)",
     )  # fmt: skip
+    parser.add_argument("--rows", nargs="+", metavar="LABEL", help="only these rows (by label, e.g. default)")
     args = parser.parse_args()
     rows = ROWS + (SKILL_ROWS if args.skills else [])
     for name in args.shipped:
@@ -174,7 +187,15 @@ def main() -> None:
             # the ablation's light learner on that configuration: MLP 128×128, 3 epochs
             (f"{name} 128 e3", {**shipped, "mlp_hidden": (128, 128), "epochs": 3}),
         ]
-    print(f"{os.cpu_count()} CPUs; dive, preview oracle, PPO 8 epochs × 4 mini-batches; LSTM 2×128 or MLP 256×256")
+    if args.rows:
+        unknown = sorted(set(args.rows) - {label for label, _ in rows})
+        if unknown:
+            parser.error(f"--rows: no row {unknown} (rows: {[label for label, _ in rows]})")
+        rows = [(label, overrides) for label, overrides in rows if label in args.rows]
+    print(
+        f"{os.cpu_count()} CPUs; dive, preview oracle; padded/packed/mlp: the paper's PPO (8 epochs × 4 mini-batches), "
+        "LSTM 2×128 or MLP 256×256; default: TrainConfig's learner (MLP 128×128, 3 epochs × 2 mini-batches)"
+    )
     print(
         f"{'worlds':>6} {'steps/env':>9} {'update':>13} {'env rate':>9} {'training':>9} {'ratio':>6} "
         f"{'collection':>10} {'ratio':>6} {'update share':>12} {'vs padded':>9}"

@@ -26,7 +26,7 @@ feed-forward learner, so the mirror row comes after the MLP one):
   candidate: ``benchmarks/train.py`` measured it at 0.81 of the env's rate, the 256×256 5-epoch one at
   0.46-0.62); ``light`` and ``prior`` each branch off ``skills``;
 * ``lean``: the light row without the mirror augmentation and with 2 PPO mini-batches instead of 4 (half
-  the update's samples, half its optimiser steps);
+  the update's samples, half its optimiser steps): the learner that became ``ogmp-train``'s default;
 * ``prior``: the skills row with the shipped policy's open-loop take-off prior (``ogmp/policies/dive/action_prior.npz``,
   searched against prev's flight state), driving alone over the stance (``--prior-exclusive``).
 
@@ -53,10 +53,14 @@ from ogmp.io import write_text
 from ogmp.policies import policy_dir
 
 SHIPPED_PRIOR = policy_dir("dive") / "action_prior.npz"
-ROWS: dict[str, list[str]] = {"paper": ["--min-std", "0.13"]}  # the paper's std: 0.13 (a floor here)
+# the paper's learner (ogmp.train.trainer.PAPER_LEARNER, spelt out: the default learner is another) and its
+# std, 0.13 (a floor here)
+PAPER = ["--policy", "lstm", "--history", "0", "--epochs", "8", "--mini-batches", "4", "--learning-rate", "1e-4",
+         "--lr-schedule", "fixed"]  # fmt: skip
+ROWS: dict[str, list[str]] = {"paper": ["--min-std", "0.13", *PAPER]}
 ROWS["rsi"] = [*ROWS["paper"], "--rsi", "0.5", "--rsi-reuse", "3"]
-ROWS["mlp"] = [*ROWS["rsi"], "--policy", "mlp", "--history", "2", "--epochs", "5", "--learning-rate", "3e-4",
-               "--steps-per-env", "32"]  # fmt: skip
+ROWS["mlp"] = [*ROWS["rsi"], "--policy", "mlp", "--mlp-hidden", "256", "256", "--history", "2", "--epochs", "5",
+               "--learning-rate", "3e-4", "--steps-per-env", "32"]  # fmt: skip
 ROWS["symmetry"] = [*ROWS["mlp"], "--symmetry", "augment"]
 ROWS["skills"] = [*ROWS["symmetry"], "--action-offset", "reference", "--landing-pose", "straight",
                   "--transition-grace", "6", "60", "--timing", "flip_landing=1.5", "flip_landing_stroke=0.05",

@@ -129,6 +129,31 @@ def test_ogmp_train_lr_schedule_reaches_rsl_rl():
     cfg, _ = config_from_args(parser.parse_args(["--lr-schedule", "adaptive", "--desired-kl", "0.002"]), parser)
     algorithm = ppo_config(cfg)["algorithm"]
     assert (algorithm["schedule"], algorithm["desired_kl"]) == ("adaptive", 0.002)
-    assert ppo_config(TrainConfig())["algorithm"]["schedule"] == "fixed"
+    assert ppo_config(TrainConfig())["algorithm"]["schedule"] == "adaptive"  # the default learner's
+    assert ppo_config(TrainConfig.paper())["algorithm"]["schedule"] == "fixed"  # the paper's
     with pytest.raises(ValueError, match="lr_schedule"):
         TrainConfig(lr_schedule="cosine")
+
+
+def test_ogmp_train_takes_the_default_learner_and_paper_takes_the_papers():
+    """Without learner flags ``ogmp-train`` trains ``TrainConfig``'s default learner (DEFAULT_LEARNER, the
+    dataclass's own defaults); ``--paper`` the paper's (PAPER_LEARNER: LSTM, 8 epochs, 1e-4 fixed) at the
+    paper's scale, in 2 mini-batches; a learner flag given beside ``--paper`` still applies."""
+    from ogmp.cli.train import build_parser, config_from_args
+    from ogmp.train.trainer import DEFAULT_LEARNER, PAPER_LEARNER
+
+    parser = build_parser()
+
+    def config(*argv: str) -> TrainConfig:
+        return config_from_args(parser.parse_args(list(argv)), parser)[0]
+
+    default, paper = config(), config("--paper")
+    assert {k: getattr(TrainConfig(), k) for k in DEFAULT_LEARNER} == DEFAULT_LEARNER
+    assert {k: getattr(default, k) for k in DEFAULT_LEARNER} == DEFAULT_LEARNER
+    assert {k: getattr(paper, k) for k in PAPER_LEARNER if k != "mini_batches"} == {
+        k: v for k, v in PAPER_LEARNER.items() if k != "mini_batches"
+    }
+    assert (paper.num_envs, paper.steps_per_env, paper.mini_batches) == (128, 400, 2)
+    assert TrainConfig.paper().policy == "lstm" and TrainConfig.paper(policy="mlp").policy == "mlp"
+    mixed = config("--paper", "--epochs", "4", "--policy", "mlp", "--history", "1")
+    assert (mixed.policy, mixed.epochs, mixed.history, mixed.learning_rate) == ("mlp", 4, 1, 1e-4)

@@ -53,6 +53,12 @@ def _train_defaults():
     return TrainConfig()
 
 
+def _learners() -> tuple[dict, dict]:
+    from ogmp.train.trainer import DEFAULT_LEARNER, PAPER_LEARNER
+
+    return DEFAULT_LEARNER, PAPER_LEARNER
+
+
 def build_parser(
     prog: str = "ogmp-train", description: str = "Oracle-guided PPO on a task environment."
 ) -> argparse.ArgumentParser:
@@ -98,6 +104,7 @@ def build_parser(
         help=f"comma-separated observation parts beyond proprioception, of {OBSERVATION_PARTS}",
     )
     defaults = _train_defaults()
+    _, PAPER_LEARNER = _learners()
     parser.add_argument("--num-envs", type=positive_int, default=defaults.num_envs, help="worlds stepped together")
     parser.add_argument(
         "--steps-per-env",
@@ -105,24 +112,30 @@ def build_parser(
         default=defaults.steps_per_env,
         help="rollout steps per world and iteration",
     )
+    learner = f"(default {defaults.mini_batches}; --paper: {PAPER_LEARNER['mini_batches']})"
     parser.add_argument(
         "--mini-batches",
         type=positive_int,
-        default=defaults.mini_batches,
-        help="PPO mini-batches per epoch (must divide --num-envs: each holds whole worlds)",
+        default=None,
+        help=f"PPO mini-batches per epoch (must divide --num-envs: each holds whole worlds) {learner}",
     )
-    parser.add_argument("--epochs", type=positive_int, default=defaults.epochs, help="PPO epochs per iteration")
+    parser.add_argument(
+        "--epochs", type=positive_int, default=None,
+        help=f"PPO epochs per iteration (default {defaults.epochs}; --paper: {PAPER_LEARNER['epochs']})",
+    )  # fmt: skip
     parser.add_argument(
         "--learning-rate",
         type=positive_float,
-        default=defaults.learning_rate,
-        help="PPO's learning rate (the first, with --lr-schedule adaptive)",
+        default=None,
+        help=f"PPO's learning rate, the first with --lr-schedule adaptive (default {defaults.learning_rate:g}; "
+        f"--paper: {PAPER_LEARNER['learning_rate']:g})",
     )
     parser.add_argument(
         "--lr-schedule",
         choices=["fixed", "adaptive"],
-        default=defaults.lr_schedule,
-        help="PPO's learning-rate schedule: fixed, or rsl_rl's KL-adaptive (as legged_gym; --desired-kl)",
+        default=None,
+        help="PPO's learning-rate schedule: fixed (--paper's), or rsl_rl's KL-adaptive (as legged_gym; "
+        "--desired-kl; the default)",
     )
     parser.add_argument(
         "--desired-kl", type=positive_float, default=defaults.desired_kl,
@@ -169,13 +182,17 @@ def build_parser(
         help="torch CPU threads while collecting rollouts and in the PPO update (0: every CPU)",
     )  # fmt: skip
     parser.add_argument(
-        "--policy", choices=("lstm", "mlp"), default="lstm",
-        help="the learner: the paper's recurrent LSTM, or a feed-forward MLP with observation normalisation",
+        "--policy", choices=("lstm", "mlp"), default=None,
+        help="the learner: a feed-forward MLP with observation normalisation (the default), or the paper's "
+        "recurrent LSTM (--paper's)",
     )  # fmt: skip
-    parser.add_argument("--mlp-hidden", type=positive_int, nargs="+", default=[256, 256], help="MLP layer sizes")
     parser.add_argument(
-        "--history", type=non_negative_int, default=defaults.history,
-        help="past control steps of proprioception and joint targets in the observation (0: none)",
+        "--mlp-hidden", type=positive_int, nargs="+", default=list(defaults.mlp_hidden), help="MLP layer sizes"
+    )
+    parser.add_argument(
+        "--history", type=non_negative_int, default=None,
+        help="past control steps of proprioception and joint targets in the observation (0: none; default "
+        f"{defaults.history}; --paper: {PAPER_LEARNER['history']})",
     )  # fmt: skip
     parser.add_argument(
         "--rsi", type=non_negative_float, default=defaults.rsi_fraction,
@@ -282,7 +299,11 @@ def build_parser(
         "parkour observes it), instead of the one-hot mode and its parameters; the run keeps a copy",
     )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--paper", action="store_true", help="the paper's scale (≈51k samples per iteration)")
+    parser.add_argument(
+        "--paper", action="store_true",
+        help="the paper's learner (LSTM, 8 epochs, learning rate 1e-4 fixed) and scale (≈51k samples per iteration); "
+        "learner flags given beside it still apply",
+    )  # fmt: skip
     parser.add_argument("--run-dir", type=pathlib.Path, default=None, help="default runs/<task>_<oracle>")
     parser.add_argument("--resume", action="store_true", help="continue the run in --run-dir from last.pt")
     return parser
@@ -293,6 +314,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
     is the parser's error)."""
     from ogmp.train import TrainConfig
 
+    DEFAULT_LEARNER, PAPER_LEARNER = _learners()
     if args.rho == "auto":
         from ogmp.analysis.rho import resolve_auto_rho
 
@@ -301,6 +323,10 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
             args.rho = resolve_auto_rho(args.task, args.oracle, fit, args.epsilon_dir)
         except ValueError as err:
             parser.error(str(err))
+    # the learner flags not given come from the default learner, or with --paper from the paper's
+    preset = PAPER_LEARNER if args.paper else DEFAULT_LEARNER
+    learner = {name: preset[name] if getattr(args, name) is None else getattr(args, name)
+               for name in ("policy", "history", "epochs", "mini_batches", "learning_rate", "lr_schedule")}  # fmt: skip
     fields = dict(
         task=args.task,
         oracle=args.oracle,
@@ -314,8 +340,8 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         save_interval=args.save_interval,
         eval_episodes=args.eval_episodes,
         entropy_coef=args.entropy_coef,
-        learning_rate=args.learning_rate,
-        lr_schedule=args.lr_schedule,
+        learning_rate=learner["learning_rate"],
+        lr_schedule=learner["lr_schedule"],
         desired_kl=args.desired_kl,
         gamma=args.gamma,
         lam=args.lam,
@@ -325,9 +351,9 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         torch_threads=tuple(args.torch_threads),
         time_budget=args.time_budget,
         seed=args.seed,
-        policy=args.policy,
+        policy=learner["policy"],
         mlp_hidden=tuple(args.mlp_hidden),
-        history=args.history,
+        history=learner["history"],
         rsi_fraction=args.rsi,
         rsi_steps=args.rsi_steps,
         rsi_window=tuple(args.rsi_window),
@@ -355,10 +381,11 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
             **({} if args.encoder is None else {"encoder": args.encoder}),
         },
     )
+    fields.update(epochs=learner["epochs"])
     if not args.paper:
-        fields.update(
-            num_envs=args.num_envs, steps_per_env=args.steps_per_env, mini_batches=args.mini_batches, epochs=args.epochs
-        )
+        fields.update(num_envs=args.num_envs, steps_per_env=args.steps_per_env, mini_batches=learner["mini_batches"])
+    elif args.mini_batches is not None:
+        fields.update(mini_batches=args.mini_batches)
     try:
         cfg = TrainConfig.paper(**fields) if args.paper else TrainConfig(**fields)
     except ValueError as err:

@@ -64,6 +64,17 @@ LR_SCHEDULES: tuple[str, ...] = ("fixed", "adaptive")
 SYMMETRY: tuple[str, ...] = ("none", "augment", "loss", "both")
 
 
+#: the learner of the paper's code (TrainConfig.paper; the defaults before the skills issue's ablation)
+PAPER_LEARNER: dict[str, Any] = {
+    "policy": "lstm", "history": 0, "epochs": 8, "mini_batches": 4, "learning_rate": 1e-4, "lr_schedule": "fixed",
+}  # fmt: skip
+#: the default learner (TrainConfig's defaults; see its docstring for the measurements that chose it)
+DEFAULT_LEARNER: dict[str, Any] = {
+    "policy": "mlp", "mlp_hidden": (128, 128), "history": 2, "epochs": 3, "mini_batches": 2,
+    "learning_rate": 3e-4, "lr_schedule": "adaptive",
+}  # fmt: skip
+
+
 @dataclass
 class TrainConfig:
     """A training run. Defaults are sized for a 2-vCPU machine: 64 worlds × 24 steps = 1536 samples per
@@ -72,6 +83,17 @@ class TrainConfig:
     short episodes train mostly on padding; with the packed update (the default) 64 × 64 trains at 1.2×
     the samples per second of 64 × 24 on a fresh policy (``benchmarks/train.py``), though in two seeds at
     equal samples it learned a little less per sample. :meth:`paper` gives the paper's scale (51,200
+    samples per iteration).
+
+    The learner by default is the feed-forward one that the skills issue's measurements chose
+    (:data:`DEFAULT_LEARNER`): an MLP 128×128 actor and critic with observation normalisation and a 2-step
+    observation history, 3 PPO epochs × 2 mini-batches, learning rate 3e-4 under rsl_rl's KL-adaptive
+    schedule. The only learner that has landed flips in this project is an MLP (the shipped dive policy;
+    the paper's LSTM landed none in hour-long runs), and in the equal-wall-clock ablation
+    (``examples/ablation.py``, 7 min per row, 2 seeds) the 128×128 3-epoch learner without mirror
+    augmentation and with 2 mini-batches learned as much as the 256×256 5-epoch one with it (test return
+    24.0 / 24.4 against 24.5 / 27.2 and 23.8 / 24.4 for 128×128 with the mirror) at 1.3-1.5× its
+    samples. :meth:`paper` gives the paper's learner and scale (2-layer LSTM(128), 8 epochs, 51,200
     samples per iteration).
 
     At every checkpoint (``save_interval`` iterations) the current policy is evaluated over
@@ -103,16 +125,16 @@ class TrainConfig:
     num_envs: int = 64
     steps_per_env: int = 24
     iterations: int = 100
-    learning_rate: float = 1e-4
-    # "fixed" (the default) keeps learning_rate; "adaptive" is rsl_rl's KL-adaptive schedule (÷1.5 above
-    # 2·desired_kl, ×1.5 under half of it, within [1e-5, 1e-2]), as legged_gym trains: with an action std
-    # of 0.01-0.05 rad a fixed Adam step moves the mean by many stds per update
-    lr_schedule: str = "fixed"
+    learning_rate: float = 3e-4
+    # "fixed" (the paper's) keeps learning_rate; "adaptive" (the default) is rsl_rl's KL-adaptive schedule
+    # (÷1.5 above 2·desired_kl, ×1.5 under half of it, within [1e-5, 1e-2]), as legged_gym trains: with an
+    # action std of 0.01-0.05 rad a fixed Adam step moves the mean by many stds per update
+    lr_schedule: str = "adaptive"
     desired_kl: float = 0.01
     gamma: float = 0.95
     lam: float = 0.95
-    epochs: int = 8
-    mini_batches: int = 4
+    epochs: int = 3
+    mini_batches: int = 2
     init_std: float = 0.13
     entropy_coef: float = 0.0
     min_std: float = 1e-6
@@ -120,11 +142,11 @@ class TrainConfig:
     rnn_layers: int = 2
     packed_update: bool = True
     # the learner: "lstm" (the paper's recurrent actor and critic) or "mlp" (feed-forward, hidden layers
-    # mlp_hidden, rsl_rl's empirical observation normalisation when obs_normalization)
-    policy: str = "lstm"
-    mlp_hidden: tuple[int, ...] = (256, 256)
+    # mlp_hidden, rsl_rl's empirical observation normalisation when obs_normalization; the default)
+    policy: str = "mlp"
+    mlp_hidden: tuple[int, ...] = (128, 128)
     obs_normalization: bool = True
-    history: int = 0
+    history: int = 2
     rsi_fraction: float = 0.0
     rsi_steps: int | None = None
     rsi_window: tuple[float, float] = (0.0, 1.0)
@@ -255,10 +277,11 @@ class TrainConfig:
 
     @classmethod
     def paper(cls, **overrides: Any) -> TrainConfig:
-        """The paper's scale: 128 worlds × 400 steps = 51,200 samples per iteration in 2 mini-batches of
-        64 worlds' trajectories (paper: about 50,000 samples, mini-batches of 64 trajectories; needs many
-        cores)."""
-        return cls(**{"num_envs": 128, "steps_per_env": 400, "mini_batches": 2, **overrides})
+        """The paper's learner (:data:`PAPER_LEARNER`: 2-layer LSTM(128) actor and critic, no observation
+        history, 8 epochs, a fixed learning rate of 1e-4) at the paper's scale: 128 worlds × 400 steps =
+        51,200 samples per iteration in 2 mini-batches of 64 worlds' trajectories (paper: about 50,000
+        samples, mini-batches of 64 trajectories; needs many cores)."""
+        return cls(**{**PAPER_LEARNER, "num_envs": 128, "steps_per_env": 400, "mini_batches": 2, **overrides})
 
     def samples(self, iteration: int) -> int:
         """Training samples collected up to and including ``iteration`` (counted from 0)."""

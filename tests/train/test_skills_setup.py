@@ -36,7 +36,7 @@ def test_symmetry_appends_mirrored_samples_and_needs_a_feed_forward_learner():
     torch.testing.assert_close(both_obs["policy"][2:], env.mirror.observations(obs["policy"]))
     torch.testing.assert_close(env.mirror.actions(both_actions[2:]), actions)  # mirroring back
     with pytest.raises(ValueError, match="symmetry: 'loss' needs policy='mlp'"):
-        TrainConfig(symmetry="loss")
+        TrainConfig(policy="lstm", symmetry="loss")
     with pytest.raises(ValueError, match="symmetry: expected one of"):
         TrainConfig(policy="mlp", symmetry="mirror")
 
