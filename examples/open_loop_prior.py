@@ -216,6 +216,7 @@ def main() -> None:
     parser.add_argument("--arrivals-from", metavar="RUN", help="parkour: search from this run's policy's arrivals")
     parser.add_argument("--arrival-episodes", type=int, default=64, help="test tracks to record arrivals on")
     parser.add_argument("--per-size", type=int, default=6, help="arrivals searched from per grid size")
+    parser.add_argument("--initial", metavar="PRIOR", help="--arrivals-from: start each size from this prior's knots")
     parser.add_argument(
         "--sizes",
         nargs="+",
@@ -266,8 +267,9 @@ def main() -> None:
             counts = {m: sum(a.mode == m for a in arrivals) for m in ("jump", "leap")}
             print(f"{len(arrivals)} arrivals on {args.arrival_episodes} tracks: {counts}", flush=True)
             prior, results = build_arrival_prior(
-                config, arrivals, parse_sizes(args.sizes), search, per_size=args.per_size, progress=progress
-            )
+                config, arrivals, parse_sizes(args.sizes), search, per_size=args.per_size, progress=progress,
+                initial=None if args.initial is None else OpenLoopPrior.load(args.initial),
+            )  # fmt: skip
         elif args.refine is not None:
             prior, results = refine_prior(
                 config, OpenLoopPrior.load(args.refine), args.heights, search, progress=progress

@@ -559,14 +559,22 @@ def build_arrival_prior(
     search: PriorSearch | None = None,
     *,
     per_size: int = 6,
+    initial: OpenLoopPrior | None = None,
     progress: Callable[[str, float, SearchResult], None] | None = None,
 ) -> tuple[OpenLoopPrior, dict[tuple[str, float], SearchResult]]:
     """A parkour prior searched from recorded arrivals: for every mode and grid size of ``sizes`` [m], the
     search scores each candidate from the ``per_size`` arrivals of that mode nearest in size (their mean),
-    each size from the best knots of the size before. The prior's grid is the union of the modes' sizes;
-    a mode's knots at a size of another mode's grid are those of its own nearest size. Returns the prior
-    (trigger ``"mode"``) and each size's search result."""
+    each size from the best knots of the size before, or from ``initial``'s knots at that size where that
+    prior holds the mode (e.g. the prior the policy trained on; the search always scores its mean, so the
+    result does no worse on those arrivals). The prior's grid is the union of the modes' sizes; a mode's
+    knots at a size of another mode's grid are those of its own nearest size. Returns the prior (trigger
+    ``"mode"``) and each size's search result."""
     search = search or PriorSearch()
+    if initial is not None and (initial.knot_steps != search.knot_steps or initial.knots.shape[2] != search.n_knots):
+        raise ValueError(
+            f"initial: its {initial.knots.shape[2]} knots every {initial.knot_steps} steps are not the search's "
+            f"{search.n_knots} every {search.knot_steps}"
+        )
     if not (isinstance(per_size, int) and per_size >= 1):
         raise ValueError(f"per_size: must be a positive integer, got {per_size!r}")
     if not sizes or any(mode not in MODE_SIZE_PARAMS for mode in sizes):
@@ -579,7 +587,8 @@ def build_arrival_prior(
         previous = None
         for size in sorted(float(s) for s in grid):
             nearest = sorted(own, key=lambda a: (abs(a.size - size), a.step))[:per_size]
-            found = optimise_open_loop(config, mode, size, search, initial=previous, starts=nearest)
+            start = initial.knots_at(mode, size) if initial is not None and mode in initial.directions else previous
+            found = optimise_open_loop(config, mode, size, search, initial=start, starts=nearest)
             results[(mode, size)] = found
             previous = found.knots
             if progress is not None:

@@ -604,6 +604,13 @@ def test_a_prior_from_arrivals_holds_each_mode_on_the_union_of_the_grids(zero_ar
         np.testing.assert_array_equal(leap[b], results[("leap", 0.24)].knots)
     path = prior.save(tmp_path / "arrival_prior.npz")
     TaskCore(TaskConfig.parkour(action_offset="reference", action_prior=str(path)), 1)
+    # started from a prior, each size's search scores that prior's knots first: never worse than them there
+    _, results_again = build_arrival_prior(config, arrivals, {"jump": [0.22, 0.5]}, search, per_size=2,
+                                           initial=prior)  # fmt: skip
+    for size in (0.22, 0.5):
+        assert results_again[("jump", size)].score >= results[("jump", size)].score
+    with pytest.raises(ValueError, match="initial"):
+        build_arrival_prior(config, arrivals, {"jump": [0.3]}, replace(search, span=12), initial=prior)
     with pytest.raises(ValueError, match="arrivals"):
         build_arrival_prior(config, [a for a in arrivals if a.mode == "leap"], {"jump": [0.3]}, search)
     with pytest.raises(ValueError, match="sizes"):
