@@ -34,7 +34,7 @@ the setup that policy trained with; before it, the same configuration with
 rsl_rl's own ``PPO`` class in place of :class:`ogmp.train.ppo.MirrorPPO` (whose augmentation-only update
 skips rsl_rl's logging pass of the actor), the baseline of that saving in the same run; after it, the same
 configuration with the ablation's light learner (MLP 128×128, 3 epochs: ``examples/ablation.py``'s
-``light`` row).
+``light`` row) and with its lean one, the default learner (``lean``: no mirror augmentation, 2 mini-batches).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ from rsl_rl.runners import OnPolicyRunner
 import ogmp.train.trainer as trainer
 from ogmp.envs.vector_env import BipedTaskVectorEnv
 from ogmp.train import TrainConfig, train
-from ogmp.train.trainer import PAPER_LEARNER
+from ogmp.train.trainer import DEFAULT_LEARNER, PAPER_LEARNER
 
 
 class Clock:
@@ -186,6 +186,8 @@ def main() -> None:
             (f"shipped {name}", shipped),
             # the ablation's light learner on that configuration: MLP 128×128, 3 epochs
             (f"{name} 128 e3", {**shipped, "mlp_hidden": (128, 128), "epochs": 3}),
+            # and its lean one, the default learner: without the mirror augmentation, 2 mini-batches
+            (f"{name} lean", {**shipped, **DEFAULT_LEARNER, "symmetry": "none"}),
         ]
     if args.rows:
         unknown = sorted(set(args.rows) - {label for label, _ in rows})
