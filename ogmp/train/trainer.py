@@ -68,6 +68,9 @@ SYMMETRY: tuple[str, ...] = ("none", "augment", "loss", "both")
 PAPER_LEARNER: dict[str, Any] = {
     "policy": "lstm", "history": 0, "epochs": 8, "mini_batches": 4, "learning_rate": 1e-4, "lr_schedule": "fixed",
 }  # fmt: skip
+#: the learner fields' defaults before the default learner changed (2026-12-24): a run's config.json
+#: written before one of these fields existed trained with this value (read back by _read_config)
+LEGACY_DEFAULTS: dict[str, Any] = {**PAPER_LEARNER, "mlp_hidden": (256, 256)}
 #: the default learner (TrainConfig's defaults; see its docstring for the measurements that chose it)
 DEFAULT_LEARNER: dict[str, Any] = {
     "policy": "mlp", "mlp_hidden": (128, 128), "history": 2, "epochs": 3, "mini_batches": 2,
@@ -476,7 +479,8 @@ def _read_config(run_dir: pathlib.Path, **overrides: Any) -> TrainConfig:
         saved = json.loads(path.read_text())
         if not isinstance(saved, dict):
             raise ValueError(f"expected a JSON object, got {type(saved).__name__}")
-        saved = {**saved, **overrides}
+        # a run written before a field existed trained with that field's default of its day
+        saved = {**{k: v for k, v in LEGACY_DEFAULTS.items() if k not in saved}, **saved, **overrides}
         encoder = (saved.get("env_overrides") or {}).get("encoder")
         if isinstance(encoder, str) and not pathlib.Path(encoder).is_absolute() and (run_dir / encoder).is_file():
             saved["env_overrides"] = {**saved["env_overrides"], "encoder": str(run_dir / encoder)}  # a shipped one

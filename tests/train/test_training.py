@@ -63,7 +63,9 @@ def test_bad_arguments_are_named(tmp_path):
         train(TrainConfig(iterations=1), tmp_path / "empty", resume=True)
     # rsl_rl gives each mini-batch num_envs // mini_batches whole worlds: 2 // 4 would be empty batches
     with pytest.raises(ValueError, match="mini_batches: must divide num_envs = 2"):
-        TrainConfig(num_envs=2)
+        TrainConfig(num_envs=2, mini_batches=4)
+    with pytest.raises(ValueError, match="mini_batches: must divide num_envs = 3"):
+        TrainConfig(num_envs=3)  # the default 2 mini-batches
     with pytest.raises(ValueError, match="gamma: must lie in"):
         TrainConfig(gamma=1.5)
     with pytest.raises(ValueError, match="task: unknown task 'swim'"):
