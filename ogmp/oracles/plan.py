@@ -41,7 +41,7 @@ __all__ = ["ModePlan", "ModeTiming", "build_plan", "momentum_about_feet"]
 
 #: ModeTiming's fields that name a choice (strings), not a number
 _CHOICE_FIELDS = (
-    "flip_schedule", "hop_profile", "flip_landing_feet", "flip_travel", "hop_touchdown",
+    "flip_schedule", "hop_profile", "flip_landing_feet", "flip_travel", "hop_touchdown", "hop_approach",
 )  # fmt: skip
 
 
@@ -125,6 +125,14 @@ class ModeTiming:
     # (a leap's crouched touchdown left the next pace's calves in the ground)
     hop_touchdown: str = "extended"
     hop_touchdown_crouch: float = 0.1  # m
+    # how a ballistic jump or leap starts its approach: "planned" (the default: at the plan's approach speed
+    # from the first sample, whatever the state's: a jump stands, a leap runs at leap_approach_speed, so a
+    # leap from standing asks 1.2 m/s within one sample, 40 m/s², and a jump from pacing stops as fast) or
+    # "state": from the CoM's speed along the heading at the query, reaching the plan's approach speed at a
+    # constant acceleration of at most hop_approach_accel [m/s²] (0.8 μ g at μ 0.5), the approach
+    # lengthened where it is too short for that
+    hop_approach: str = "planned"
+    hop_approach_accel: float = 3.9
     # s: before a touchdown the legs reach for it (the envelope there is the touchdown's leg pose; a policy
     # env's leg pose reaches for a touchdown 4 control steps before it, TaskCore's LANDING_REACH)
     hop_reach_time: float = 0.12
@@ -156,12 +164,15 @@ class ModeTiming:
             raise ValueError(f"timing.flip_travel: expected 'push' or 'stance', got {self.flip_travel!r}")
         if self.hop_touchdown not in ("extended", "crouched"):
             raise ValueError(f"timing.hop_touchdown: expected 'extended' or 'crouched', got {self.hop_touchdown!r}")
+        if self.hop_approach not in ("planned", "state"):
+            raise ValueError(f"timing.hop_approach: expected 'planned' or 'state', got {self.hop_approach!r}")
         for name, value in self.__dict__.items():
             if name in _CHOICE_FIELDS:
                 continue
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"timing.{name}: must be a finite non-negative number, got {value!r}")
-        for name in ("level_time", "pace_stance", "jump_stance", "leap_approach_speed", "leap_speed", "settle_time"):
+        for name in ("level_time", "pace_stance", "jump_stance", "leap_approach_speed", "leap_speed", "settle_time",
+                     "hop_approach_accel"):  # fmt: skip
             if getattr(self, name) <= 0:
                 raise ValueError(f"timing.{name}: must be positive, got {getattr(self, name)!r}")
 
@@ -598,14 +609,17 @@ class Hop:
 
 def ballistic_hop(
     timing: ModeTiming, T_s: float, z_to: float, z_land: float, z_apex: float, w: float, v0: float = 0.0,
-    dt: float = 0.0,
+    dt: float = 0.0, v_start: float | None = None,
 ) -> Hop:  # fmt: skip
     """The hop that stands at height ``z_to`` [m] until the push, takes off at ``T_s`` [s] with the legs
     extended, flies ballistically through the CoM apex ``z_apex`` [m] and lands standing at ``z_land`` [m]
     after travelling ``w`` [m] from the start (approach, push, flight and landing together), approaching
     at ``v0`` [m/s] and flying at one horizontal speed (the push accelerates from one to the other). With
     a control step ``dt`` [s], the take-off and the touchdown fall on steps: both times round up to one,
-    the take-off speed follows from the flight time."""
+    the take-off speed follows from the flight time. ``v_start`` [m/s]: the speed along the heading at the
+    start, from which the approach (up to the push) reaches ``v0`` at a constant acceleration of at most
+    ``timing.hop_approach_accel``, the take-off delayed where the approach is too short (None: ``v0``
+    from the start)."""
     g = GRAVITY
     stroke, e = timing.hop_push_stroke, timing.hop_extension
     # a crouched touchdown only where the hop lands higher than it took off (onto a block: a short fall);
@@ -621,6 +635,9 @@ def ballistic_hop(
         v_z = math.sqrt(2.0 * g * max(z_apex - z_to - e_used, 1e-6))
         T_p = min(2.0 * stroke / max(v_z, 1e-6), 0.8 * T_s)
         e_used = min(e, 0.5 * v_z * T_p)
+    v_start = v0 if v_start is None else float(v_start)
+    if v_start != v0:  # the approach long enough to change the speed within the acceleration bound
+        T_s = max(T_s, T_p + abs(v0 - v_start) / timing.hop_approach_accel)
     z_off, z_low = z_to + e_used, z_to + e_used - 0.5 * v_z * T_p
     z_td = z_land + (td_offset if crouched else e_used)
     t_fl = v_z / g + math.sqrt(2.0 * max(z_apex - z_td, 0.0) / g)
@@ -636,7 +653,8 @@ def ballistic_hop(
         z_td = z_land + (td_offset if crouched else e_used)
     v_td = g * t_fl - v_z
     T_d = min(2.0 * timing.hop_landing_stroke / max(v_td, 1e-6), 0.2)
-    s_a = v0 * (T_s - T_p) + 0.5 * v0 * T_p  # the approach's travel, and the push's at v0
+    T_app = T_s - T_p
+    s_a = 0.5 * (v_start + v0) * T_app + 0.5 * v0 * T_p  # the approach's travel, and the push's at v0
     v_h = max(w - s_a, 0.0) / (0.5 * T_p + t_fl + 0.5 * T_d)
     t_td = T_s + t_fl
     z_bottom = z_td - 0.5 * v_td * T_d
@@ -653,11 +671,16 @@ def ballistic_hop(
         else timing.hop_recovery
     )
     z += _eased(t_td + T_d, t_td + T_d + T_r, z_bottom, z_land, "smooth", 12 if crouched else 6)
-    x_p = v0 * (T_s - T_p)  # where the push starts
+    x_p = 0.5 * (v_start + v0) * T_app  # where the push starts
+    if v_start != v0 and T_app > 0:  # the approach's speed ramp from v_start to v0
+        ramp = np.linspace(0.0, T_app, max(13, math.ceil(4.0 * T_app / dt) + 1) if dt > 0 else 25)[1:]
+        approach = [(float(a), float(v_start * a + 0.5 * (v0 - v_start) / T_app * a * a)) for a in ramp]
+    else:
+        approach = [(T_app, x_p)]
     push = [(T_s - T_p + float(a), x_p + v0 * float(a) + 0.5 * (v_h - v0) / T_p * float(a) ** 2)
             for a in np.linspace(0.0, T_p, 13)[1:]]  # fmt: skip
     x_to = push[-1][1]
-    along = [(0.0, 0.0), (T_s - T_p, x_p), *push, (t_td, x_to + v_h * t_fl)]
+    along = [(0.0, 0.0), *approach, *push, (t_td, x_to + v_h * t_fl)]
     along += _eased(t_td, t_td + T_d, x_to + v_h * t_fl, x_to + v_h * t_fl + 0.5 * v_h * T_d, "decelerate", 6)
     return Hop(along, z, T_s, t_fl, crouched)
 
@@ -729,11 +752,12 @@ def _profile_margin(low: Array, terrain: Terrain, com0: Array, yaw: float, along
 
 def clear_hop(
     robot: RobotModel, timing: ModeTiming, terrain: Terrain, com0: Array, yaw: float, dt: float,
-    T_s: float, z_to: float, z_land: float, z_apex: float, w: float, v0: float = 0.0,
+    T_s: float, z_to: float, z_land: float, z_apex: float, w: float, v0: float = 0.0, v_start: float | None = None,
 ) -> tuple[Hop, float]:  # fmt: skip
     """The :func:`ballistic_hop` of least change whose body envelope clears the terrain by
     ``hop_clearance``: first the landing moved on (up to ``hop_max_shift``), then the apex raised (up to
-    ``hop_max_raise``). Returns the hop and its margin [m] (negative if none within the limits clears)."""
+    ``hop_max_raise``). Returns the hop and its margin [m] (negative if none within the limits clears).
+    ``v_start``: the hop's speed at the start (``ballistic_hop``)."""
     best: tuple[float, Hop] | None = None
     shifts = np.arange(0.0, timing.hop_max_shift + 1e-9, 0.05)
     raises = np.arange(0.0, timing.hop_max_raise + 1e-9, 0.05)
@@ -749,7 +773,7 @@ def clear_hop(
                         axis=1)  # fmt: skip
     for raise_ in raises:
         for shift in shifts[on_surface]:
-            hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex + raise_, w + shift, v0, dt)
+            hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex + raise_, w + shift, v0, dt, v_start)
             # the feet must land on the surface the landing was planned on (not over a pit or on a block)
             t_td = hop.takeoff + hop.flight
             ta, xa = np.array(hop.along).T
@@ -765,7 +789,7 @@ def clear_hop(
             if best is None or margin > best[0]:
                 best = (margin, hop)
     if best is None:  # no landing on the planned surface within the limits: the one asked for
-        hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, v0, dt)
+        hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, v0, dt, v_start)
         return hop, _hop_margin(robot, timing, terrain, com0, yaw, hop, dt)
     return best[1], best[0]
 
@@ -893,15 +917,16 @@ def build_plan(
         phase_height = [ground0] * len(phase_start)
     elif mode == "jump":
         w, h = float(params["w"]), float(params["h"])
+        v_start = float(vcom0_mode[0] * cy + vcom0_mode[1] * sy) if timing.hop_approach == "state" else None
         z_to, z_land = ground0 + z_nom, ground0 + h + z_nom
         z_apex = max(z_to, z_land) + timing.jump_clearance
         T_s = timing.jump_stance
         if timing.hop_profile == "ballistic":
             if terrain is _FLAT:  # no terrain to clear: the hop asked for
-                hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, 0.0, dt)
+                hop = ballistic_hop(timing, T_s, z_to, z_land, z_apex, w, 0.0, dt, v_start)
             else:
                 hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_s, z_to, z_land,
-                                   z_apex, w)  # fmt: skip
+                                   z_apex, w, v_start=v_start)  # fmt: skip
             t_fl, T_s = hop.flight, hop.takeoff
             fwd, z_knots = hop.along, [(0.0, z0), *hop.z[1:]]
         else:
@@ -914,6 +939,7 @@ def build_plan(
         phase_height += [ground0, ground0 + h]
     elif mode == "leap":
         w, d = float(params["w"]), float(params["d"])
+        v_start = float(vcom0_mode[0] * cy + vcom0_mode[1] * sy) if timing.hop_approach == "state" else None
         x_to = max(0.0, w - timing.leap_takeoff_margin)
         T_a = max(timing.leap_min_stance, x_to / timing.leap_approach_speed)
         span = w + d + timing.leap_landing_margin - x_to
@@ -928,10 +954,11 @@ def build_plan(
         if timing.hop_profile == "ballistic":
             # the approach to the take-off point at its speed, pushing off in its end, then the hop
             if terrain is _FLAT:  # no terrain to clear: the hop asked for
-                hop = ballistic_hop(timing, T_a, z_lvl, z_land, max(z_lvl, z_land) + apex, x_to + span, x_to / T_a, dt)
+                hop = ballistic_hop(timing, T_a, z_lvl, z_land, max(z_lvl, z_land) + apex, x_to + span, x_to / T_a, dt,
+                                    v_start)  # fmt: skip
             else:
                 hop, _ = clear_hop(robot, timing, terrain, np.array([x_here, y_here]), yaw, dt, T_a, z_lvl, z_land,
-                                   max(z_lvl, z_land) + apex, x_to + span, x_to / T_a)  # fmt: skip
+                                   max(z_lvl, z_land) + apex, x_to + span, x_to / T_a, v_start=v_start)  # fmt: skip
             t_fl, T_a = hop.flight, hop.takeoff
             fwd, z_knots = hop.along, [(0.0, z0), *hop.z[1:]]
         else:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import warnings
 
+import numpy as np
 import pytest
 
 from ogmp.envs.replay import replay_track_queries
@@ -118,3 +119,54 @@ def test_a_crouched_touchdown_asks_a_push_within_the_legs_bound_and_never_pulls_
     assert report.landing["negative_normal"] == 0.0
     extended = phase_wrenches(make_oracle("li").query(start, "jump", {"w": 0.45, "h": h}, horizon=45), oracle.robot)
     assert extended.takeoff["normal_limit"] > 0.0
+
+
+def _approach_acceleration(oracle, mode: str, v: float) -> tuple[float, float, int]:
+    """A hop from standing 0.45 m before its edge with the CoM moving at ``v`` m/s along the heading:
+    (the reference's largest horizontal acceleration before the push, i.e. before the crouch's lowest
+    sample, [m/s²] from its velocity samples, its first sample's speed change over one step [m/s²], its
+    take-off sample)."""
+    from ogmp.oracles.terrain import APPROACH, LANDING_MARGIN
+    from ogmp.tasks.base import standing_state
+    from ogmp.tasks.parkour import case_track
+
+    params = {"w": APPROACH, "d": 0.275} if mode == "leap" else {"w": APPROACH + LANDING_MARGIN, "h": 0.275}
+    state = standing_state(oracle.robot).copy()
+    state[7] = v
+    ref = oracle.query(state, mode, params, terrain=case_track(oracle.robot, mode, params), feet_down=True)
+    k = ref.takeoff_sample()
+    low = int(np.argmin(ref.position[: k + 1, 2]))  # the crouch's bottom: the push rises from there
+    vx = ref.linear_velocity[: k + 1, 0]
+    acc = np.abs(np.diff(vx)) / oracle.dt
+    return float(acc[: max(low, 1)].max()), float(abs(vx[1] - v) / oracle.dt), k
+
+
+def test_a_state_approach_starts_at_the_states_speed_within_the_friction_bound():
+    """``hop_approach="state"``: a leap from standing and a jump from pacing at 1.2 m/s begin at the state's
+    speed and change it at most ``hop_approach_accel`` (3.9 m/s²) per second before the push (Ξ_li, which
+    the li oracle's reference follows exactly), the take-off later where the approach needs it; the
+    default ("planned") asks for the whole change within the first sample (40 m/s², eight times μ g)."""
+    state = make_oracle("li", timing=ModeTiming(hop_approach="state"))
+    planned = make_oracle("li")
+    bound = state.timing.hop_approach_accel
+    for mode, v in (("leap", 0.0), ("jump", 1.2)):
+        approach, first, k = _approach_acceleration(state, mode, v)
+        assert approach <= bound * 1.05 and first <= bound * 1.05
+        _, first_planned, k_planned = _approach_acceleration(planned, mode, v)
+        assert first_planned > 8 * bound and k >= k_planned
+    assert _approach_acceleration(state, "leap", 1.2) == _approach_acceleration(planned, "leap", 1.2)  # at speed
+    with pytest.raises(ValueError, match="hop_approach"):
+        ModeTiming(hop_approach="sprint")
+    with pytest.raises(ValueError, match="hop_approach_accel"):
+        ModeTiming(hop_approach_accel=0.0)
+
+
+def test_state_approaches_clear_the_tracks():
+    """With ``hop_approach="state"`` the chained track queries still clear the terrain: no flight sample in
+    contact and well under 1 % of all samples over 12 tracks (li, Ξ_li itself)."""
+    contacts, samples, flight_contacts, flight = chained_contacts(
+        make_oracle("li", timing=ModeTiming(hop_approach="state")), 12
+    )
+    assert flight > 500 and samples > 2000
+    assert flight_contacts == 0
+    assert contacts / samples < 0.005
