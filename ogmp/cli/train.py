@@ -112,7 +112,7 @@ def build_parser(
         default=defaults.steps_per_env,
         help="rollout steps per world and iteration",
     )
-    learner = f"(default {defaults.mini_batches}; --paper: {PAPER_LEARNER['mini_batches']})"
+    learner = f"(default {defaults.mini_batches}; --paper: 2 of its 128 worlds)"
     parser.add_argument(
         "--mini-batches",
         type=positive_int,
