@@ -170,3 +170,23 @@ def test_state_approaches_clear_the_tracks():
     assert flight > 500 and samples > 2000
     assert flight_contacts == 0
     assert contacts / samples < 0.005
+
+
+@pytest.mark.parametrize("stroke", [0.1, 0.22])
+def test_a_hops_speed_ramp_keeps_its_bound_where_the_push_time_is_capped(stroke):
+    """``ballistic_hop(..., v_start=...)``: over approach and start speeds, stances, landing heights and
+    distances, the approach's constant acceleration (read off its first knot: x = v_start t + a t² / 2) stays
+    within ``hop_approach_accel``, also where the push time is capped at 0.8 of a short stance (a stance
+    lengthened only by the uncapped push time left that approach at 8.3 m/s² with a 0.22 m stroke)."""
+    import itertools
+
+    from ogmp.oracles.plan import ballistic_hop
+
+    timing = ModeTiming(hop_approach="state", hop_push_stroke=stroke, hop_extension=0.15)
+    cases = itertools.product([0.0, 1.2, 3.0], [0.0, 0.6, 1.5], [0.25, 0.45], [0.296, 0.496, 0.846], [0.4, 0.9])
+    for v0, v_start, stance, z_land, w in cases:
+        if v0 == v_start:
+            continue
+        hop = ballistic_hop(timing, stance, 0.496, z_land, max(0.496, z_land) + 0.1, w, v0, 0.03, v_start)
+        (t1, x1) = hop.along[1]
+        assert abs(2.0 * (x1 - v_start * t1) / t1**2) <= timing.hop_approach_accel * (1 + 1e-9)
