@@ -242,6 +242,12 @@ def main() -> None:
         height_spread=args.height_spread, n_heights=args.n_heights, seed=args.seed, objective=args.objective,
         takeoff_after=args.takeoff_after, approach=args.approach, offset_weight=args.offset_weight,
     )  # fmt: skip
+    arrival_run = None  # the arrivals' task config (its prior included) and policy, loaded once
+    if args.arrivals_from is not None:
+        if not parkour:
+            parser.error("--arrivals-from: arrivals are parkour's (--task parkour)")
+        policy, _, run_cfg = load_policy(args.arrivals_from, num_envs=1)
+        arrival_run = (run_cfg.task_config(), policy_controller(policy))
     if args.replay is None:
         started = time.monotonic()
 
@@ -257,13 +263,8 @@ def main() -> None:
                 flush=True,
             )
 
-        if args.arrivals_from is not None:
-            if not parkour:
-                parser.error("--arrivals-from: arrivals are parkour's (--task parkour)")
-            policy, _, run_cfg = load_policy(args.arrivals_from, num_envs=1)
-            arrivals = record_arrivals(
-                run_cfg.task_config(), policy_controller(policy), args.arrival_episodes, seed=args.seed + 1000
-            )
+        if arrival_run is not None:
+            arrivals = record_arrivals(*arrival_run, args.arrival_episodes, seed=args.seed + 1000)
             counts = {m: sum(a.mode == m for a in arrivals) for m in ("jump", "leap")}
             print(f"{len(arrivals)} arrivals on {args.arrival_episodes} tracks: {counts}", flush=True)
             prior, results = build_arrival_prior(
@@ -311,11 +312,8 @@ def main() -> None:
     prior = OpenLoopPrior.load(path)
     grid = list(prior.heights)
     heights = args.replay_heights or sorted(grid + [0.5 * (a + b) for a, b in itertools.pairwise(grid)])
-    if parkour and args.arrivals_from is not None:
-        policy, _, run_cfg = load_policy(args.arrivals_from, num_envs=1)
-        held_out = record_arrivals(
-            run_cfg.task_config(), policy_controller(policy), args.arrival_episodes, seed=args.seed + 100_000
-        )
+    if arrival_run is not None:
+        held_out = record_arrivals(*arrival_run, args.arrival_episodes, seed=args.seed + 100_000)
         print_arrival_replay(replay_arrivals(config, str(path), held_out, args.replay_steps), "the prior alone")
         return
     if parkour:

@@ -352,6 +352,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         time_budget=args.time_budget,
         seed=args.seed,
         policy=learner["policy"],
+        epochs=learner["epochs"],
         mlp_hidden=tuple(args.mlp_hidden),
         history=learner["history"],
         rsi_fraction=args.rsi,
@@ -381,7 +382,6 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
             **({} if args.encoder is None else {"encoder": args.encoder}),
         },
     )
-    fields.update(epochs=learner["epochs"])
     if not args.paper:
         fields.update(num_envs=args.num_envs, steps_per_env=args.steps_per_env, mini_batches=learner["mini_batches"])
     elif args.mini_batches is not None:

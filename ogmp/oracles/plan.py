@@ -894,6 +894,8 @@ def build_plan(
     duration = T_h
     stance_anchor = _NO_ANCHOR  # where the feet of the first stance are, if not under the CoM
     flip_edge = None  # a flip's platform edge: (top height [m], horizontal direction (2,), edge [m] along it)
+    # a ballistic hop's speed along the heading at the query, where its approach starts from the state's
+    v_start = float(vcom0_mode[0] * cy + vcom0_mode[1] * sy) if timing.hop_approach == "state" else None
 
     if mode == "pace":
         v = float(params["v"])
@@ -927,7 +929,6 @@ def build_plan(
         phase_height = [ground0] * len(phase_start)
     elif mode == "jump":
         w, h = float(params["w"]), float(params["h"])
-        v_start = float(vcom0_mode[0] * cy + vcom0_mode[1] * sy) if timing.hop_approach == "state" else None
         z_to, z_land = ground0 + z_nom, ground0 + h + z_nom
         z_apex = max(z_to, z_land) + timing.jump_clearance
         T_s = timing.jump_stance
@@ -949,7 +950,6 @@ def build_plan(
         phase_height += [ground0, ground0 + h]
     elif mode == "leap":
         w, d = float(params["w"]), float(params["d"])
-        v_start = float(vcom0_mode[0] * cy + vcom0_mode[1] * sy) if timing.hop_approach == "state" else None
         x_to = max(0.0, w - timing.leap_takeoff_margin)
         T_a = max(timing.leap_min_stance, x_to / timing.leap_approach_speed)
         span = w + d + timing.leap_landing_margin - x_to
