@@ -53,10 +53,10 @@ task objective).
 Episode end
 ===========
 
-*terminated*: reward < ``min_reward`` (0.5), or ``‖x − x_ref‖_W > ρ`` (training; parkour W = x, ρ = 0.3;
-dive W = z, ρ = 0.1); in the test environment (``test=True``) only a fall (base below ``fall_height``,
-0.3 m, above the terrain). A dive has ``landed`` when its trunk tilts less than ``landed_tilt`` (30°) on
-the ground below the platform.
+*terminated*: reward < ``min_reward`` (0.5), or ``‖x − x_ref‖_W > ρ`` (training; parkour W = x, ρ = 0.3; dive
+W = z, ρ = 0.1); in the test environment (``test=True``) only a fall (base below ``fall_height``, 0.3 m, above
+the terrain; a parkour gap counts at its rims, so a robot standing in a gap's pit has fallen). A dive has
+``landed`` when its trunk tilts less than ``landed_tilt`` (30°) on the ground below the platform.
 *truncated*: the time limit (training 200 parkour / 100 dive steps; test 400 / 150), never terminal.
 
 ``reset(seed=...)`` is deterministic; ``options`` may fix the task variant (``track``, or ``height`` and

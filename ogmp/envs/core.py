@@ -129,19 +129,18 @@ class TaskConfig:
     """Everything that defines a task environment. Defaults: the paper's training settings.
 
     ``task`` parkour or dive; ``oracle`` a :func:`~ogmp.oracles.make_oracle` name; ``horizon`` Δt in
-    control steps; ``episode_steps`` the time limit; ``rho`` the exploration bound [m] on
-    ``‖x − x_ref‖_W`` with diagonal ``weights`` over (x, y, z); ``observations`` a subset of
-    :data:`OBSERVATION_PARTS`; ``kp``, ``kv`` the joint PD gains [N·m/rad, N·m·s/rad]; ``test``
-    switches to the paper's test environment (only a fall, terrain-relative base height below
-    ``fall_height``, or the time limit ends an episode). ``track_options`` are passed to
-    :meth:`Track.random` (element length, height and depth ranges); ``training_track_options`` change them
-    for the training env only and ``pace_speeds`` ``(low, high)`` draws each training episode's commanded
-    pace speed [m/s] (a curriculum: e.g. flat tracks at 0-1 m/s first; the test env keeps the paper's
-    tracks at ``pace_speed``); ``encoder`` is the path of a
-    :func:`~ogmp.encoder.save_encoder` file whose latent becomes the mode command (else the documented
-    one-hot + parameters encoding). ``robot_file`` is the robot's MJCF for the simulation and the
-    oracle's model (default: the packaged biped; another file must have its joints, actuators, feet and
-    ``nominal`` keyframe, as a symmetrised variant does).
+    control steps; ``episode_steps`` the time limit; ``rho`` the exploration bound [m] on ``‖x − x_ref‖_W`` with
+    diagonal ``weights`` over (x, y, z); ``observations`` a subset of :data:`OBSERVATION_PARTS`; ``kp``, ``kv``
+    the joint PD gains [N·m/rad, N·m·s/rad]; ``test`` switches to the paper's test environment (only a fall, the
+    base less than ``fall_height`` above the terrain, a parkour gap's floor counted at its rims, or the time
+    limit ends an episode). ``track_options`` are passed to :meth:`Track.random` (element length, height and
+    depth ranges); ``training_track_options`` change them for the training env only and ``pace_speeds`` ``(low,
+    high)`` draws each training episode's commanded pace speed [m/s] (a curriculum: e.g. flat tracks at 0-1 m/s
+    first; the test env keeps the paper's tracks at ``pace_speed``); ``encoder`` is the path of a
+    :func:`~ogmp.encoder.save_encoder` file whose latent becomes the mode command (else the documented one-hot +
+    parameters encoding). ``robot_file`` is the robot's MJCF for the simulation and the oracle's model (default:
+    the packaged biped; another file must have its joints, actuators, feet and ``nominal`` keyframe, as a
+    symmetrised variant does).
 
     ``history`` H appends the proprioception and joint targets of the H previous control steps to the
     observation (0: none, the paper's). Reference state initialisation (training env only; the test env
@@ -165,7 +164,7 @@ class TaskConfig:
 
     ``transition_grace`` ``(before, after)`` [control steps]: within that window around every planned
     contact change of the reference (a take-off, a touchdown), Eq. 12's reward and ρ rules do not end a
-    training episode; only a fall (terrain-relative base height below ``fall_height``) does. ``(0, 0)`` is
+    training episode; only a fall (base less than ``fall_height`` above the terrain) does. ``(0, 0)`` is
     the paper's. (A flip's reference spins up to about 9 rad/s in the last 0.1 s of its stance and stops
     the spin within 0.09 s of touchdown: with the paper's rule a policy that lags either ends its training
     episode there, within 1-3 steps.)
@@ -1169,6 +1168,7 @@ class TaskCore:
             "position_error": e_p,
             "weighted_error": np.sqrt(dx**2 @ np.asarray(self.config.weights)),
             "base_height": self.base_height(),
+            "fall_clearance": self.fall_clearance(),
         }
         reward = terms["orientation"] + terms["position"] + terms["torque"] + terms["contact"]
         if cfg.angular_velocity_weight > 0:
@@ -1199,7 +1199,7 @@ class TaskCore:
         planned contact change, a fall only), and a fall at any time (with the paper's bounds a fall breaks
         Eq. 12 anyway; with them relaxed, ``min_reward`` −100 and ρ 100, training ends at falls as the test
         does); in the test environment a fall only."""
-        fall = terms["base_height"] < self.config.fall_height
+        fall = terms["fall_clearance"] < self.config.fall_height
         if self.config.test:
             return fall
         tracking = rewards - terms["upright"] if "upright" in terms else rewards  # Eq. 12 sees Eq. 11's reward
@@ -1213,6 +1213,13 @@ class TaskCore:
         """Base height above the terrain under it ``(N,)`` [m]."""
         pos = self.sim.state[:, self.sim.qpos_columns][:, 0:3]
         return pos[:, 2] - self.terrain_height(pos[:, :1], pos[:, 1:2])[:, 0]
+
+    def fall_clearance(self) -> Array:
+        """Base height ``(N,)`` [m] above the surface a fall is measured from: the terrain under it, a pit
+        (a parkour gap) counted at its rims, so that a robot standing in a gap has fallen
+        (:meth:`~ogmp.tasks.base.TerrainBatch.fall_surface`)."""
+        pos = self.sim.state[:, self.sim.qpos_columns][:, 0:3]
+        return pos[:, 2] - self.terrain.fall_surface(pos[:, :1], pos[:, 1:2], self._rows)[:, 0]
 
     # ------------------------------------------------------------ observation
     def observations(self, worlds: NDArray[np.int64] | None = None) -> NDArray[np.float32]:

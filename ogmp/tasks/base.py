@@ -61,6 +61,11 @@ class TerrainBatch(ABC):
     def height(self, x: Array, y: Array, worlds: NDArray[np.int64]) -> Array:
         """Terrain height [m] under the points ``x, y (n, P)`` [m, world] of ``worlds (n,)``."""
 
+    def fall_surface(self, x: Array, y: Array, worlds: NDArray[np.int64]) -> Array:
+        """The height [m] a fall is measured from under the points ``x, y (n, P)`` of ``worlds (n,)``: the
+        terrain's own (:meth:`height`), unless a task's terrain has pits a robot must not stand in."""
+        return self.height(x, y, worlds)
+
 
 class Task(ABC):
     """One task (paper Sec. III-A). Class attributes hold its definition; methods its behaviour.

@@ -16,15 +16,39 @@ from ogmp.tasks.geometry import track_boxes
 
 Array = NDArray[np.float64]
 
-__all__ = ["ParkourTask", "TrackTerrainBatch", "case_track"]
+__all__ = ["ParkourTask", "TrackTerrainBatch", "case_track", "pit_surface"]
+
+
+#: a gap element at most this long [m] whose rims on both sides are more than PIT_RIM above its floor is a
+#: pit (select_mode's: the ground comes back up within 1 m); a longer one is a lower level (a drop)
+PIT_LENGTH = 1.0
+PIT_RIM = 0.1
+
+
+def pit_surface(variant: Track) -> NDArray[np.float64]:
+    """Each element's height ``(K,)`` [m] with every pit raised to the lower of its two rims: the surface
+    a fall is measured from (a robot standing in a gap has fallen into it)."""
+    heights = np.array([e.height for e in variant.elements])
+    surface = heights.copy()
+    for k, element in enumerate(variant.elements):
+        if element.kind != "gap" or element.length > PIT_LENGTH:
+            continue
+        before = heights[k - 1] if k > 0 else 0.0  # the ground at 0 before the first element and after the last
+        after = heights[k + 1] if k + 1 < len(heights) else 0.0
+        rim = min(before, after)
+        if rim > element.height + PIT_RIM:
+            surface[k] = rim
+    return surface
 
 
 class TrackTerrainBatch(TerrainBatch):
-    """Every world's track as padded element edges ``(n, K+1)`` (+inf past the last) and heights ``(n, K)``."""
+    """Every world's track as padded element edges ``(n, K+1)`` (+inf past the last) and heights ``(n, K)``;
+    ``surface (n, K)`` the heights with every pit raised to its rims (:func:`pit_surface`), for falls."""
 
     def __init__(self, n_worlds: int) -> None:
         self.edges = np.full((n_worlds, 1), np.inf)
         self.heights = np.zeros((n_worlds, 1))
+        self.surface = np.zeros((n_worlds, 1))
 
     def set(self, world: int, variant: Track) -> None:
         edges = variant.edges
@@ -33,16 +57,26 @@ class TrackTerrainBatch(TerrainBatch):
             grow = len(edges) - self.edges.shape[1]
             self.edges = np.pad(self.edges, ((0, 0), (0, grow)), constant_values=np.inf)
             self.heights = np.pad(self.heights, ((0, 0), (0, grow)))
+            self.surface = np.pad(self.surface, ((0, 0), (0, grow)))
         self.edges[world] = np.inf
         self.edges[world, : len(edges)] = edges
         self.heights[world] = 0.0  # past the last edge (and before the first): the ground at 0
         self.heights[world, : len(heights)] = heights
+        self.surface[world] = 0.0
+        self.surface[world, : len(heights)] = pit_surface(variant)
 
     def height(self, x: Array, y: Array, worlds: NDArray[np.int64]) -> Array:
+        return self._lookup(self.heights, x, worlds)
+
+    def fall_surface(self, x: Array, y: Array, worlds: NDArray[np.int64]) -> Array:
+        """The track's height with its pits raised to their rims (a gap's floor is not ground to stand on)."""
+        return self._lookup(self.surface, x, worlds)
+
+    def _lookup(self, values: Array, x: Array, worlds: NDArray[np.int64]) -> Array:
         edges = self.edges[worlds]  # (n, K+1), +inf padded
         element = (edges[:, None, :] <= x[:, :, None]).sum(axis=2) - 1  # searchsorted(right) − 1
         inside = element >= 0
-        return np.where(inside, np.take_along_axis(self.heights[worlds], np.maximum(element, 0), 1), 0.0)
+        return np.where(inside, np.take_along_axis(values[worlds], np.maximum(element, 0), 1), 0.0)
 
 
 def case_track(
