@@ -4,7 +4,8 @@ stratified test episodes (``ogmp-eval``: 25 per direction, platform heights U[1.
 of flips landed and test return is written with the command of every row.
 
     python examples/ablation.py --budget 1200 --seeds 0 1 --out runs/ablation
-        [--rows paper rsi mlp symmetry skills light lean prior] [--oracles li lqr prev mpc --chosen skills]
+        [--rows paper rsi mlp symmetry skills light lean prior lean_prior flight]
+        [--oracles li lqr prev mpc --chosen skills]
         [--episodes 100]
         [--extra "--platform-heights 1.0 1.4"]
 
@@ -28,7 +29,11 @@ feed-forward learner, so the mirror row comes after the MLP one):
 * ``lean``: the light row without the mirror augmentation and with 2 PPO mini-batches instead of 4 (half
   the update's samples, half its optimiser steps): the learner that became ``ogmp-train``'s default;
 * ``prior``: the skills row with the shipped policy's open-loop take-off prior (``ogmp/policies/dive/action_prior.npz``,
-  searched against prev's flight state), driving alone over the stance (``--prior-exclusive``).
+  searched against prev's flight state), driving alone over the stance (``--prior-exclusive``);
+* ``lean_prior``: the lean row with that prior;
+* ``flight``: the lean_prior row with RSI over 80 % of the episodes, drawn over the late stance, the flight
+  and the touchdown (``--rsi 0.8 --rsi-window 0.2 0.42``; the other 20 % start at the true start, where
+  the prior takes off).
 
 ``--oracles`` then trains the ``--chosen`` row once per oracle (seed ``--seeds[0]``). A row whose
 evaluation (``eval_last.json`` in its run directory) exists is not run again, so an interrupted ablation
@@ -71,6 +76,8 @@ ROWS["skills"] = [*ROWS["symmetry"], "--action-offset", "reference", "--landing-
 ROWS["light"] = [*ROWS["skills"], "--mlp-hidden", "128", "128", "--epochs", "3"]
 ROWS["lean"] = [*ROWS["light"], "--symmetry", "none", "--mini-batches", "2"]
 ROWS["prior"] = [*ROWS["skills"], "--action-prior", str(SHIPPED_PRIOR), "--prior-exclusive"]
+ROWS["lean_prior"] = [*ROWS["lean"], "--action-prior", str(SHIPPED_PRIOR), "--prior-exclusive"]
+ROWS["flight"] = [*ROWS["lean_prior"], "--rsi", "0.8", "--rsi-window", "0.2", "0.42"]
 COMMON = ["--task", "dive", "--iterations", "100000", "--save-interval", "50", "--eval-episodes", "0"]
 COLUMNS = (
     "return_mean",
