@@ -112,7 +112,8 @@ def build_parser(
         default=defaults.steps_per_env,
         help="rollout steps per world and iteration",
     )
-    learner = f"(default {defaults.mini_batches}; --paper: 2 of its 128 worlds)"
+    paper = type(defaults).paper()
+    learner = f"(default {defaults.mini_batches}; --paper: {paper.mini_batches} of its {paper.num_envs} worlds)"
     parser.add_argument(
         "--mini-batches",
         type=positive_int,

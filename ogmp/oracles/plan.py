@@ -633,7 +633,7 @@ def ballistic_hop(
     v_start = v0 if v_start is None else float(v_start)
     ramp_time = abs(v0 - v_start) / timing.hop_approach_accel  # the approach's speed change at the bound
 
-    def push(v_z: float, T_s: float, step: float) -> tuple[float, float]:
+    def stance_and_push(v_z: float, T_s: float, step: float) -> tuple[float, float]:
         """The stance and the push time at take-off speed ``v_z``: the stance lengthened (on steps of ``step``
         if positive) to the free push time plus ``ramp_time``, so that the approach before the push, T_s less
         min(free, 0.8 T_s), is at least ``ramp_time`` whether or not the cap binds."""
@@ -646,7 +646,7 @@ def ballistic_hop(
     e_used = e
     for _ in range(8):  # the push's stroke and extension: a fixed point where the stance is too short
         v_z = math.sqrt(2.0 * g * max(z_apex - z_to - e_used, 1e-6))
-        T_s, T_p = push(v_z, T_s, 0.0)
+        T_s, T_p = stance_and_push(v_z, T_s, 0.0)
         e_used = min(e, 0.5 * v_z * T_p)
     z_off, z_low = z_to + e_used, z_to + e_used - 0.5 * v_z * T_p
     z_td = z_land + (td_offset if crouched else e_used)
@@ -657,7 +657,7 @@ def ballistic_hop(
         for _ in range(8):  # the take-off speed that flies from the take-off to the touchdown height in t_fl
             z_td = z_land + (td_offset if crouched else e_used)
             v_z = (z_td - z_to - e_used + 0.5 * g * t_fl * t_fl) / t_fl
-            T_s, T_p = push(v_z, T_s, dt)
+            T_s, T_p = stance_and_push(v_z, T_s, dt)
             e_used = min(e, 0.5 * v_z * T_p)
         z_off, z_low = z_to + e_used, z_to + e_used - 0.5 * v_z * T_p
         z_td = z_land + (td_offset if crouched else e_used)

@@ -37,6 +37,10 @@ ELEMENT_KINDS = ("flat", "block", "gap")
 #: select_mode's defaults: how far before an edge a pace ends [m], and how far beyond it a jump lands [m]
 APPROACH = 0.45
 LANDING_MARGIN = 0.15
+#: a pit: ground more than PIT_DEPTH [m] below the level before it that comes back up to within PIT_DEPTH of
+#: that level within PIT_LENGTH [m] (``select_mode`` leaps it; a fall into it is a fall)
+PIT_DEPTH = 0.1
+PIT_LENGTH = 1.0
 
 
 @runtime_checkable
@@ -238,9 +242,9 @@ def select_mode(
     if edge - x > lookahead:  # an edge ahead, not yet in reach of a jump or leap: approach it
         return "pace", {"v": float(np.clip((edge - x - approach) / horizon_time, 0.0, pace_speed))}
     new = heights[i]
-    if new < here - 0.1:
+    if new < here - PIT_DEPTH:
         # a drop: a gap if the ground comes back up to the current level within reach, else jump down
-        back = np.flatnonzero(heights[i:] >= here - 0.1)
-        if len(back) > 0 and xs[i + back[0]] - edge <= 1.0:
+        back = np.flatnonzero(heights[i:] >= here - PIT_DEPTH)
+        if len(back) > 0 and xs[i + back[0]] - edge <= PIT_LENGTH:
             return "leap", {"w": float(edge - x), "d": float(xs[i + back[0]] - edge)}
     return "jump", {"w": float(edge - x + landing_margin), "h": float(new - here)}

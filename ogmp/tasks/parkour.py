@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ogmp.oracles import Track, TrackElement, sample_params, select_mode
-from ogmp.oracles.terrain import LANDING_MARGIN
+from ogmp.oracles.terrain import LANDING_MARGIN, PIT_DEPTH, PIT_LENGTH
 from ogmp.tasks.base import QueryCase, Task, TerrainBatch, standing_state
 from ogmp.tasks.geometry import track_boxes
 
@@ -19,15 +19,11 @@ Array = NDArray[np.float64]
 __all__ = ["ParkourTask", "TrackTerrainBatch", "case_track", "pit_surface"]
 
 
-#: a gap element at most this long [m] whose rims on both sides are more than PIT_RIM above its floor is a
-#: pit (select_mode's: the ground comes back up within 1 m); a longer one is a lower level (a drop)
-PIT_LENGTH = 1.0
-PIT_RIM = 0.1
-
-
 def pit_surface(variant: Track) -> NDArray[np.float64]:
     """Each element's height ``(K,)`` [m] with every pit raised to the lower of its two rims: the surface
-    a fall is measured from (a robot standing in a gap has fallen into it)."""
+    a fall is measured from (a robot standing in a gap has fallen into it). A pit is select_mode's: a gap
+    element at most ``PIT_LENGTH`` long whose rims are both more than ``PIT_DEPTH`` above its floor; a
+    longer one is a lower level (a drop)."""
     heights = np.array([e.height for e in variant.elements])
     surface = heights.copy()
     for k, element in enumerate(variant.elements):
@@ -36,7 +32,7 @@ def pit_surface(variant: Track) -> NDArray[np.float64]:
         before = heights[k - 1] if k > 0 else 0.0  # the ground at 0 before the first element and after the last
         after = heights[k + 1] if k + 1 < len(heights) else 0.0
         rim = min(before, after)
-        if rim > element.height + PIT_RIM:
+        if rim > element.height + PIT_DEPTH:
             surface[k] = rim
     return surface
 
