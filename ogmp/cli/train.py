@@ -149,6 +149,11 @@ def build_parser(
     parser.add_argument("--iterations", type=positive_int, default=100)
     parser.add_argument("--save-interval", type=positive_int, default=10)
     parser.add_argument(
+        "--weight-average", type=non_negative_float, default=0.0, metavar="DECAY",
+        help="Polyak average of the actor's weights, decay per PPO update (e.g. 0.99): every model_<it>.pt "
+        "gets a twin ema_<it>.pt with the averaged actor (0: none, the paper's)",
+    )  # fmt: skip
+    parser.add_argument(
         "--eval-episodes",
         type=non_negative_int,
         default=10,
@@ -339,6 +344,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         observations=args.obs,
         iterations=args.iterations,
         save_interval=args.save_interval,
+        weight_average=args.weight_average,
         eval_episodes=args.eval_episodes,
         entropy_coef=args.entropy_coef,
         learning_rate=learner["learning_rate"],

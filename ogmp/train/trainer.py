@@ -201,6 +201,11 @@ class TrainConfig:
     # first iteration past it and saves a checkpoint there (None: no limit); equal-wall-clock comparisons
     time_budget: float | None = None
     save_interval: int = 10
+    # Polyak averaging of the actor: after every PPO update the average is moved towards the actor's
+    # weights (its observation normaliser and action std included) by 1 - weight_average, and every
+    # checkpoint model_<it>.pt gets a twin ema_<it>.pt with the averaged actor (and the current critic;
+    # no optimiser state). 0 (the paper's) keeps no average. A resume starts the average afresh.
+    weight_average: float = 0.0
     eval_episodes: int = 10
     seed: int = 0
     env_overrides: dict[str, Any] = field(default_factory=dict)
@@ -265,6 +270,8 @@ class TrainConfig:
             raise ValueError(f"time_budget: must be a positive number of seconds or None, got {budget!r}")
         if not (isinstance(self.save_interval, int) and self.save_interval >= 1):
             raise ValueError(f"save_interval: must be a positive integer, got {self.save_interval!r}")
+        if not (isinstance(self.weight_average, float | int) and 0.0 <= self.weight_average < 1.0):
+            raise ValueError(f"weight_average: must be a number in [0, 1), got {self.weight_average!r}")
         if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 0):
             raise ValueError(f"eval_episodes: must be a non-negative integer, got {self.eval_episodes!r}")
         if self.rho is not None and not (isinstance(self.rho, int | float) and np.isfinite(self.rho) and self.rho > 0):
@@ -401,6 +408,7 @@ class _Runner(OnPolicyRunner):
     _last_eval: int = -1
     _started: float | None = None  # time.monotonic() when this process began training
     _wall_before: float = 0.0  # wall clock [s] of the run's earlier sessions (resumes)
+    _average: dict[str, torch.Tensor] | None = None  # the actor's Polyak average (TrainConfig.weight_average)
 
     def wall_clock(self) -> float | None:
         """The run's wall clock [s] so far, earlier sessions included (None before training began)."""
@@ -454,6 +462,32 @@ class _Runner(OnPolicyRunner):
         saved["infos"] = infos
         write_atomic(path, lambda tmp: torch.save(saved, tmp))
         write_atomic(path.with_name("last.pt"), lambda tmp: shutil.copyfile(path, tmp))
+        if self._average is not None and path.name.startswith("model_"):
+            twin = {"actor_state_dict": self._average, "critic_state_dict": saved["critic_state_dict"]}
+            twin["iter"], twin["infos"] = saved["iter"], infos
+            write_atomic(path.with_name("ema_" + path.name[len("model_") :]), lambda tmp: torch.save(twin, tmp))
+
+    def start_weight_average(self, decay: float) -> None:
+        """Keep a Polyak average of the actor's state (:attr:`TrainConfig.weight_average`): after every
+        PPO update each floating-point entry ``a ← decay · a + (1 − decay) · w``; integer entries (counts)
+        are copied."""
+        actor = self.alg._raw_actor
+        self._average = {k: v.detach().clone() for k, v in actor.state_dict().items()}
+        run_update = self.alg.update
+
+        def update_then_average(*args: Any, **kwargs: Any) -> Any:
+            out = run_update(*args, **kwargs)
+            average = self._average
+            assert average is not None
+            with torch.no_grad():
+                for key, value in actor.state_dict().items():
+                    if value.is_floating_point():
+                        average[key].mul_(decay).add_(value.detach(), alpha=1.0 - decay)
+                    else:
+                        average[key].copy_(value)
+            return out
+
+        self.alg.update = update_then_average
 
     def resume(self, path: str | os.PathLike) -> int:
         """Load ``path`` and continue after its iteration; returns the next iteration index."""
@@ -571,6 +605,8 @@ def train(
             progress = run_dir / "progress.json"
             if progress.is_file():
                 runner._wall_before = float(json.loads(progress.read_text()).get("wall_clock_s", 0.0))
+        if cfg.weight_average > 0:
+            runner.start_weight_average(float(cfg.weight_average))
         if cfg.time_budget is not None:
             _stop_at_budget(runner, cfg.time_budget)
         try:

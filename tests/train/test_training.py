@@ -195,3 +195,28 @@ def test_a_feed_forward_learner_with_observation_normalisation(tmp_path):
         TrainConfig(policy="transformer")
     with pytest.raises(ValueError, match="mlp_hidden"):
         TrainConfig(policy="mlp", mlp_hidden=(64, 0))
+
+
+def test_polyak_average_of_the_actor_is_saved_beside_every_checkpoint(tmp_path):
+    """``--weight-average 0.5``: each ``model_<it>.pt`` gets a twin ``ema_<it>.pt`` whose actor is the average
+    moved half-way to that iteration's weights (checked against the checkpoints' own weights), integer
+    buffers copied; the twin loads for evaluation; a bad decay is named."""
+    from ogmp.train import TrainConfig
+
+    run = tmp_path / "ema"
+    train_main([*TINY, "--policy", "mlp", "--iterations", "3", "--weight-average", "0.5", "--run-dir", str(run)])
+    models = [torch.load(run / f"model_{i}.pt", weights_only=False)["actor_state_dict"] for i in range(3)]
+    twins = [torch.load(run / f"ema_{i}.pt", weights_only=False)["actor_state_dict"] for i in range(3)]
+    moved = False
+    for i in (1, 2):
+        for key, value in models[i].items():
+            if value.is_floating_point():
+                torch.testing.assert_close(twins[i][key], 0.5 * twins[i - 1][key] + 0.5 * value)
+                moved |= not torch.equal(twins[i][key], value)
+            else:
+                assert torch.equal(twins[i][key], value)
+    assert moved, "the average lags the weights"
+    assert json.loads((run / "config.json").read_text())["weight_average"] == 0.5
+    eval_main(["--run-dir", str(run), "--checkpoint", "ema_2.pt", "--episodes", "2", "--num-envs", "2"])
+    with pytest.raises(ValueError, match="weight_average"):
+        TrainConfig(weight_average=1.0)
