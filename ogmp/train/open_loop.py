@@ -604,12 +604,20 @@ def build_arrival_prior(
 
 
 def record_states(
-    config: TaskConfig, n_episodes: int, steps: tuple[int, int], *, seed: int = 0
+    config: TaskConfig,
+    n_episodes: int,
+    steps: tuple[int, int],
+    *,
+    seed: int = 0,
+    controller: Callable[[NDArray[np.float32]], NDArray[Any]] | None = None,
 ) -> dict[str, NDArray[Any]]:
-    """States of the zero action (on ``config``'s action offset and prior) from the true start in the test
-    scene: ``n_episodes`` variants (the directions in turn, heights uniform over ``config.platform_heights``
-    drawn with ``seed``), every state at control steps ``low <= t < high`` before a fall. Returns the
-    arrays of ``TaskConfig.rsi_states``: ``height``, ``direction``, ``step``, ``qpos``, ``qvel``, ``turn``."""
+    """States of the zero action (on ``config``'s action offset and prior), or of ``controller`` (the
+    test env's observations ``(n_episodes, obs)`` in, actions ``(n_episodes, nu)`` out, e.g.
+    :func:`ogmp.train.rollout.policy_controller` of a trained policy: the landings its own flights lead to),
+    from the true start in the test scene: ``n_episodes`` variants (the directions in turn, heights uniform
+    over ``config.platform_heights`` drawn with ``seed``), every state at control steps ``low <= t < high``
+    before a fall. Returns the arrays of ``TaskConfig.rsi_states``: ``height``, ``direction``, ``step``,
+    ``qpos``, ``qvel``, ``turn``."""
     low, high = steps
     if not (isinstance(n_episodes, int) and n_episodes >= 1):
         raise ValueError(f"n_episodes: must be a positive integer, got {n_episodes!r}")
@@ -624,6 +632,9 @@ def record_states(
     rows: dict[str, list[Any]] = {k: [] for k in ("height", "direction", "step", "qpos", "qvel", "turn")}
     alive = np.ones(n_episodes, dtype=bool)
     turn = np.zeros(n_episodes)
+    if controller is not None and hasattr(controller, "reset"):
+        controller.reset(None)  # a recurrent policy's memory
+    observations = core.observations()
     for t in range(high):
         if t >= low:
             for i in np.flatnonzero(alive):
@@ -633,7 +644,8 @@ def record_states(
                 rows["qpos"].append(core.sim.state[i, core.sim.qpos_columns].copy())
                 rows["qvel"].append(core.sim.state[i, core.sim.qvel_columns].copy())
                 rows["turn"].append(turn[i])
-        _, _, terminated, _, info = core.step(np.zeros((n_episodes, core.sim.nu)))
+        actions = np.zeros((n_episodes, core.sim.nu)) if controller is None else controller(observations)
+        observations, _, terminated, _, info = core.step(actions)
         turn = info["flip_turn"].copy()
         alive &= ~terminated
     if not rows["step"]:

@@ -615,3 +615,26 @@ def test_a_prior_from_arrivals_holds_each_mode_on_the_union_of_the_grids(zero_ar
         build_arrival_prior(config, [a for a in arrivals if a.mode == "leap"], {"jump": [0.3]}, search)
     with pytest.raises(ValueError, match="sizes"):
         build_arrival_prior(config, arrivals, {"pace": [0.3]}, search)
+
+
+def test_states_recorded_under_a_controller_are_its_rollouts(prior_file):
+    """``record_states(controller=...)``: the controller gets the test env's observations every step and its
+    actions drive the recording; a controller of zeros records exactly what the zero action does, another
+    one other states."""
+    from ogmp.train.open_loop import record_states
+
+    config = TaskConfig.dive(action_offset="reference", action_prior=str(prior_file), platform_heights=(1.2, 1.3))
+    nu = TaskCore(config, 1).sim.nu
+    seen = []
+
+    def zeros(obs):
+        seen.append(obs.shape)
+        return np.zeros((obs.shape[0], nu))
+
+    base = record_states(config, 2, (5, 8), seed=1)
+    same = record_states(config, 2, (5, 8), seed=1, controller=zeros)
+    assert len(seen) == 8 and all(shape[0] == 2 for shape in seen)
+    for key in base:
+        np.testing.assert_array_equal(base[key], same[key])
+    bent = record_states(config, 2, (5, 8), seed=1, controller=lambda obs: np.full((obs.shape[0], nu), 0.2))
+    assert not np.allclose(bent["qpos"], base["qpos"])
