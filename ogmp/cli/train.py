@@ -20,6 +20,7 @@ from ogmp.cli.argtypes import (
     track_item,
     unit_fraction,
 )
+from ogmp.cli.presets import PRESETS, expand_preset
 from ogmp.envs.core import ACTION_OFFSETS, FLIGHT_POSES, LANDING_POSES, OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
@@ -59,11 +60,33 @@ def _learners() -> tuple[dict, dict]:
     return DEFAULT_LEARNER, PAPER_LEARNER
 
 
+class _PresetParser(argparse.ArgumentParser):
+    """An argument parser that expands ``--preset NAME`` (:mod:`ogmp.cli.presets`) before parsing, and
+    refuses a ``--task`` beside it that is not the preset's."""
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        import sys
+
+        try:
+            args, preset = expand_preset(list(sys.argv[1:] if args is None else args))
+        except ValueError as err:
+            self.error(str(err))
+        known, extra = super().parse_known_args(args, namespace)
+        if preset is not None and known.task != preset.task:
+            self.error(f"--task: the preset is a {preset.task} recipe, got --task {known.task}")
+        return known, extra
+
+
 def build_parser(
     prog: str = "ogmp-train", description: str = "Oracle-guided PPO on a task environment."
 ) -> argparse.ArgumentParser:
     """The parser of every :class:`~ogmp.train.TrainConfig` flag (``ogmp-train``'s; ``ogmp-distill`` adds its own)."""
-    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser = _PresetParser(prog=prog, description=description)
+    parser.add_argument(
+        "--preset", choices=sorted(PRESETS), default=None,
+        help="a named, measured set of these flags (ogmp.cli.presets), expanded first: flags given beside it "
+        "override its own; " + "; ".join(f"{name}: {p.description}" for name, p in sorted(PRESETS.items())),
+    )  # fmt: skip
     parser.add_argument("--task", choices=task_names(), default="dive")
     parser.add_argument("--oracle", default="prev", help="li, lqr, prev, mpc or module:Class")
     parser.add_argument(
@@ -403,15 +426,18 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
 
 def main(argv: list[str] | None = None) -> None:
     """``ogmp-train --task {parkour,dive} --oracle {li,lqr,prev,mpc} --rho R --horizon H --obs ...``"""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    cfg, run_dir = config_from_args(args, parser)
     import shlex
     import sys
 
+    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(argv)
+    cfg, run_dir = config_from_args(args, parser)
+
     from ogmp.train.trainer import RunSetupError
 
-    command = "ogmp-train " + shlex.join(sys.argv[1:] if argv is None else argv)  # for the run's model card
+    # for the run's model card: a preset written out, so that the command stays what trained the run
+    command = "ogmp-train " + shlex.join(expand_preset(argv)[0])
     try:
         from ogmp.train import train
 
