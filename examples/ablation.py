@@ -4,7 +4,7 @@ stratified test episodes (``ogmp-eval``: 25 per direction, platform heights U[1.
 of flips landed and test return is written with the command of every row.
 
     python examples/ablation.py --budget 1200 --seeds 0 1 --out runs/ablation
-        [--rows paper rsi mlp symmetry skills light lean prior lean_prior flight]
+        [--rows paper rsi mlp symmetry skills light lean prior lean_prior flight flight_mirror]
         [--oracles li lqr prev mpc --chosen skills]
         [--episodes 100]
         [--extra "--platform-heights 1.0 1.4"]
@@ -33,7 +33,9 @@ feed-forward learner, so the mirror row comes after the MLP one):
 * ``lean_prior``: the lean row with that prior;
 * ``flight``: the lean_prior row with RSI over 80 % of the episodes, drawn over the late stance, the flight
   and the touchdown (``--rsi 0.8 --rsi-window 0.2 0.42``; the other 20 % start at the true start, where
-  the prior takes off).
+  the prior takes off);
+* ``flight_mirror``: the flight row with the mirror augmentation (``--symmetry augment``): the recipe of
+  ``ogmp-train --preset dive-flight`` (less its Polyak average, which the row's ``last.pt`` does not use).
 
 ``--oracles`` then trains the ``--chosen`` row once per oracle (seed ``--seeds[0]``). A row whose
 evaluation (``eval_last.json`` in its run directory) exists is not run again, so an interrupted ablation
@@ -78,6 +80,7 @@ ROWS["lean"] = [*ROWS["light"], "--symmetry", "none", "--mini-batches", "2"]
 ROWS["prior"] = [*ROWS["skills"], "--action-prior", str(SHIPPED_PRIOR), "--prior-exclusive"]
 ROWS["lean_prior"] = [*ROWS["lean"], "--action-prior", str(SHIPPED_PRIOR), "--prior-exclusive"]
 ROWS["flight"] = [*ROWS["lean_prior"], "--rsi", "0.8", "--rsi-window", "0.2", "0.42"]
+ROWS["flight_mirror"] = [*ROWS["flight"], "--symmetry", "augment"]
 COMMON = ["--task", "dive", "--iterations", "100000", "--save-interval", "50", "--eval-episodes", "0"]
 COLUMNS = (
     "return_mean",
