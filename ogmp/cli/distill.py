@@ -72,9 +72,11 @@ def main(argv: list[str] | None = None) -> None:
         data = [e for path in args.data for e in load_episodes(path)]
     except ValueError as err:
         parser.error(str(err))
+    from ogmp.cli.presets import expand_preset
     from ogmp.train.trainer import RunSetupError
 
-    command = "ogmp-distill " + shlex.join(sys.argv[1:] if argv is None else argv)
+    # a --preset written out, as ogmp-train records it
+    command = "ogmp-distill " + shlex.join(expand_preset(list(sys.argv[1:] if argv is None else argv))[0])
     try:
         last = distill(cfg, run_dir, settings, expert, command=command, data=data)
     except (RunSetupError, ValueError) as err:
