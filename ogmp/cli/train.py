@@ -72,6 +72,8 @@ class _PresetParser(argparse.ArgumentParser):
         except ValueError as err:
             self.error(str(err))
         known, extra = super().parse_known_args(args, namespace)
+        if getattr(known, "preset", None) is not None:  # argparse took an abbreviation that expand_preset did not
+            self.error("--preset: write the flag in full (--preset NAME); an abbreviation of it is not expanded")
         if preset is not None and known.task != preset.task:
             self.error(f"--task: the preset is a {preset.task} recipe, got --task {known.task}")
         return known, extra

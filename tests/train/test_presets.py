@@ -49,6 +49,7 @@ def test_flags_beside_a_preset_override_it_wherever_they_stand():
         (["--preset"], "expected a preset name"),
         (["--preset", "dive-flight", "--preset", "dive-flight"], "given twice"),
         (["--preset", "dive-flight", "--task", "parkour"], "the preset is a dive recipe"),
+        (["--pres", "dive-flight"], "write the flag in full"),  # argparse's abbreviation would drop the recipe
     ],
 )
 def test_bad_preset_lines_are_refused_by_name(argv, fragment, capsys):
