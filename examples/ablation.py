@@ -5,7 +5,7 @@ of flips landed and test return is written with the command of every row.
 
     python examples/ablation.py --budget 1200 --seeds 0 1 --out runs/ablation
         [--rows paper rsi mlp symmetry skills light lean prior lean_prior flight flight_mirror]
-        [--oracles li lqr prev mpc --chosen skills]
+        [--oracles li lqr prev mpc --chosen skills [--search-priors]]
         [--episodes 100]
         [--extra "--platform-heights 1.0 1.4"]
 
@@ -37,8 +37,14 @@ feed-forward learner, so the mirror row comes after the MLP one):
 * ``flight_mirror``: the flight row with the mirror augmentation (``--symmetry augment``): the recipe of
   ``ogmp-train --preset dive-flight`` (less its Polyak average, which the row's ``last.pt`` does not use).
 
-``--oracles`` then trains the ``--chosen`` row once per oracle (seed ``--seeds[0]``). A row whose
-evaluation (``eval_last.json`` in its run directory) exists is not run again, so an interrupted ablation
+``--oracles`` then trains the ``--chosen`` row once per oracle (seed ``--seeds[0]``). The shipped prior was
+searched against prev's reference; with ``--search-priors`` a chosen row that trains on it gets, for every
+oracle of ``--oracles`` (prev included), a prior searched against that oracle's own reference first, in the
+row's task configuration and with the shipped prior's search settings (``PRIOR_SEARCH``, the heights and
+directions of its card, less its 15-s second pass at 1.75 m; 1.5-3 min each, in the table's ``prior
+search`` column, where ``shipped`` marks a row on the shipped prior): ``prior_ORACLE.npz`` in ``--out``,
+its run directory ``ROW_ownprior_ORACLE_sSEED``.
+A row whose evaluation (``eval_last.json`` in its run directory) exists is not run again, so an interrupted ablation
 resumes where it stopped (an evaluation that lacks a column of the table is run again, the training not);
 ``ablation.md`` in ``--out`` holds the table, rewritten after every row.
 Timed rows own the machine: run nothing beside them.
@@ -54,12 +60,17 @@ import argparse
 import json
 import pathlib
 import shlex
+import time
+from dataclasses import replace
 
 from ogmp.cli import eval_main, train_main
-from ogmp.io import write_text
+from ogmp.cli.train import build_parser, config_from_args
+from ogmp.io import write_json, write_text
 from ogmp.policies import policy_dir
+from ogmp.train.open_loop import PriorSearch, build_prior
 
 SHIPPED_PRIOR = policy_dir("dive") / "action_prior.npz"
+SHIPPED_PRIOR_FLAG = shlex.join(["--action-prior", str(SHIPPED_PRIOR)])
 # the paper's learner (ogmp.train.trainer.PAPER_LEARNER, spelt out: the default learner is another) and its
 # std, 0.13 (a floor here)
 PAPER = ["--policy", "lstm", "--history", "0", "--epochs", "8", "--mini-batches", "4", "--learning-rate", "1e-4",
@@ -81,6 +92,13 @@ ROWS["prior"] = [*ROWS["skills"], "--action-prior", str(SHIPPED_PRIOR), "--prior
 ROWS["lean_prior"] = [*ROWS["lean"], "--action-prior", str(SHIPPED_PRIOR), "--prior-exclusive"]
 ROWS["flight"] = [*ROWS["lean_prior"], "--rsi", "0.8", "--rsi-window", "0.2", "0.42"]
 ROWS["flight_mirror"] = [*ROWS["flight"], "--symmetry", "augment"]
+# the shipped prior's search (its model card: examples/open_loop_prior.py --objective takeoff --span 12
+# --rollout-steps 14 --samples 48 --elites 6 --iterations 40 --n-heights 1 --symmetric --heights 1.0 1.25 1.5
+# 1.75 --directions front back left --descending); right flips are the left ones mirrored
+PRIOR_SEARCH = PriorSearch(samples=48, elites=6, iterations=40, span=12, rollout_steps=14, n_heights=1,
+                           symmetric=None, objective="takeoff")  # fmt: skip
+PRIOR_HEIGHTS = (1.0, 1.25, 1.5, 1.75)
+PRIOR_DIRECTIONS = ("front", "back", "left")
 COMMON = ["--task", "dive", "--iterations", "100000", "--save-interval", "50", "--eval-episodes", "0"]
 COLUMNS = (
     "return_mean",
@@ -92,10 +110,35 @@ COLUMNS = (
 )
 
 
+def own_prior_flags(flags: list[str], prior: pathlib.Path) -> list[str]:
+    """``flags`` with the shipped prior's path replaced by ``prior``'s (``ValueError`` if they have none)."""
+    if str(SHIPPED_PRIOR) not in flags:
+        raise ValueError(f"--search-priors: the row trains on no shipped prior (its flags: {shlex.join(flags)})")
+    return [str(prior) if flag == str(SHIPPED_PRIOR) else flag for flag in flags]
+
+
+def search_prior(out: pathlib.Path, flags: list[str], oracle: str) -> tuple[pathlib.Path, float]:
+    """The take-off prior of ``oracle`` in the task configuration of ``flags`` (``PRIOR_SEARCH``), written to
+    ``out/prior_ORACLE.npz`` unless it is there; its path and the search's wall clock [s] (from its record)."""
+    path, record = out / f"prior_{oracle}.npz", out / f"prior_{oracle}.json"
+    if not (path.is_file() and record.is_file()):
+        args = build_parser().parse_args([*COMMON, *flags, "--oracle", oracle])
+        config = replace(config_from_args(args, build_parser())[0].task_config(), action_prior=None,
+                         prior_exclusive=False)  # fmt: skip
+        started = time.monotonic()
+        prior, results = build_prior(config, PRIOR_HEIGHTS, PRIOR_DIRECTIONS, PRIOR_SEARCH, descending=True)
+        seconds = time.monotonic() - started
+        prior.save(path)
+        write_json(record, {"oracle": oracle, "seconds": seconds, "search": PRIOR_SEARCH.__dict__,
+                            "scores": {f"{d} {h:g}": r.score for (d, h), r in results.items()}})  # fmt: skip
+        print(f"prior for {oracle}: {seconds:.0f} s, {path}", flush=True)
+    return path, float(json.loads(record.read_text())["seconds"])
+
+
 def run_row(out: pathlib.Path, name: str, flags: list[str], oracle: str, seed: int, budget: float,
-            episodes: int) -> dict:  # fmt: skip
+            episodes: int, *, tag: str = "", prior_search_s: float = 0.0) -> dict:  # fmt: skip
     """Train and evaluate one row (unless its evaluation exists); its result with the commands."""
-    run_dir = out / f"{name}_{oracle}_s{seed}"
+    run_dir = out / f"{name}{tag}_{oracle}_s{seed}"
     train_args = [*COMMON, "--oracle", oracle, *flags, "--seed", str(seed), "--time-budget", f"{budget:g}",
                   "--run-dir", str(run_dir)]  # fmt: skip
     eval_args = ["--run-dir", str(run_dir), "--episodes", str(episodes)]
@@ -107,7 +150,8 @@ def run_row(out: pathlib.Path, name: str, flags: list[str], oracle: str, seed: i
         eval_main(eval_args)
     progress = json.loads((run_dir / "progress.json").read_text())
     return {
-        "row": name, "oracle": oracle, "seed": seed, "samples": progress["samples"],
+        "row": name + (" (own prior)" if tag else ""), "oracle": oracle, "seed": seed, "samples": progress["samples"],
+        "prior_search_s": prior_search_s,
         "wall_clock_s": progress["wall_clock_s"], **json.loads(result.read_text()),
         "command": "ogmp-train " + shlex.join(train_args) + " && ogmp-eval " + shlex.join(eval_args),
     }  # fmt: skip
@@ -115,11 +159,15 @@ def run_row(out: pathlib.Path, name: str, flags: list[str], oracle: str, seed: i
 
 def table(rows: list[dict], budget: float) -> str:
     """The ablation table (markdown): one line per row and seed, its command below the table."""
-    head = ["row", "oracle", "seed", "samples", "wall clock [min]", *COLUMNS]
+    head = ["row", "oracle", "seed", "samples", "wall clock [min]", "prior search [min]", *COLUMNS]
     lines = [f"Dive ablation, {budget:g} s ({budget / 60:.1f} min) of wall clock per row.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
     for r in rows:
-        values = [r["row"], r["oracle"], str(r["seed"]), f"{r['samples']:,}", f"{r['wall_clock_s'] / 60:.1f}"]
+        search = "–" if SHIPPED_PRIOR_FLAG not in r["command"] else "shipped"  # no prior / prev's, searched before
+        if r.get("prior_search_s"):
+            search = f"{r['prior_search_s'] / 60:.1f}"
+        values = [r["row"], r["oracle"], str(r["seed"]), f"{r['samples']:,}", f"{r['wall_clock_s'] / 60:.1f}",
+                  search]  # fmt: skip
         values += [f"{r.get(c, float('nan')):.3f}" for c in COLUMNS]
         lines.append("| " + " | ".join(values) + " |")
     lines += ["", "Commands:", ""] + [
@@ -136,6 +184,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--oracles", nargs="*", default=[], help="train the --chosen row once per oracle")
     parser.add_argument("--chosen", default="skills", choices=list(ROWS))
     parser.add_argument("--oracle", default="prev", help="the oracle of the --rows")
+    parser.add_argument(
+        "--search-priors", action="store_true", help="--oracles: a take-off prior searched per oracle's reference"
+    )
     parser.add_argument("--episodes", type=int, default=100, help="test episodes per row")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/ablation"))
     parser.add_argument("--extra", default="", help="flags added to every row's ogmp-train (one string)")
@@ -143,12 +194,22 @@ def main(argv: list[str] | None = None) -> None:
     if not args.budget > 0 or args.episodes < 1:
         parser.error(f"--budget must be positive and --episodes at least 1, got {args.budget!r}, {args.episodes!r}")
     args.out.mkdir(parents=True, exist_ok=True)
-    plan = [(name, args.oracle, seed) for name in args.rows for seed in args.seeds]
-    plan += [(args.chosen, oracle, args.seeds[0]) for oracle in args.oracles]
+    if args.search_priors and args.oracles:  # before anything runs: a row without the prior is refused now
+        try:
+            own_prior_flags(ROWS[args.chosen], SHIPPED_PRIOR)
+        except ValueError as err:
+            parser.error(f"{err} (--chosen {args.chosen})")
+    plan = [(name, args.oracle, seed, False) for name in args.rows for seed in args.seeds]
+    plan += [(args.chosen, oracle, args.seeds[0], args.search_priors) for oracle in args.oracles]
     done: list[dict] = []
-    for name, oracle, seed in plan:
+    for name, oracle, seed, own_prior in plan:
         flags = [*ROWS[name], *shlex.split(args.extra)]
-        done.append(run_row(args.out, name, flags, oracle, seed, args.budget, args.episodes))
+        options = {}
+        if own_prior:
+            prior, seconds = search_prior(args.out, flags, oracle)
+            flags = own_prior_flags(flags, prior)
+            options = {"tag": "_ownprior", "prior_search_s": seconds}
+        done.append(run_row(args.out, name, flags, oracle, seed, args.budget, args.episodes, **options))
         write_text(args.out / "ablation.md", table(done, args.budget))
     print(table(done, args.budget))
 
