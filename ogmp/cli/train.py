@@ -315,6 +315,12 @@ def build_parser(
         help="dive: the training env's platform heights [m] (the test env keeps the paper's 1.0-1.75)",
     )  # fmt: skip
     parser.add_argument(
+        "--flip-direction-weights", type=non_negative_float, nargs=4, default=None,
+        metavar=("FRONT", "BACK", "LEFT", "RIGHT"),
+        help="dive: relative weights of the flip directions the training episodes draw (default uniform; "
+        "the test env keeps them uniform)",
+    )  # fmt: skip
+    parser.add_argument(
         "--pace-speeds", type=non_negative_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
         help="parkour curriculum: each training episode commands a pace speed [m/s] drawn from [LOW, HIGH] "
         "(the test env keeps the paper's 1 m/s)",
@@ -407,6 +413,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         zero_init_actor=args.zero_init_actor,
         init_from=args.init_from,
         platform_heights=None if args.platform_heights is None else tuple(args.platform_heights),
+        flip_direction_weights=None if args.flip_direction_weights is None else tuple(args.flip_direction_weights),
         env_overrides={
             **dict(args.reward),
             **({} if args.pace_speeds is None else {"pace_speeds": tuple(args.pace_speeds)}),

@@ -241,6 +241,9 @@ class TaskConfig:
     pace_speeds: tuple[float, float] | None = None
     training_track_options: dict[str, Any] = field(default_factory=dict)
     platform_heights: tuple[float, float] = (1.0, 1.75)
+    # dive, training env only: relative weights of the flip directions (front, back, left, right) a
+    # training episode draws (None: uniform); the test env draws them uniformly (its episodes stratified)
+    flip_direction_weights: tuple[float, float, float, float] | None = None
     platform_edge: float = 0.15
     fall_height: float = 0.3
     test: bool = False
@@ -375,6 +378,17 @@ class TaskConfig:
                 f"platform_heights: expected (low, high) [m] with 0 < low <= high, got {self.platform_heights!r}"
             )
         object.__setattr__(self, "platform_heights", heights)
+        if self.flip_direction_weights is not None:
+            given = self.flip_direction_weights
+            weights = tuple(given) if isinstance(given, list | tuple) else ()
+            real = all(isinstance(w, int | float | np.number) and not isinstance(w, bool) for w in weights)
+            if (len(weights) != 4 or not real or not all(math.isfinite(w) and w >= 0 for w in weights)
+                    or sum(weights) <= 0 or self.task != "dive"):  # fmt: skip
+                raise ValueError(
+                    "flip_direction_weights: expected 4 finite non-negative weights (front, back, left, right) "
+                    f"with a positive sum, for dive (task {self.task!r}), got {self.flip_direction_weights!r}"
+                )
+            object.__setattr__(self, "flip_direction_weights", tuple(float(w) for w in weights))
         if self.pace_speeds is not None:
             speeds = _number_pair(self.pace_speeds)
             if speeds is None or not (0.0 <= speeds[0] <= speeds[1]) or self.task != "parkour":

@@ -65,8 +65,9 @@ class DiveTask(Task):
     reset_options: ClassVar[tuple[str, ...]] = ("height", "direction")
 
     def test_overrides(self) -> dict[str, Any]:
-        """The test env's platforms are the paper's, U[1.0, 1.75] m, whatever the training range."""
-        return {**super().test_overrides(), "platform_heights": (1.0, 1.75)}
+        """The test env's platforms are the paper's, U[1.0, 1.75] m, and its directions uniform, whatever
+        the training env's."""
+        return {**super().test_overrides(), "platform_heights": (1.0, 1.75), "flip_direction_weights": None}
 
     def check_options(self, options: Mapping[str, Any]) -> None:
         if "height" in options:
@@ -86,7 +87,14 @@ class DiveTask(Task):
     def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Platform:
         low, high = config.platform_heights
         height = float(options.get("height", rng.uniform(low, high)))
-        direction = str(options.get("direction") or FLIP_DIRECTIONS[rng.integers(len(FLIP_DIRECTIONS))])
+        direction = options.get("direction")
+        if not direction:
+            weights = getattr(config, "flip_direction_weights", None)
+            if weights is None:
+                direction = FLIP_DIRECTIONS[rng.integers(len(FLIP_DIRECTIONS))]
+            else:  # FLIP_DIRECTIONS' order: front, back, left, right
+                direction = FLIP_DIRECTIONS[rng.choice(len(FLIP_DIRECTIONS), p=np.asarray(weights) / sum(weights))]
+        direction = str(direction)
         if direction not in FLIP_VECTORS:
             raise ValueError(f"options.direction: {direction!r} is not one of {list(FLIP_VECTORS)}")
         return Platform(height, direction)

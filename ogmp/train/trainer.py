@@ -192,6 +192,9 @@ class TrainConfig:
     init_from: str | None = None
     # dive: the training env's platform heights [m] (None: the task's); the test env keeps the paper's
     platform_heights: tuple[float, float] | None = None
+    # dive: the training env's relative weights of the flip directions (front, back, left, right; None:
+    # uniform); the test env keeps them uniform
+    flip_direction_weights: tuple[float, float, float, float] | None = None
     device: str = "cpu"
     # torch's CPU threads while collecting rollouts and during the PPO update (0: every CPU). The batched
     # MuJoCo step owns the CPUs while it collects, and torch's idle threads spinning beside it cost the
@@ -315,6 +318,8 @@ class TrainConfig:
                                      **self.env_overrides}  # fmt: skip
         if self.platform_heights is not None:
             overrides["platform_heights"] = tuple(self.platform_heights)
+        if self.flip_direction_weights is not None:
+            overrides["flip_direction_weights"] = tuple(self.flip_direction_weights)
         if self.rho is not None:
             overrides["rho"] = self.rho
         if self.min_reward is not None:
