@@ -150,7 +150,8 @@ def _card(name: str, cfg: Any, summary: dict[str, Any], progress: dict[str, Any]
     if len(lineage) > 1:  # a chain of runs, each started from the one before (init_from)
         total_samples = sum(stage["samples"] or 0 for stage in lineage)
         total_wall = sum(stage["wall_clock_s"] or 0.0 for stage in lineage)
-        lines += ["", f"## Training lineage ({len(lineage)} runs, each from the one before's last checkpoint)", "",
+        head = f"## Training lineage ({len(lineage)} runs, each from a checkpoint of the one before: its `--init-from`)"
+        lines += ["", head, "",
                   f"In all: {total_samples:,} samples, {total_wall / 60:.1f} min of training wall clock.", "",
                   "| run | iterations | samples | wall clock | command |", "|---|---|---|---|---|"]  # fmt: skip
         for stage in lineage:
