@@ -70,7 +70,6 @@ from ogmp.policies import policy_dir
 from ogmp.train.open_loop import PriorSearch, build_prior
 
 SHIPPED_PRIOR = policy_dir("dive") / "action_prior.npz"
-SHIPPED_PRIOR_FLAG = shlex.join(["--action-prior", str(SHIPPED_PRIOR)])
 # the paper's learner (ogmp.train.trainer.PAPER_LEARNER, spelt out: the default learner is another) and its
 # std, 0.13 (a floor here)
 PAPER = ["--policy", "lstm", "--history", "0", "--epochs", "8", "--mini-batches", "4", "--learning-rate", "1e-4",
@@ -122,9 +121,9 @@ def search_prior(out: pathlib.Path, flags: list[str], oracle: str) -> tuple[path
     ``out/prior_ORACLE.npz`` unless it is there; its path and the search's wall clock [s] (from its record)."""
     path, record = out / f"prior_{oracle}.npz", out / f"prior_{oracle}.json"
     if not (path.is_file() and record.is_file()):
-        args = build_parser().parse_args([*COMMON, *flags, "--oracle", oracle])
-        config = replace(config_from_args(args, build_parser())[0].task_config(), action_prior=None,
-                         prior_exclusive=False)  # fmt: skip
+        parser = build_parser()
+        train_config = config_from_args(parser.parse_args([*COMMON, *flags, "--oracle", oracle]), parser)[0]
+        config = replace(train_config.task_config(), action_prior=None, prior_exclusive=False)
         started = time.monotonic()
         prior, results = build_prior(config, PRIOR_HEIGHTS, PRIOR_DIRECTIONS, PRIOR_SEARCH, descending=True)
         seconds = time.monotonic() - started
@@ -151,7 +150,7 @@ def run_row(out: pathlib.Path, name: str, flags: list[str], oracle: str, seed: i
     progress = json.loads((run_dir / "progress.json").read_text())
     return {
         "row": name + (" (own prior)" if tag else ""), "oracle": oracle, "seed": seed, "samples": progress["samples"],
-        "prior_search_s": prior_search_s,
+        "prior_search_s": prior_search_s, "shipped_prior": str(SHIPPED_PRIOR) in flags,
         "wall_clock_s": progress["wall_clock_s"], **json.loads(result.read_text()),
         "command": "ogmp-train " + shlex.join(train_args) + " && ogmp-eval " + shlex.join(eval_args),
     }  # fmt: skip
@@ -163,8 +162,8 @@ def table(rows: list[dict], budget: float) -> str:
     lines = [f"Dive ablation, {budget:g} s ({budget / 60:.1f} min) of wall clock per row.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
     for r in rows:
-        search = "–" if SHIPPED_PRIOR_FLAG not in r["command"] else "shipped"  # no prior / prev's, searched before
-        if r.get("prior_search_s"):
+        search = "shipped" if r["shipped_prior"] else "–"  # prev's prior, searched before; or no prior
+        if r["prior_search_s"]:
             search = f"{r['prior_search_s'] / 60:.1f}"
         values = [r["row"], r["oracle"], str(r["seed"]), f"{r['samples']:,}", f"{r['wall_clock_s'] / 60:.1f}",
                   search]  # fmt: skip

@@ -89,7 +89,7 @@ class DiveTask(Task):
         height = float(options.get("height", rng.uniform(low, high)))
         direction = options.get("direction")
         if not direction:
-            weights = getattr(config, "flip_direction_weights", None)
+            weights = config.flip_direction_weights
             if weights is None:
                 direction = FLIP_DIRECTIONS[rng.integers(len(FLIP_DIRECTIONS))]
             else:  # FLIP_DIRECTIONS' order: front, back, left, right
