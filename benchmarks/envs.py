@@ -15,9 +15,12 @@ env with reference state initialisation on (``rsi_fraction`` 0.5, 64 worlds, pre
 mid-reference and end sooner, so its resets and their oracle queries come more often), the same with
 actions offset from the reference's leg pose (``action_offset`` "reference": the pose is computed at
 every query), the same with ``rsi_reuse`` (an RSI episode restarting on its world's last drawn
-reference, no query: printed with its speed-up over the row without it, measured in the same run), and
-the speed-up over the paper's code, which stepped its parkour env at about 53 and its dive env at about
-66 control steps per second on this machine (``shared/reference``; not re-measured here).
+reference, no query: printed with its speed-up over the row without it, measured in the same run), the
+dive's training env with its platform heights on a grid (``platform_height_step``: a reset on a height
+seen before installs the first reference the env kept, no query; printed with its speed-up over the
+offset row without it, after a warm-up that has seen most of the grid), and the speed-up over the
+paper's code, which stepped its parkour env at about 53 and its dive env at about 66 control steps
+per second on this machine (``shared/reference``; not re-measured here).
 
 Usage::
 
@@ -82,36 +85,45 @@ def main() -> None:
     parser.add_argument("--rsi", type=float, default=0.5, help="rsi_fraction of the RSI rows (0: no RSI rows)")
     parser.add_argument("--no-offset", action="store_true", help="leave out the RSI + action-offset rows")
     parser.add_argument("--rsi-reuse", type=int, default=3, help="rsi_reuse of the reuse rows (0: no reuse rows)")
+    parser.add_argument(
+        "--height-step", type=float, default=0.01, help="platform_height_step of the dive grid row [m] (0: none)"
+    )
     args = parser.parse_args()
     print(f"{os.cpu_count()} CPUs; fixed action = nominal joint targets; episodes reset as they end")
     header = f"{'env':<18} {'oracle':<18} {'worlds':>6} {'env steps/s':>12} {'bare physics':>13} {'ratio':>6}"
     print(f"{header} {'vs paper':>9}")
-    rows = [(env_id, oracle, n, 0.0, "none", 0) for env_id in PAPER_RATE for oracle in args.oracles
+    rows = [(env_id, oracle, n, 0.0, "none", 0, 0.0) for env_id in PAPER_RATE for oracle in args.oracles
             for n in (args.worlds if oracle == "prev" else (16,))]  # fmt: skip
     if args.rsi > 0:
-        rows += [(env_id, "prev", 64, args.rsi, "none", 0) for env_id in PAPER_RATE]
+        rows += [(env_id, "prev", 64, args.rsi, "none", 0, 0.0) for env_id in PAPER_RATE]
         if not args.no_offset:
-            rows += [(env_id, "prev", 64, args.rsi, "reference", 0) for env_id in PAPER_RATE]
+            rows += [(env_id, "prev", 64, args.rsi, "reference", 0, 0.0) for env_id in PAPER_RATE]
             if args.rsi_reuse > 0:
-                rows += [(env_id, "prev", 64, args.rsi, "reference", args.rsi_reuse) for env_id in PAPER_RATE]
+                rows += [(env_id, "prev", 64, args.rsi, "reference", args.rsi_reuse, 0.0) for env_id in PAPER_RATE]
+            if args.height_step > 0:
+                rows += [("ogmp/Dive-v0", "prev", 64, args.rsi, "reference", 0, args.height_step)]
     measured: dict[tuple, float] = {}
-    for env_id, oracle, n, rsi, offset, reuse in rows:
+    for env_id, oracle, n, rsi, offset, reuse, step in rows:
         options = {"oracle": oracle, "action_offset": offset, **({"rsi_fraction": rsi} if rsi else {})}
         if reuse:
             options["rsi_reuse"] = reuse
+        if step:
+            options["platform_height_step"] = step
         env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **options)
         env.reset(seed=0)
         action = np.repeat(env.unwrapped.core.nominal_q[7:][None], n, axis=0)
-        for _ in range(5 if not rsi else 200):  # warm-up (RSI: its first resets fill the oracle's caches)
+        # warm-up (RSI: its first resets fill the oracle's caches; the grid: the env's kept references)
+        for _ in range(5 if not rsi else 1500 if step else 200):
             env.step(action)
         rate, ceiling = rates(env, action, n, args.seconds)
         label = oracle + ("+rsi" if rsi else "") + ("+off" if offset != "none" else "") + ("+reuse" if reuse else "")
-        measured[(env_id, oracle, n, rsi, offset, reuse)] = rate
-        without = measured.get((env_id, oracle, n, rsi, offset, 0)) if reuse else None
+        label += "+grid" if step else ""
+        measured[(env_id, oracle, n, rsi, offset, reuse, step)] = rate
+        without = measured.get((env_id, oracle, n, rsi, offset, 0, 0.0)) if reuse or step else None
         print(
             f"{env_id:<18} {label:<18} {n:>6} {rate:>12,.0f} {ceiling:>13,.0f} {rate / ceiling:>6.2f}"
             f" {rate / PAPER_RATE[env_id]:>8.1f}×"
-            + (f"  ({rate / without:.2f}× the row without reuse)" if without else "")
+            + (f"  ({rate / without:.2f}× the row without {'reuse' if reuse else 'the grid'})" if without else "")
         )
 
 

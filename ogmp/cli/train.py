@@ -321,6 +321,12 @@ def build_parser(
         "the test env keeps them uniform)",
     )  # fmt: skip
     parser.add_argument(
+        "--platform-height-step", type=non_negative_float, default=None, metavar="M",
+        help="dive: draw the training platforms' heights on a grid of this step [m] (default: uniform); the "
+        "env then keeps each height's first reference instead of querying the oracle at every reset (the "
+        "test env keeps uniform heights)",
+    )  # fmt: skip
+    parser.add_argument(
         "--pace-speeds", type=non_negative_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
         help="parkour curriculum: each training episode commands a pace speed [m/s] drawn from [LOW, HIGH] "
         "(the test env keeps the paper's 1 m/s)",
@@ -417,6 +423,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         env_overrides={
             **dict(args.reward),
             **({} if args.pace_speeds is None else {"pace_speeds": tuple(args.pace_speeds)}),
+            **({} if args.platform_height_step is None else {"platform_height_step": args.platform_height_step}),
             **({"training_track_options": dict(args.track)} if args.track else {}),
             **({} if args.encoder is None else {"encoder": args.encoder}),
         },

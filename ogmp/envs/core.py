@@ -74,6 +74,8 @@ FLIGHT_POSES = ("nominal", "tuck")
 TUCK_POSE = {"hip_pitch": 1.2, "knee": -2.2}
 #: flight_pose "tuck": the tuck ends this many samples before the reach window (the legs unfold first)
 TUCK_RELEASE = 2
+#: TaskConfig.platform_height_step: the most grid steps it may put on the platform heights' range
+MAX_PLATFORM_GRID = 10_000
 #: the keys ``reset(options=...)`` understands for every task (see :meth:`TaskCore.reset_world`); each task
 #: adds those that choose its variant (:attr:`ogmp.tasks.Task.reset_options`)
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample", "momentum_scale", "record")
@@ -244,6 +246,11 @@ class TaskConfig:
     # dive, training env only: relative weights of the flip directions (front, back, left, right) a
     # training episode draws (None: uniform); the test env draws them uniformly (its episodes stratified)
     flip_direction_weights: tuple[float, float, float, float] | None = None
+    # dive, training env only: draw the platform heights on a grid of this step [m] from the low end of
+    # ``platform_heights`` (0: uniform over the range, the paper's; the test env keeps that). The true start,
+    # hence the first reference, is then one of a few hundred, and each env keeps the references it has
+    # queried from the true start by variant: a reset on a variant seen before costs no oracle query
+    platform_height_step: float = 0.0
     platform_edge: float = 0.15
     fall_height: float = 0.3
     test: bool = False
@@ -389,6 +396,19 @@ class TaskConfig:
                     f"with a positive sum, for dive (task {self.task!r}), got {self.flip_direction_weights!r}"
                 )
             object.__setattr__(self, "flip_direction_weights", tuple(float(w) for w in weights))
+        step = self.platform_height_step
+        if not (isinstance(step, int | float | np.number) and not isinstance(step, bool) and math.isfinite(step)
+                and step >= 0 and (step == 0 or self.task == "dive")):  # fmt: skip
+            raise ValueError(
+                f"platform_height_step: expected a finite non-negative step [m] (0: continuous heights), for dive "
+                f"(task {self.task!r}), got {self.platform_height_step!r}"
+            )
+        if step > 0 and (heights[1] - heights[0]) / step > MAX_PLATFORM_GRID:
+            raise ValueError(
+                f"platform_height_step: {step!r} m puts more than {MAX_PLATFORM_GRID} heights on platform_heights "
+                f"{heights}; choose a coarser step"
+            )
+        object.__setattr__(self, "platform_height_step", float(step))
         if self.pace_speeds is not None:
             speeds = _number_pair(self.pace_speeds)
             if speeds is None or not (0.0 <= speeds[0] <= speeds[1]) or self.task != "parkour":
@@ -525,6 +545,9 @@ class TaskCore:
         self.robot = self.oracle.robot
         self.modes = self.task.modes
         self.worlds = [_World(np.random.default_rng()) for _ in range(n_worlds)]
+        #: platform_height_step: the first references queried from the true start, by variant (height,
+        #: direction), with their leg poses (None without the reference action offset)
+        self._start_references: dict[tuple[float, str], tuple[Reference, Array | None]] = {}
         m0 = self.sim.models[0]
         self.nominal_q = m0.key("nominal").qpos.copy()
         self.encoder = None
@@ -659,7 +682,7 @@ class TaskCore:
             assert world.first is not None
             self._install_reference(i, world.first[1], joints=world.first[2])
         else:
-            self._replan(i)
+            self._first_reference(i, options)
             if rsi_first:
                 world.first = (world.variant, world.ref, self._ref_joints[i, : len(world.ref.t)].copy())
                 world.reused = 0
@@ -1011,6 +1034,27 @@ class TaskCore:
         the task's terrain arrays (a track's elements, the platform, ...)."""
         idx = self._rows if worlds is None else np.asarray(worlds, dtype=np.int64)
         return self.terrain.height(x, y, idx)
+
+    def _first_reference(self, i: int, options: dict[str, Any]) -> None:
+        """Install world ``i``'s first reference from its true start (just reset): with
+        ``platform_height_step`` the one kept for its variant if this env has queried it before (the true
+        start, hence the query, is the variant's), else a fresh query, kept for the next reset on that
+        variant."""
+        world = self.worlds[i]
+        keep = self.config.platform_height_step > 0 and world.command is None
+        keep = keep and "qpos" not in options and "qvel" not in options
+        if not keep:
+            self._replan(i)
+            return
+        key = (float(world.variant.height), str(world.variant.direction))
+        kept = self._start_references.get(key)
+        if kept is not None:
+            self._install_reference(i, kept[0], joints=kept[1])
+            return
+        self._replan(i)
+        assert world.ref is not None
+        joints = self._ref_joints[i, : len(world.ref.t)].copy() if self.config.action_offset == "reference" else None
+        self._start_references[key] = (world.ref, joints)
 
     def _replan(self, i: int, state: Array | None = None) -> None:
         """Query world ``i``'s next reference from its base state (or ``state (13,)``); from the world's own

@@ -67,7 +67,12 @@ class DiveTask(Task):
     def test_overrides(self) -> dict[str, Any]:
         """The test env's platforms are the paper's, U[1.0, 1.75] m, and its directions uniform, whatever
         the training env's."""
-        return {**super().test_overrides(), "platform_heights": (1.0, 1.75), "flip_direction_weights": None}
+        return {
+            **super().test_overrides(),
+            "platform_heights": (1.0, 1.75),
+            "flip_direction_weights": None,
+            "platform_height_step": 0.0,
+        }
 
     def check_options(self, options: Mapping[str, Any]) -> None:
         if "height" in options:
@@ -86,7 +91,11 @@ class DiveTask(Task):
 
     def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Platform:
         low, high = config.platform_heights
-        height = float(options.get("height", rng.uniform(low, high)))
+        step = getattr(config, "platform_height_step", 0.0)
+        if step > 0 and "height" not in options:  # on the grid low, low + step, ... <= high (to 1e-9)
+            height = round(low + step * int(rng.integers(math.floor((high - low) / step + 1e-9) + 1)), 9)
+        else:  # (the uniform draw is made even beside an option, as it always was: the streams stay the same)
+            height = float(options.get("height", rng.uniform(low, high)))
         direction = options.get("direction")
         if not direction:
             weights = config.flip_direction_weights
