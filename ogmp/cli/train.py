@@ -21,7 +21,7 @@ from ogmp.cli.argtypes import (
     unit_fraction,
 )
 from ogmp.cli.presets import PRESETS, expand_preset
-from ogmp.envs.core import ACTION_OFFSETS, FLIGHT_POSES, LANDING_POSES, OBSERVATION_PARTS
+from ogmp.envs.core import ACTION_OFFSETS, DIRECTION_CODES, FLIGHT_POSES, LANDING_POSES, OBSERVATION_PARTS
 from ogmp.io import safe_name
 from ogmp.tasks import task_names
 
@@ -327,6 +327,11 @@ def build_parser(
         "test env keeps uniform heights)",
     )  # fmt: skip
     parser.add_argument(
+        "--direction-code", choices=DIRECTION_CODES, default=None,
+        help="dive: how the mode command codes a flip's direction: index (one number over [-1, 1], the "
+        "default) or vector (its heading-frame (dx, dy) in two more columns)",
+    )  # fmt: skip
+    parser.add_argument(
         "--pace-speeds", type=non_negative_float, nargs=2, default=None, metavar=("LOW", "HIGH"),
         help="parkour curriculum: each training episode commands a pace speed [m/s] drawn from [LOW, HIGH] "
         "(the test env keeps the paper's 1 m/s)",
@@ -424,6 +429,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
             **dict(args.reward),
             **({} if args.pace_speeds is None else {"pace_speeds": tuple(args.pace_speeds)}),
             **({} if args.platform_height_step is None else {"platform_height_step": args.platform_height_step}),
+            **({} if args.direction_code is None else {"direction_code": args.direction_code}),
             **({"training_track_options": dict(args.track)} if args.track else {}),
             **({} if args.encoder is None else {"encoder": args.encoder}),
         },

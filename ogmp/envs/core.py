@@ -28,7 +28,7 @@ from ogmp.envs.scene import Scene
 from ogmp.envs.sim import BatchedSim
 from ogmp.models import RobotModel
 from ogmp.models.limits import force_profile
-from ogmp.oracles import MODES, ModeTiming, Reference, Track, make_oracle
+from ogmp.oracles import FLIP_VECTORS, MODES, ModeTiming, Reference, Track, make_oracle
 from ogmp.rotations import (
     heading_yaw,
     quat_conjugate,
@@ -46,6 +46,7 @@ Array = NDArray[np.float64]
 
 __all__ = [
     "ACTION_OFFSETS",
+    "DIRECTION_CODES",
     "LANDING_POSES",
     "OBSERVATION_PARTS",
     "TaskConfig",
@@ -65,6 +66,8 @@ LANDING_POSES = ("stance", "straight")
 LANDING_BLEND = 10
 #: flight samples before a touchdown that take the touchdown's leg pose (the legs reach for the ground)
 LANDING_REACH = 4
+#: how the mode command codes a flip's direction (TaskConfig.direction_code)
+DIRECTION_CODES = ("index", "vector")
 #: the leg pose of the action offset in flight (TaskConfig.flight_pose)
 FLIGHT_POSES = ("nominal", "tuck")
 #: flight_pose "tuck": the joint targets [rad] by joint-name suffix (both legs; the others at 0): thighs up,
@@ -251,6 +254,11 @@ class TaskConfig:
     # hence the first reference, is then one of a few hundred, and each env keeps the references it has
     # queried from the true start by variant: a reset on a variant seen before costs no oracle query
     platform_height_step: float = 0.0
+    # the mode command's code of a flip's direction: "index" (one number, the documented encoding: front,
+    # back, left, right spread over [-1, 1]) or "vector" (that slot 0, and two more columns holding the
+    # direction's heading-frame vector (dx, dy), zero in other modes: the turn a flip needs, about
+    # z × (dx, dy), is then linear in the command, and mirroring flips the sign of dy)
+    direction_code: str = "index"
     platform_edge: float = 0.15
     fall_height: float = 0.3
     test: bool = False
@@ -409,6 +417,13 @@ class TaskConfig:
                 f"{heights}; choose a coarser step"
             )
         object.__setattr__(self, "platform_height_step", float(step))
+        if self.direction_code not in DIRECTION_CODES:
+            raise ValueError(f"direction_code: expected one of {DIRECTION_CODES}, got {self.direction_code!r}")
+        if self.direction_code == "vector" and (self.task != "dive" or self.encoder is not None):
+            raise ValueError(
+                f"direction_code: 'vector' codes a flip's direction in the documented mode command: for dive "
+                f"without an encoder (task {self.task!r}, encoder {self.encoder!r})"
+            )
         if self.pace_speeds is not None:
             speeds = _number_pair(self.pace_speeds)
             if speeds is None or not (0.0 <= speeds[0] <= speeds[1]) or self.task != "parkour":
@@ -611,7 +626,9 @@ class TaskCore:
         self._tuck: Array | None = None  # flight_pose "tuck": its joint targets, clipped (lazy)
 
     def _mode_size(self) -> int:
-        return self.encoder.model.latent if self.encoder is not None else len(self.modes) + 2
+        if self.encoder is not None:
+            return self.encoder.model.latent
+        return len(self.modes) + 2 + (2 if self.config.direction_code == "vector" else 0)
 
     # ------------------------------------------------------------------ reset
     def reset_world(self, i: int, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
@@ -1330,13 +1347,16 @@ class TaskCore:
     def mode_encoding(self, ref: Reference) -> Array:
         """The mode command without an encoder: one-hot of the task's modes (all zero for a commanded
         mode of another task), then the mode's parameters scaled to [−1, 1] over their training domains
-        (a discrete one by its index), zero-padded to 2."""
+        (a discrete one by its index), zero-padded to 2; with ``direction_code`` "vector" a flip's direction
+        is 0 there and its heading-frame vector (dx, dy) in two more columns (zero in other modes)."""
         out = np.zeros(self._mode_size())
         if ref.mode.mode in self.modes:
             out[self.modes.index(ref.mode.mode)] = 1.0
         for k, spec in enumerate(MODES[ref.mode.mode].params[:2]):
             value = ref.mode.params[spec.name]
-            if spec.is_discrete:
+            if spec.name == "direction" and self.config.direction_code == "vector":
+                out[len(self.modes) + 2 : len(self.modes) + 4] = FLIP_VECTORS[str(value)]
+            elif spec.is_discrete:
                 out[len(self.modes) + k] = discrete_code(spec.choices.index(value), len(spec.choices))
             else:
                 out[len(self.modes) + k] = (2 * (float(value) - spec.low) / (spec.high - spec.low)) - 1

@@ -13,7 +13,8 @@ joints, positions     each joint takes its partner's value (``L_*`` ↔ ``R_*``)
 and velocities        where the mirrored axis of one is minus the other's (hip yaw and roll here)
 base linear velocity  (vx, −vy, vz) (body frame)
 base angular velocity (−ωx, ωy, −ωz) (body frame: a pseudovector)
-mode command          the one-hot unchanged; a flip's direction code left ↔ right
+mode command          the one-hot unchanged; a flip's direction code left ↔ right (``direction_code``
+                      "vector": its (dx, dy) → (dx, −dy))
 height map            unchanged (sampled along the heading, at the base's y)
 history               each past step's proprioception and joint targets, as above
 ====================  ==========================================================================
@@ -140,6 +141,8 @@ def mirror_map(core: Any) -> MirrorMap:
             lateral = any(spec.is_discrete and spec.name == "direction" for m in core.modes for spec in MODES[m].params)
             if lateral:
                 raise ValueError("mode: a latent mode command of a task with flip directions has no mirror here")
+        elif "flip" in core.modes and core.config.direction_code == "vector":  # (dx, dy) → (dx, −dy)
+            sign[parts["mode"].start + len(core.modes) + 3] = -1.0
         elif "flip" in core.modes:
             specs = MODES["flip"].params[:2]
             k = next((i for i, s in enumerate(specs) if s.name == "direction"), None)
