@@ -84,11 +84,16 @@ MAX_PLATFORM_GRID = 10_000
 RESET_OPTIONS = ("qpos", "qvel", "mode", "params", "latent", "reference_sample", "momentum_scale", "record")
 
 
+def _finite_real(value: Any) -> bool:
+    """Whether ``value`` is a finite real number (an int, float or NumPy number; not a bool)."""
+    return isinstance(value, int | float | np.number) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _number_pair(value: Any) -> tuple[float, float] | None:
     """``value`` as ``(low, high)`` floats if it is a list or tuple of two finite real numbers (no bools), else
     None: the shape check of TaskConfig's range fields, each of which then checks its own bounds."""
     pair = tuple(value) if isinstance(value, list | tuple) else ()
-    real = all(isinstance(v, int | float | np.number) and not isinstance(v, bool) and math.isfinite(v) for v in pair)
+    real = all(_finite_real(v) for v in pair)
     return (float(pair[0]), float(pair[1])) if len(pair) == 2 and real else None
 
 
@@ -396,8 +401,7 @@ class TaskConfig:
         if self.flip_direction_weights is not None:
             given = self.flip_direction_weights
             weights = tuple(given) if isinstance(given, list | tuple) else ()
-            real = all(isinstance(w, int | float | np.number) and not isinstance(w, bool) for w in weights)
-            if (len(weights) != 4 or not real or not all(math.isfinite(w) and w >= 0 for w in weights)
+            if (len(weights) != 4 or not all(_finite_real(w) and w >= 0 for w in weights)
                     or sum(weights) <= 0 or self.task != "dive"):  # fmt: skip
                 raise ValueError(
                     "flip_direction_weights: expected 4 finite non-negative weights (front, back, left, right) "
@@ -405,8 +409,7 @@ class TaskConfig:
                 )
             object.__setattr__(self, "flip_direction_weights", tuple(float(w) for w in weights))
         step = self.platform_height_step
-        if not (isinstance(step, int | float | np.number) and not isinstance(step, bool) and math.isfinite(step)
-                and step >= 0 and (step == 0 or self.task == "dive")):  # fmt: skip
+        if not (_finite_real(step) and step >= 0 and (step == 0 or self.task == "dive")):
             raise ValueError(
                 f"platform_height_step: expected a finite non-negative step [m] (0: continuous heights), for dive "
                 f"(task {self.task!r}), got {self.platform_height_step!r}"

@@ -91,7 +91,7 @@ class DiveTask(Task):
 
     def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Platform:
         low, high = config.platform_heights
-        step = getattr(config, "platform_height_step", 0.0)
+        step = config.platform_height_step
         if step > 0 and "height" not in options:  # on the grid low, low + step, ... <= high (to 1e-9)
             height = round(low + step * int(rng.integers(math.floor((high - low) / step + 1e-9) + 1)), 9)
         else:  # (the uniform draw is made even beside an option, as it always was: the streams stay the same)

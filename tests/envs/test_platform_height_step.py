@@ -41,9 +41,7 @@ def test_the_test_env_and_step_zero_draw_as_before():
     config = TaskConfig.dive(platform_height_step=0.05)
     assert config.as_test().platform_height_step == 0.0
     # step 0: the uniform draw, seed for seed (the runs before the option reproduce)
-    rng = np.random.default_rng(3)
-    expected = [rng.uniform(1.0, 1.75) for _ in range(1)]
-    assert _heights(TaskConfig.dive(), 1, seed=3)[0] == expected[0]
+    assert _heights(TaskConfig.dive(), 1, seed=3)[0] == np.random.default_rng(3).uniform(1.0, 1.75)
     test_heights = _heights(config.as_test(), 200)
     assert len(np.unique(test_heights)) == 200  # continuous, not on the grid
 
