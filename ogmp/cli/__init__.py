@@ -8,6 +8,8 @@ command            module                      library call
 ``ogmp-epsilon``   :mod:`ogmp.cli.epsilon`     :func:`ogmp.analysis.estimate_epsilon` / rollout ε̂
 ``ogmp-rho-sweep`` :mod:`ogmp.cli.rho_sweep`   :func:`ogmp.analysis.rho.run_sweep`
 ``ogmp-encoder``   :mod:`ogmp.cli.encoder`     :func:`ogmp.encoder.report.run_encoder_study`
+``ogmp-lineage``   :mod:`ogmp.cli.lineage`     :func:`ogmp.train.train` per stage, then
+                                               :func:`ogmp.train.choose.score_checkpoint` per checkpoint
 =================  ==========================  =========================================================
 """
 

@@ -1,0 +1,196 @@
+"""``ogmp-lineage``: training in stages, each continuing from the best checkpoint of the stage before.
+
+::
+
+    ogmp-lineage --preset dive-flight --budgets 1200 2400 3300 --run-dir runs/dive_lineage -- \\
+        --gamma 0.99 --flip-direction-weights 2 1 1 1 --platform-height-step 0.01 --direction-code vector
+
+The flags after ``--`` are ``ogmp-train``'s and go to every stage. Stage 1 is ``ogmp-train --preset P
+FLAGS --seed S --time-budget B1 --run-dir RUN/stage1``; stage k > 1 is the preset's flags written out
+(less ``--zero-init-actor``: the actor comes from the checkpoint) and FLAGS, with ``--init-from`` the
+checkpoint chosen in stage k - 1 and ``--time-budget Bk``. The chosen checkpoint of a stage is the best of
+its last ``--choose-last`` checkpoints (the Polyak twins ``ema_<it>.pt`` where the run keeps them, else
+``model_<it>.pt``) by ``--metric`` summed over ``--choose-seeds``' test episodes (``ogmp-eval --seed``;
+a tie goes to the newer checkpoint). The last stage is scored the same way: its best is the lineage's.
+
+``RUN/lineage.json`` records the settings, every stage's command, every score and every choice, written
+atomically after each step; run the same command again to resume: finished stages and scores are kept, an
+interrupted stage continues from its ``last.pt`` (``ogmp-train --resume``: the stage's budget counts its
+wall clock over the resumes). ``--dry-run`` prints the stage commands and trains nothing.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import json
+import pathlib
+import shlex
+import sys
+
+from ogmp.cli.argtypes import positive_float, positive_int
+from ogmp.cli.presets import PRESETS
+from ogmp.io import write_json
+
+__all__ = ["main", "stage_argv"]
+
+#: ogmp-train flags that the lineage sets itself, per stage
+OWNED_FLAGS = ("--run-dir", "--init-from", "--time-budget", "--resume", "--seed", "--preset")
+CHOSEN = "<the checkpoint chosen in stage {k}>"
+
+
+def _without(flags: list[str], flag: str, values: int) -> list[str]:
+    """``flags`` with every ``flag`` and the ``values`` arguments after it taken out."""
+    out, i = [], 0
+    while i < len(flags):
+        if flags[i] == flag:
+            i += 1 + values
+            continue
+        out.append(flags[i])
+        i += 1
+    return out
+
+
+def stage_argv(
+    stage: int, preset: str | None, flags: list[str], seed: int, budget: float, run_dir: pathlib.Path,
+    init_from: str | None,
+) -> list[str]:  # fmt: skip
+    """The ``ogmp-train`` arguments of stage ``stage`` (1-based) of a lineage."""
+    tail = ["--seed", str(seed), "--time-budget", f"{budget:g}", "--run-dir", str(run_dir)]
+    if stage == 1:
+        return [*(["--preset", preset] if preset else []), *flags, *tail]
+    base = [*(PRESETS[preset].expanded() if preset else []), *flags]
+    base = _without(_without(base, "--zero-init-actor", 0), "--time-budget", 1)
+    return [*base, "--init-from", str(init_from), *tail]
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ogmp-lineage",
+        description="Train in stages, each from the best of the last stage's checkpoints at test seeds.",
+        epilog="Flags after -- are ogmp-train's, given to every stage (e.g. -- --gamma 0.99).",
+    )
+    parser.add_argument("--preset", choices=sorted(PRESETS), default=None, help="ogmp-train's --preset for every stage")
+    parser.add_argument(
+        "--budgets", type=positive_float, nargs="+", required=True, metavar="SECONDS",
+        help="each stage's wall clock of training [s]; one stage per budget",
+    )  # fmt: skip
+    parser.add_argument("--run-dir", type=pathlib.Path, required=True, help="the lineage's folder: RUN/stage<k>")
+    parser.add_argument("--seed", type=int, default=0, help="every stage's training seed")
+    parser.add_argument(
+        "--choose-seeds", type=int, nargs="+", default=[1, 11], metavar="SEED",
+        help="test seeds the choice is made at (keep others for a held-out measurement)",
+    )  # fmt: skip
+    parser.add_argument("--choose-last", type=positive_int, default=5, help="how many of a stage's newest checkpoints")
+    parser.add_argument("--episodes", type=positive_int, default=100, help="test episodes per checkpoint and seed")
+    parser.add_argument("--num-envs", type=positive_int, default=10, help="worlds of the evaluations")
+    parser.add_argument(
+        "--metric", default=None,
+        help="the evaluation summary's key to choose by (default: dive flips_landed, parkour displacement_mean)",
+    )  # fmt: skip
+    parser.add_argument("--dry-run", action="store_true", help="print the stage commands; train nothing")
+    return parser
+
+
+def _settings(args: argparse.Namespace, flags: list[str], metric: str) -> dict:
+    return {
+        "preset": args.preset, "flags": flags, "seed": args.seed, "budgets": list(args.budgets),
+        "choose_seeds": list(args.choose_seeds), "choose_last": args.choose_last, "episodes": args.episodes,
+        "metric": metric,
+    }  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``ogmp-lineage --budgets B1 B2 ... --run-dir RUN [--preset P] [-- ogmp-train flags]``"""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    own, flags = (argv[: argv.index("--")], argv[argv.index("--") + 1 :]) if "--" in argv else (argv, [])
+    parser = _parser()
+    args = parser.parse_args(own)
+    for flag in flags:
+        if flag.split("=", 1)[0] in OWNED_FLAGS:
+            parser.error(f"{flag.split('=', 1)[0]}: set by the lineage, not among the ogmp-train flags after --")
+
+    from ogmp.cli.train import build_parser, config_from_args
+
+    train_parser = build_parser()
+    first = stage_argv(1, args.preset, flags, args.seed, args.budgets[0], args.run_dir / "stage1", None)
+    try:  # every flag checked by ogmp-train's own parser before anything trains
+        cfg = config_from_args(train_parser.parse_args(first), train_parser)[0]
+    except SystemExit:
+        parser.error("the ogmp-train flags after -- are refused (ogmp-train's message above)")
+    from ogmp.train.choose import DEFAULT_METRIC
+
+    metric = args.metric or DEFAULT_METRIC.get(cfg.task, "return_mean")
+    commands = [
+        stage_argv(k, args.preset, flags, args.seed, budget, args.run_dir / f"stage{k}", CHOSEN.format(k=k - 1))
+        for k, budget in enumerate(args.budgets, start=1)
+    ]
+    if args.dry_run:
+        for command in commands:
+            print("ogmp-train " + shlex.join(command))
+        return
+    from ogmp.train import RunSetupError
+
+    try:
+        _run(args, flags, metric)
+    except (RunSetupError, ValueError) as err:  # a missing checkpoint, a metric the summary lacks: named
+        parser.error(str(err))
+
+
+def _run(args: argparse.Namespace, flags: list[str], metric: str) -> None:
+    from ogmp.cli.train import main as train_main
+    from ogmp.train.choose import best_checkpoint, recent_checkpoints, score_checkpoint
+
+    record_path = args.run_dir / "lineage.json"
+    settings = _settings(args, flags, metric)
+    if record_path.is_file():
+        record = json.loads(record_path.read_text())
+        for key, value in settings.items():
+            recorded = record["settings"].get(key)
+            if key == "budgets" and recorded == value[: len(recorded)]:
+                continue  # the same stages, perhaps with more after them
+            if recorded != value:
+                raise ValueError(
+                    f"--run-dir: {str(args.run_dir)!r} holds a lineage with {key} {recorded!r}, not {value!r}; "
+                    "give a new --run-dir"
+                )
+        record["settings"] = settings
+    else:
+        record = {"settings": settings, "stages": []}
+    chosen: str | None = None
+    for k, budget in enumerate(args.budgets, start=1):
+        stage_dir = args.run_dir / f"stage{k}"
+        if len(record["stages"]) < k:
+            record["stages"].append({"run_dir": str(stage_dir), "trained": False, "scores": {}, "chosen": None})
+        stage = record["stages"][k - 1]
+        command = stage_argv(k, args.preset, flags, args.seed, budget, stage_dir, chosen)
+        stage["command"] = "ogmp-train " + shlex.join(command)
+        write_json(record_path, record)
+        if not stage["trained"]:
+            resume = (stage_dir / "last.pt").is_file()  # an interrupted stage goes on where it stopped
+            print(f"== stage {k}: {'resuming' if resume else 'training'} {stage_dir} ({budget:g} s)", flush=True)
+            if resume:
+                train_main(["--run-dir", str(stage_dir), "--resume", "--time-budget", f"{budget:g}"])
+            else:
+                train_main(command)
+            stage["trained"] = True
+            write_json(record_path, record)
+        recent = recent_checkpoints(stage_dir, args.choose_last)
+        for name in recent:
+            if name not in stage["scores"]:
+                scores = score_checkpoint(stage_dir, name, args.choose_seeds, metric, args.episodes, args.num_envs)
+                stage["scores"][name] = {str(seed): value for seed, value in scores.items()}
+                write_json(record_path, record)
+                print(f"   stage {k} {name}: {metric} " + " ".join(f"{v:.3f}" for v in scores.values()), flush=True)
+        stage["chosen"] = best_checkpoint({name: stage["scores"][name] for name in recent})
+        write_json(record_path, record)
+        chosen = str(stage_dir / stage["chosen"])
+        print(f"== stage {k}: chose {stage['chosen']}", flush=True)
+    print(f"the lineage's best checkpoint: {chosen} (record: {record_path})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,110 @@
+"""``ogmp-lineage``: stages that continue from the best checkpoint of the stage before, chosen at test seeds;
+the stage commands, the choice against an independent evaluation, the resume, refusals by name."""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import shlex
+
+import pytest
+
+from ogmp.cli.lineage import main as lineage_main
+from ogmp.cli.train import build_parser, config_from_args
+from ogmp.train import evaluate
+from ogmp.train.choose import best_checkpoint, recent_checkpoints
+
+TINY = [
+    *("--task", "dive", "--oracle", "prev", "--num-envs", "2", "--mini-batches", "1", "--steps-per-env", "4"),
+    *("--save-interval", "1", "--eval-episodes", "0", "--iterations", "3", "--weight-average", "0.9"),
+    "--zero-init-actor",
+]
+
+
+def _config(argv: list[str]):
+    parser = build_parser()
+    return config_from_args(parser.parse_args(argv), parser)[0]
+
+
+def test_later_stages_write_the_preset_out_less_its_zero_init_and_continue_from_the_chosen(tmp_path, capsys):
+    lineage_main(["--preset", "dive-flight", "--budgets", "60", "120", "--run-dir", str(tmp_path), "--dry-run",
+                  "--", "--gamma", "0.99", "--direction-code", "vector"])  # fmt: skip
+    first, second = (shlex.split(line)[1:] for line in capsys.readouterr().out.strip().splitlines())
+    assert first[:2] == ["--preset", "dive-flight"] and "--zero-init-actor" not in first[2:]
+    assert "--preset" not in second and "--zero-init-actor" not in second
+    assert second[second.index("--init-from") + 1] == "<the checkpoint chosen in stage 1>"
+    assert second.count("--time-budget") == 1 and second[second.index("--time-budget") + 1] == "120"
+    # the same training, field by field, but for what a continuation changes
+    a = _config(first).__dict__
+    (tmp_path / "x.pt").touch()  # the flag wants a file; the configuration is all this compares
+    b = _config([arg if not arg.startswith("<") else str(tmp_path / "x.pt") for arg in second]).__dict__
+    assert (a["zero_init_actor"], b["zero_init_actor"], a["time_budget"], b["time_budget"]) == (True, False, 60, 120)
+    assert (a["gamma"], dict(a["env_overrides"])["direction_code"], a["seed"]) == (0.99, "vector", 0)
+    changed = {key for key in a if a[key] != b[key]}
+    assert changed == {"zero_init_actor", "time_budget", "init_from"}, changed
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["--budgets", "60", "--run-dir", "R", "--", "--seed", "3"], "--seed: set by the lineage"),
+        (["--budgets", "60", "--run-dir", "R", "--", "--run-dir=elsewhere"], "--run-dir: set by the lineage"),
+        (["--budgets", "0", "--run-dir", "R"], "--budgets"),
+        (["--budgets", "60", "--run-dir", "R", "--", "--oracle", "nope"], "ogmp-train flags after -- are refused"),
+    ],
+)
+def test_bad_lineage_lines_are_refused_by_name(argv, fragment, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        lineage_main(argv)
+    assert exit_.value.code == 2
+    assert fragment in capsys.readouterr().err
+
+
+def test_recent_checkpoints_are_the_newest_by_iteration_twins_first(tmp_path):
+    for name in ("model_5.pt", "model_40.pt", "model_100.pt", "model_300.pt"):
+        (tmp_path / name).touch()
+    assert recent_checkpoints(tmp_path, 2) == ["model_100.pt", "model_300.pt"]  # by number, not by text
+    for name in ("ema_40.pt", "ema_100.pt", "ema_300.pt"):
+        (tmp_path / name).touch()
+    assert recent_checkpoints(tmp_path, 5) == ["ema_40.pt", "ema_100.pt", "ema_300.pt"]
+
+
+def test_the_best_sums_over_seeds_a_tie_goes_to_the_newer_and_nan_never_wins():
+    assert best_checkpoint({"ema_9.pt": {1: 0.6, 11: 0.2}, "ema_10.pt": {1: 0.3, 11: 0.4}}) == "ema_9.pt"
+    assert best_checkpoint({"ema_10.pt": {1: 0.5}, "ema_9.pt": {1: 0.5}}) == "ema_10.pt"
+    assert best_checkpoint({"ema_10.pt": {1: -math.inf}, "ema_9.pt": {1: 0.0}}) == "ema_9.pt"
+
+
+def test_a_lineage_chooses_by_its_seeds_continues_from_the_choice_and_resumes(tmp_path, capsys):
+    run = tmp_path / "lineage"
+    argv = ["--budgets", "600", "600", "--run-dir", str(run), "--choose-seeds", "1", "2", "--choose-last", "2",
+            "--episodes", "2", "--num-envs", "2", "--metric", "return_mean", "--", *TINY]  # fmt: skip
+    lineage_main(argv)
+    record = json.loads((run / "lineage.json").read_text())
+    assert [stage["trained"] for stage in record["stages"]] == [True, True]
+    first, second = record["stages"]
+    assert sorted(first["scores"]) == ["ema_1.pt", "ema_2.pt"]  # the Polyak twins, the newest 2
+    # the recorded scores are the test env's returns at those seeds, evaluated here again
+    for name, scores in first["scores"].items():
+        for seed in (1, 2):
+            again = evaluate(run / "stage1", episodes=2, checkpoint=name, num_envs=2, seed=seed).summary()
+            assert scores[str(seed)] == pytest.approx(again["return_mean"])
+    best = max(first["scores"], key=lambda n: (sum(first["scores"][n].values()), int(n[4:-3])))
+    assert first["chosen"] == best
+    # stage 2 started from that checkpoint, without zeroing its actor
+    config = json.loads((run / "stage2" / "config.json").read_text())
+    assert pathlib.Path(config["init_from"]) == run / "stage1" / best and config["zero_init_actor"] is False
+    assert "--init-from" in (run / "stage2" / "command.txt").read_text()
+    # the same command again trains nothing and evaluates nothing
+    stamps = {p: p.stat().st_mtime_ns for p in run.glob("stage*/last.pt")}
+    capsys.readouterr()
+    lineage_main(argv)
+    assert {p: p.stat().st_mtime_ns for p in run.glob("stage*/last.pt")} == stamps
+    out = capsys.readouterr().out
+    assert "training" not in out and "return_mean" not in out and f"chose {second['chosen']}" in out
+    # a lineage of other settings in that folder is refused by name
+    with pytest.raises(SystemExit):
+        lineage_main([*argv[: argv.index("--")], "--seed", "3", *argv[argv.index("--") :]])
+    err = capsys.readouterr().err
+    assert "--run-dir" in err and "holds a lineage with seed 0, not 3" in err
