@@ -147,7 +147,12 @@ def _run(args: argparse.Namespace, flags: list[str], metric: str) -> None:
     record_path = args.run_dir / "lineage.json"
     settings = _settings(args, flags, metric)
     if record_path.is_file():
-        record = json.loads(record_path.read_text())
+        try:
+            record = json.loads(record_path.read_text())
+        except ValueError as err:
+            raise ValueError(f"--run-dir: {str(record_path)!r} is not a lineage record ({err})") from None
+        if not (isinstance(record, dict) and {"settings", "stages"} <= record.keys()):
+            raise ValueError(f"--run-dir: {str(record_path)!r} is not a lineage record (no settings and stages)")
         for key, value in settings.items():
             recorded = record["settings"].get(key)
             if key == "budgets" and recorded == value[: len(recorded)]:
@@ -159,6 +164,10 @@ def _run(args: argparse.Namespace, flags: list[str], metric: str) -> None:
                 )
         record["settings"] = settings
     else:
+        if any((args.run_dir / f"stage{k}").exists() for k in range(1, len(args.budgets) + 1)):
+            raise ValueError(
+                f"--run-dir: {str(args.run_dir)!r} has stage folders but no lineage.json; give a new --run-dir"
+            )
         record = {"settings": settings, "stages": []}
     chosen: str | None = None
     for k, budget in enumerate(args.budgets, start=1):

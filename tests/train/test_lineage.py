@@ -108,3 +108,16 @@ def test_a_lineage_chooses_by_its_seeds_continues_from_the_choice_and_resumes(tm
         lineage_main([*argv[: argv.index("--")], "--seed", "3", *argv[argv.index("--") :]])
     err = capsys.readouterr().err
     assert "--run-dir" in err and "holds a lineage with seed 0, not 3" in err
+
+
+def test_a_folder_of_stages_without_its_record_or_with_a_broken_one_is_refused_by_name(tmp_path, capsys):
+    argv = ["--budgets", "60", "--run-dir", str(tmp_path), "--", *TINY]
+    (tmp_path / "stage1").mkdir()  # someone else's run: never resumed as if it were this lineage's
+    with pytest.raises(SystemExit):
+        lineage_main(argv)
+    assert "has stage folders but no lineage.json" in capsys.readouterr().err
+    (tmp_path / "lineage.json").write_text("{not json")
+    with pytest.raises(SystemExit):
+        lineage_main(argv)
+    assert "is not a lineage record" in capsys.readouterr().err
+    assert not any((tmp_path / "stage1").iterdir())  # nothing trained
