@@ -124,12 +124,10 @@ def main(argv: list[str] | None = None) -> None:
     from ogmp.train.choose import DEFAULT_METRIC
 
     metric = args.metric or DEFAULT_METRIC.get(cfg.task, "return_mean")
-    commands = [
-        stage_argv(k, args.preset, flags, args.seed, budget, args.run_dir / f"stage{k}", CHOSEN.format(k=k - 1))
-        for k, budget in enumerate(args.budgets, start=1)
-    ]
     if args.dry_run:
-        for command in commands:
+        for k, budget in enumerate(args.budgets, start=1):
+            command = stage_argv(k, args.preset, flags, args.seed, budget, args.run_dir / f"stage{k}",
+                                 CHOSEN.format(k=k - 1))  # fmt: skip
             print("ogmp-train " + shlex.join(command))
         return
     from ogmp.train import RunSetupError

@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 import os
 import pathlib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
-from ogmp.train.trainer import RunSetupError, evaluate
+from ogmp.train.trainer import RunSetupError, checkpoint_iteration, evaluate
 
 __all__ = ["DEFAULT_METRIC", "best_checkpoint", "recent_checkpoints", "score_checkpoint"]
 
@@ -27,7 +27,7 @@ def recent_checkpoints(run_dir: str | os.PathLike, last: int = 5) -> list[str]:
         raise ValueError(f"last: must be a positive integer, got {last!r}")
     run_dir = pathlib.Path(run_dir)
     for prefix in ("ema_", "model_"):
-        found = sorted(run_dir.glob(f"{prefix}*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+        found = sorted(run_dir.glob(f"{prefix}*.pt"), key=checkpoint_iteration)
         if found:
             return [p.name for p in found[-last:]]
     raise RunSetupError(f"run_dir: no ema_<iteration>.pt or model_<iteration>.pt checkpoints in {str(run_dir)!r}")
@@ -49,10 +49,9 @@ def score_checkpoint(
     return scores
 
 
-def best_checkpoint(scores: dict[str, dict[int, float]], key: Callable[[str], int] | None = None) -> str:
-    """The checkpoint whose scores sum highest over the seeds; a tie goes to the newer one (by ``key``, the
-    iteration in the name by default: a later checkpoint has seen more samples)."""
+def best_checkpoint(scores: dict[str, dict[int, float]]) -> str:
+    """The checkpoint whose scores sum highest over the seeds; a tie goes to the newer one (the higher
+    iteration in its name: a later checkpoint has seen more samples)."""
     if not scores:
         raise ValueError("scores: no checkpoint was scored")
-    order = key or (lambda name: int(pathlib.Path(name).stem.split("_")[1]))
-    return max(scores, key=lambda name: (sum(scores[name].values()), order(name)))
+    return max(scores, key=lambda name: (sum(scores[name].values()), checkpoint_iteration(name)))

@@ -774,15 +774,20 @@ def evaluate(
     return evaluate_policy(policy, env, episodes, cfg.task, seed=cfg.seed + 1 if seed is None else seed)
 
 
+def checkpoint_iteration(checkpoint: str | os.PathLike) -> int:
+    """The iteration in a checkpoint's name: ``model_<iteration>.pt`` or its twin ``ema_<iteration>.pt``."""
+    return int(pathlib.Path(checkpoint).stem.split("_")[1])
+
+
 def evaluate_checkpoints(run_dir: str | os.PathLike, episodes: int = 20, num_envs: int = 10) -> list[dict[str, Any]]:
     """:func:`evaluate` at every ``model_<iteration>.pt`` of a run, in iteration order: one summary row
     each, with its ``iteration``."""
     run_dir = pathlib.Path(run_dir)
-    checkpoints = sorted(run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    checkpoints = sorted(run_dir.glob("model_*.pt"), key=checkpoint_iteration)
     if not checkpoints:
         raise RunSetupError(f"run_dir: no model_<iteration>.pt checkpoints in {str(run_dir)!r}")
     return [
-        {"iteration": int(path.stem.split("_")[1]), **evaluate(run_dir, episodes, path.name, num_envs).summary()}
+        {"iteration": checkpoint_iteration(path), **evaluate(run_dir, episodes, path.name, num_envs).summary()}
         for path in checkpoints
     ]
 
