@@ -5,7 +5,9 @@
     ogmp-lineage --preset dive-flight --budgets 1200 2400 3300 --run-dir runs/dive_lineage -- \\
         --gamma 0.99 --flip-direction-weights 2 1 1 1 --platform-height-step 0.01 --direction-code vector
 
-The flags after ``--`` are ``ogmp-train``'s and go to every stage. Stage 1 is ``ogmp-train --preset P
+The flags after ``--`` are ``ogmp-train``'s and go to every stage; ``--stage-flags "K=FLAGS"`` adds
+``ogmp-train`` flags to stage K alone, after the common ones (so that they override them: e.g. a last stage
+that fine-tunes with ``--stage-flags "3=--desired-kl 0.005 --num-envs 128"``). Stage 1 is ``ogmp-train --preset P
 FLAGS --seed S --time-budget B1 --run-dir RUN/stage1``; stage k > 1 is the preset's flags written out
 (less ``--zero-init-actor``: the actor comes from the checkpoint) and FLAGS, with ``--init-from`` the
 checkpoint chosen in stage k - 1 and ``--time-budget Bk``. The chosen checkpoint of a stage is the best of
@@ -56,10 +58,12 @@ def _without(flags: list[str], flag: str, values: int) -> list[str]:
 
 def stage_argv(
     stage: int, preset: str | None, flags: list[str], seed: int, budget: float, run_dir: pathlib.Path,
-    init_from: str | None,
+    init_from: str | None, extra: list[str] | None = None,
 ) -> list[str]:  # fmt: skip
-    """The ``ogmp-train`` arguments of stage ``stage`` (1-based) of a lineage."""
+    """The ``ogmp-train`` arguments of stage ``stage`` (1-based) of a lineage; ``extra``: that stage's own
+    flags, after the common ``flags``."""
     tail = ["--seed", str(seed), "--time-budget", f"{budget:g}", "--run-dir", str(run_dir)]
+    flags = [*flags, *(extra or [])]
     if stage == 1:
         return [*(["--preset", preset] if preset else []), *flags, *tail]
     base = [*(PRESETS[preset].expanded() if preset else []), *flags]
@@ -91,15 +95,46 @@ def _parser() -> argparse.ArgumentParser:
         "--metric", default=None,
         help="the evaluation summary's key to choose by (default: dive flips_landed, parkour displacement_mean)",
     )  # fmt: skip
+    parser.add_argument(
+        "--stage-flags", action="append", default=[], metavar="K=FLAGS",
+        help="ogmp-train flags for stage K alone, after the common ones, as one quoted string (repeatable)",
+    )  # fmt: skip
     parser.add_argument("--dry-run", action="store_true", help="print the stage commands; train nothing")
     return parser
 
 
-def _settings(args: argparse.Namespace, flags: list[str], metric: str) -> dict:
+def _check_owned(parser: argparse.ArgumentParser, flags: list[str], where: str) -> None:
+    for flag in flags:
+        if flag.split("=", 1)[0] in OWNED_FLAGS:
+            parser.error(f"{flag.split('=', 1)[0]}: set by the lineage, not among the ogmp-train flags {where}")
+
+
+def _stage_flags(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[int, list[str]]:
+    """``--stage-flags K=FLAGS`` as {K: [flag, ...]}, refused by name for a stage the budgets do not have, a
+    second entry for one stage, a string that does not split or a flag the lineage sets."""
+    out: dict[int, list[str]] = {}
+    for entry in args.stage_flags:
+        stage, _, text = entry.partition("=")
+        if not stage.isdigit() or not 1 <= int(stage) <= len(args.budgets):
+            parser.error(
+                f"--stage-flags: expected a stage number in 1..{len(args.budgets)} (one per budget), got {stage!r}"
+            )
+        if int(stage) in out:
+            parser.error(f"--stage-flags: stage {stage} given twice; put its flags in one string")
+        try:
+            split = shlex.split(text)
+        except ValueError as err:
+            parser.error(f"--stage-flags: stage {stage}'s flags {text!r} do not split ({err})")
+        _check_owned(parser, split, f"of --stage-flags {stage}")
+        out[int(stage)] = split
+    return out
+
+
+def _settings(args: argparse.Namespace, flags: list[str], metric: str, stage_flags: dict[int, list[str]]) -> dict:
     return {
         "preset": args.preset, "flags": flags, "seed": args.seed, "budgets": list(args.budgets),
         "choose_seeds": list(args.choose_seeds), "choose_last": args.choose_last, "episodes": args.episodes,
-        "metric": metric,
+        "metric": metric, "stage_flags": {str(k): v for k, v in sorted(stage_flags.items())},
     }  # fmt: skip
 
 
@@ -109,41 +144,47 @@ def main(argv: list[str] | None = None) -> None:
     own, flags = (argv[: argv.index("--")], argv[argv.index("--") + 1 :]) if "--" in argv else (argv, [])
     parser = _parser()
     args = parser.parse_args(own)
-    for flag in flags:
-        if flag.split("=", 1)[0] in OWNED_FLAGS:
-            parser.error(f"{flag.split('=', 1)[0]}: set by the lineage, not among the ogmp-train flags after --")
+    _check_owned(parser, flags, "after --")
+    stage_flags = _stage_flags(parser, args)
 
     from ogmp.cli.train import build_parser, config_from_args
 
     train_parser = build_parser()
-    first = stage_argv(1, args.preset, flags, args.seed, args.budgets[0], args.run_dir / "stage1", None)
+    first = stage_argv(1, args.preset, flags, args.seed, args.budgets[0], args.run_dir / "stage1", None,
+                       stage_flags.get(1))  # fmt: skip
     try:  # every flag checked by ogmp-train's own parser before anything trains
         cfg = config_from_args(train_parser.parse_args(first), train_parser)[0]
     except SystemExit:
         parser.error("the ogmp-train flags after -- are refused (ogmp-train's message above)")
+    for k, extra in stage_flags.items():
+        if k > 1:
+            try:  # the init-from placeholder is not a file: its stage's own flags are what is checked here
+                train_parser.parse_args(stage_argv(1, args.preset, flags, args.seed, 1, args.run_dir, None, extra))
+            except SystemExit:
+                parser.error(f"the ogmp-train flags of --stage-flags {k} are refused (ogmp-train's message above)")
     from ogmp.train.choose import DEFAULT_METRIC
 
     metric = args.metric or DEFAULT_METRIC.get(cfg.task, "return_mean")
     if args.dry_run:
         for k, budget in enumerate(args.budgets, start=1):
             command = stage_argv(k, args.preset, flags, args.seed, budget, args.run_dir / f"stage{k}",
-                                 CHOSEN.format(k=k - 1))  # fmt: skip
+                                 CHOSEN.format(k=k - 1), stage_flags.get(k))  # fmt: skip
             print("ogmp-train " + shlex.join(command))
         return
     from ogmp.train import RunSetupError
 
     try:
-        _run(args, flags, metric)
+        _run(args, flags, metric, stage_flags)
     except (RunSetupError, ValueError) as err:  # a missing checkpoint, a metric the summary lacks: named
         parser.error(str(err))
 
 
-def _run(args: argparse.Namespace, flags: list[str], metric: str) -> None:
+def _run(args: argparse.Namespace, flags: list[str], metric: str, stage_flags: dict[int, list[str]]) -> None:
     from ogmp.cli.train import main as train_main
     from ogmp.train.choose import best_checkpoint, recent_checkpoints, score_checkpoint
 
     record_path = args.run_dir / "lineage.json"
-    settings = _settings(args, flags, metric)
+    settings = _settings(args, flags, metric, stage_flags)
     if record_path.is_file():
         try:
             record = json.loads(record_path.read_text())
@@ -155,6 +196,12 @@ def _run(args: argparse.Namespace, flags: list[str], metric: str) -> None:
             recorded = record["settings"].get(key)
             if key == "budgets" and recorded == value[: len(recorded)]:
                 continue  # the same stages, perhaps with more after them
+            if key == "stage_flags":  # a record from before the field: no stage had flags of its own
+                started = range(1, len(record["stages"]) + 1)
+                recorded, value = (
+                    {k: v for k, v in (recorded or {}).items() if int(k) in started},
+                    {k: v for k, v in value.items() if int(k) in started},
+                )  # a stage not started yet may get flags of its own
             if recorded != value:
                 raise ValueError(
                     f"--run-dir: {str(args.run_dir)!r} holds a lineage with {key} {recorded!r}, not {value!r}; "
@@ -173,7 +220,7 @@ def _run(args: argparse.Namespace, flags: list[str], metric: str) -> None:
         if len(record["stages"]) < k:
             record["stages"].append({"run_dir": str(stage_dir), "trained": False, "scores": {}, "chosen": None})
         stage = record["stages"][k - 1]
-        command = stage_argv(k, args.preset, flags, args.seed, budget, stage_dir, chosen)
+        command = stage_argv(k, args.preset, flags, args.seed, budget, stage_dir, chosen, stage_flags.get(k))
         stage["command"] = "ogmp-train " + shlex.join(command)
         write_json(record_path, record)
         if not stage["trained"]:

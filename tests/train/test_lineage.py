@@ -45,9 +45,30 @@ def test_later_stages_write_the_preset_out_less_its_zero_init_and_continue_from_
     assert changed == {"zero_init_actor", "time_budget", "init_from"}, changed
 
 
+def test_a_stages_own_flags_go_to_that_stage_alone_after_the_common_ones(tmp_path, capsys):
+    lineage_main(["--preset", "dive-flight", "--budgets", "60", "120", "180", "--run-dir", str(tmp_path), "--dry-run",
+                  "--stage-flags", "3=--desired-kl 0.005 --gamma 0.95", "--", "--gamma", "0.99"])  # fmt: skip
+    lines = [shlex.split(line)[1:] for line in capsys.readouterr().out.strip().splitlines()]
+    (tmp_path / "x.pt").touch()
+    configs = [_config([arg if not arg.startswith("<") else str(tmp_path / "x.pt") for arg in line]) for line in lines]
+    assert [(c.desired_kl, c.gamma) for c in configs] == [(0.01, 0.99), (0.01, 0.99), (0.005, 0.95)]
+    # otherwise stage 3 is stage 2's training with its own budget and start
+    b, c = configs[1].__dict__, configs[2].__dict__
+    assert {key for key in b if b[key] != c[key]} == {"desired_kl", "gamma", "time_budget"}
+
+
 @pytest.mark.parametrize(
     ("argv", "fragment"),
     [
+        (["--budgets", "60", "--run-dir", "R", "--stage-flags", "2=--gamma 0.9"], "expected a stage number in 1..1"),
+        (["--budgets", "60", "--run-dir", "R", "--stage-flags", "one=--gamma 0.9"], "got 'one'"),
+        (["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma 0.9", "--stage-flags", "2="],
+         "stage 2 given twice"),
+        (["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--seed 4"],
+         "--seed: set by the lineage, not among the ogmp-train flags of --stage-flags 2"),
+        (["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma 'x"], "do not split"),
+        (["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma x", "--", "--task", "dive"],
+         "flags of --stage-flags 2 are refused"),
         (["--budgets", "60", "--run-dir", "R", "--", "--seed", "3"], "--seed: set by the lineage"),
         (["--budgets", "60", "--run-dir", "R", "--", "--run-dir=elsewhere"], "--run-dir: set by the lineage"),
         (["--budgets", "0", "--run-dir", "R"], "--budgets"),
@@ -108,6 +129,23 @@ def test_a_lineage_chooses_by_its_seeds_continues_from_the_choice_and_resumes(tm
         lineage_main([*argv[: argv.index("--")], "--seed", "3", *argv[argv.index("--") :]])
     err = capsys.readouterr().err
     assert "--run-dir" in err and "holds a lineage with seed 0, not 3" in err
+    # a stage trained already keeps its flags; a new stage may have its own, as a record of before the field
+    record = json.loads((run / "lineage.json").read_text())
+    del record["settings"]["stage_flags"]
+    (run / "lineage.json").write_text(json.dumps(record))
+    cut = argv.index("--")
+    with pytest.raises(SystemExit):
+        lineage_main([*argv[:cut], "--stage-flags", "2=--gamma 0.9", *argv[cut:]])
+    assert "holds a lineage with stage_flags {}, not {'2': ['--gamma', '0.9']}" in capsys.readouterr().err
+    budgets = argv.index("--budgets") + 1
+    third = [*argv[:budgets], "600", *argv[budgets:cut], "--stage-flags", "3=--gamma 0.9", *argv[cut:]]
+    lineage_main(third)
+    record = json.loads((run / "lineage.json").read_text())
+    assert record["settings"]["stage_flags"] == {"3": ["--gamma", "0.9"]}
+    assert [stage["trained"] for stage in record["stages"]] == [True, True, True]
+    config = json.loads((run / "stage3" / "config.json").read_text())
+    assert config["gamma"] == 0.9 and pathlib.Path(config["init_from"]) == run / "stage2" / second["chosen"]
+    assert json.loads((run / "stage2" / "config.json").read_text())["gamma"] != 0.9
 
 
 def test_a_folder_of_stages_without_its_record_or_with_a_broken_one_is_refused_by_name(tmp_path, capsys):
