@@ -62,13 +62,19 @@ def test_a_stages_own_flags_go_to_that_stage_alone_after_the_common_ones(tmp_pat
     [
         (["--budgets", "60", "--run-dir", "R", "--stage-flags", "2=--gamma 0.9"], "expected a stage number in 1..1"),
         (["--budgets", "60", "--run-dir", "R", "--stage-flags", "one=--gamma 0.9"], "got 'one'"),
-        (["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma 0.9", "--stage-flags", "2="],
-         "stage 2 given twice"),
-        (["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--seed 4"],
-         "--seed: set by the lineage, not among the ogmp-train flags of --stage-flags 2"),
+        (
+            ["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma 0.9", "--stage-flags", "2="],
+            "stage 2 given twice",
+        ),
+        (
+            ["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--seed 4"],
+            "--seed: set by the lineage, not among the ogmp-train flags of --stage-flags 2",
+        ),
         (["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma 'x"], "do not split"),
-        (["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma x", "--", "--task", "dive"],
-         "flags of --stage-flags 2 are refused"),
+        (
+            ["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma x", "--", "--task", "dive"],
+            "flags of --stage-flags 2 are refused",
+        ),
         (["--budgets", "60", "--run-dir", "R", "--", "--seed", "3"], "--seed: set by the lineage"),
         (["--budgets", "60", "--run-dir", "R", "--", "--run-dir=elsewhere"], "--run-dir: set by the lineage"),
         (["--budgets", "0", "--run-dir", "R"], "--budgets"),
