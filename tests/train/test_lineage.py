@@ -149,6 +149,7 @@ def test_a_lineage_chooses_by_its_seeds_continues_from_the_choice_and_resumes(tm
     record = json.loads((run / "lineage.json").read_text())
     assert record["settings"]["stage_flags"] == {"3": ["--gamma", "0.9"]}
     assert [stage["trained"] for stage in record["stages"]] == [True, True, True]
+    assert [shlex.split(stage["command"]).count("--gamma") for stage in record["stages"]] == [0, 0, 1]
     config = json.loads((run / "stage3" / "config.json").read_text())
     assert config["gamma"] == 0.9 and pathlib.Path(config["init_from"]) == run / "stage2" / second["chosen"]
     assert json.loads((run / "stage2" / "config.json").read_text())["gamma"] != 0.9
