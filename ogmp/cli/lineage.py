@@ -150,21 +150,21 @@ def main(argv: list[str] | None = None) -> None:
     from ogmp.cli.train import build_parser, config_from_args
 
     train_parser = build_parser()
-    first = stage_argv(1, args.preset, flags, args.seed, args.budgets[0], args.run_dir / "stage1", None,
-                       stage_flags.get(1))  # fmt: skip
-    try:  # every flag checked by ogmp-train's own parser before anything trains
-        cfg = config_from_args(train_parser.parse_args(first), train_parser)[0]
-    except SystemExit:
-        parser.error("the ogmp-train flags after -- are refused (ogmp-train's message above)")
-    for k, extra in stage_flags.items():
-        if k > 1:
-            try:  # the init-from placeholder is not a file: its stage's own flags are what is checked here
-                train_parser.parse_args(stage_argv(1, args.preset, flags, args.seed, 1, args.run_dir, None, extra))
-            except SystemExit:
-                parser.error(f"the ogmp-train flags of --stage-flags {k} are refused (ogmp-train's message above)")
+    for k in [1, *sorted(k for k in stage_flags if k > 1)]:
+        # every flag checked by ogmp-train's own parser and configuration before anything trains; a later
+        # stage's own flags as if they were stage 1's (its --init-from is not chosen yet)
+        argv_k = stage_argv(1, args.preset, flags, args.seed, args.budgets[k - 1], args.run_dir / f"stage{k}",
+                            None, stage_flags.get(k))  # fmt: skip
+        try:
+            cfg_k = config_from_args(train_parser.parse_args(argv_k), train_parser)[0]
+        except SystemExit:
+            where = "after --" if k == 1 else f"of --stage-flags {k}"
+            parser.error(f"the ogmp-train flags {where} are refused (ogmp-train's message above)")
+        if k == 1:
+            task = cfg_k.task
     from ogmp.train.choose import DEFAULT_METRIC
 
-    metric = args.metric or DEFAULT_METRIC.get(cfg.task, "return_mean")
+    metric = args.metric or DEFAULT_METRIC.get(task, "return_mean")
     if args.dry_run:
         for k, budget in enumerate(args.budgets, start=1):
             command = stage_argv(k, args.preset, flags, args.seed, budget, args.run_dir / f"stage{k}",

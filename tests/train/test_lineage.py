@@ -75,6 +75,10 @@ def test_a_stages_own_flags_go_to_that_stage_alone_after_the_common_ones(tmp_pat
             ["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--gamma x", "--", "--task", "dive"],
             "flags of --stage-flags 2 are refused",
         ),
+        (  # ogmp-train's configuration checks too, not only its parser's: 2 mini-batches do not divide 3 worlds
+            ["--budgets", "60", "60", "--run-dir", "R", "--stage-flags", "2=--num-envs 3", "--", "--task", "dive"],
+            "flags of --stage-flags 2 are refused",
+        ),
         (["--budgets", "60", "--run-dir", "R", "--", "--seed", "3"], "--seed: set by the lineage"),
         (["--budgets", "60", "--run-dir", "R", "--", "--run-dir=elsewhere"], "--run-dir: set by the lineage"),
         (["--budgets", "0", "--run-dir", "R"], "--budgets"),
