@@ -1,7 +1,10 @@
 """Where a dive policy's flips go: per direction and platform height, one test episode each, its length, the
 turn about the commanded axis at its end (2π is a flip), the trunk's tilt then, the reference's touchdown
 step, and the whole body's angular momentum about the flip's axis that the robot and the (SRB) reference
-have at the reference's take-off (the flip's spin: the trunk's rate there moves with the legs).
+have at the reference's take-off (the flip's spin: the trunk's rate there moves with the legs), and the
+robot's own touchdown: the first step after which a foot touches the ground below the platform (the base
+over the ground, less than 1 m above it), its trunk's tilt [°], rate ‖ω‖ [rad/s] and turn [rad] then. A
+fall after a touchdown with the turn past 2π is a flip that lands and then topples over in its own sense.
 
     python examples/flip_turns.py RUN_DIR [--checkpoint last.pt] [--heights 1.0 1.2 1.4] [--zero]
         [--oracle li|lqr|prev|mpc] [--flight-pose nominal|tuck]
@@ -60,6 +63,7 @@ def main() -> None:
     alive = np.ones(len(cases), dtype=bool)
     length = np.zeros(len(cases), dtype=int)
     turn, tilt, flipped = np.zeros(len(cases)), np.zeros(len(cases)), np.zeros(len(cases), dtype=bool)
+    landing = np.full((len(cases), 4), np.nan)  # the robot's touchdown: step, tilt [°], ‖ω‖ [rad/s], turn [rad]
     obs = core.observations()
     for k in range(core.config.episode_steps):
         actions = np.zeros((len(cases), core.sim.nu)) if args.zero else policy_actions(policy, obs)
@@ -69,16 +73,30 @@ def main() -> None:
             momentum[i] = body_angular_momentum(core, int(i)) @ axes[i], reference @ axes[i]
         quat = core.sim.state[:, core.sim.qpos_columns][:, 3:7]
         now = np.degrees(np.arccos(np.clip(1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2), -1.0, 1.0)))
+        over_ground = np.abs(info["base_height"] - core.sim.state[:, core.sim.qpos_columns][:, 2]) <= 1e-9
+        for i in np.flatnonzero(alive & np.isnan(landing[:, 0]) & over_ground & (info["base_height"] < 1.0)):
+            if core.sim.feet_on_ground(int(i)):
+                rate = np.linalg.norm(core.sim.state[i, core.sim.qvel_columns][3:6])
+                landing[i] = k + 1, now[i], rate, info["flip_turn"][i]
         length[alive] = k + 1
         turn[alive], tilt[alive], flipped[alive] = info["flip_turn"][alive], now[alive], info["flipped"][alive]
         alive &= ~(terminated | truncated)
         if not alive.any():
             break
     print(f"{'direction':<9} {'height':>6} {'length':>6} {'touchdown':>9} {'turn':>6} {'tilt':>6}  flip"
-          "  take-off momentum robot / reference [N·m·s]")  # fmt: skip
+          "  take-off momentum robot / reference [N·m·s]  robot's touchdown: step tilt ‖ω‖ turn")  # fmt: skip
     for i, (direction, height) in enumerate(cases):
+        step, down_tilt, rate, down_turn = landing[i]
+        robot = "none" if np.isnan(step) else f"{int(step):>4d} {down_tilt:5.1f} {rate:5.1f} {down_turn:5.2f}"
         print(f"{direction:<9} {height:>6.2f} {length[i]:>6d} {touchdown[i]:>9d} {turn[i]:>6.2f} {tilt[i]:>6.1f}  "
-              f"{'yes' if flipped[i] else 'no ':<4}  {momentum[i, 0]:>6.2f} / {momentum[i, 1]:.2f}")  # fmt: skip
+              f"{'yes' if flipped[i] else 'no ':<4}  {momentum[i, 0]:>6.2f} / {momentum[i, 1]:.2f}"
+              f"{'':>25}{robot}")  # fmt: skip
+    fell = ~flipped & (length < core.config.episode_steps)
+    toppled = fell & ~np.isnan(landing[:, 0]) & (turn > 2 * np.pi)
+    print(
+        f"flips {flipped.sum()} of {len(cases)}; fell {fell.sum()}, of which {toppled.sum()} after a touchdown "
+        "with the turn past 2π (toppled over in the flip's sense)"
+    )
     print(
         f"mean |turn - 2π| {np.mean(np.abs(turn - 2 * np.pi)):.2f} rad; take-off momentum robot / reference "
         f"{np.nanmean(momentum[:, 0]):.2f} / {np.nanmean(momentum[:, 1]):.2f} N·m·s"

@@ -327,6 +327,11 @@ def build_parser(
         "test env keeps uniform heights)",
     )  # fmt: skip
     parser.add_argument(
+        "--platform-height-weights", type=non_negative_float, nargs="+", default=None, metavar="W",
+        help="dive: relative weights of equal bins of the training platforms' heights, low to high (e.g. 1 1 2: "
+        "the top third drawn twice as often; default uniform; the test env keeps uniform heights)",
+    )  # fmt: skip
+    parser.add_argument(
         "--direction-code", choices=DIRECTION_CODES, default=None,
         help="dive: how the mode command codes a flip's direction: index (one number over [-1, 1], the "
         "default) or vector (its heading-frame (dx, dy) in two more columns)",
@@ -429,6 +434,11 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
             **dict(args.reward),
             **({} if args.pace_speeds is None else {"pace_speeds": tuple(args.pace_speeds)}),
             **({} if args.platform_height_step is None else {"platform_height_step": args.platform_height_step}),
+            **(
+                {}
+                if args.platform_height_weights is None
+                else {"platform_height_weights": tuple(args.platform_height_weights)}
+            ),
             **({} if args.direction_code is None else {"direction_code": args.direction_code}),
             **({"training_track_options": dict(args.track)} if args.track else {}),
             **({} if args.encoder is None else {"encoder": args.encoder}),

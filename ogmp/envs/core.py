@@ -41,6 +41,7 @@ from ogmp.rotations import (
     rotvec_from_quat,
 )
 from ogmp.tasks import get_task, task_names
+from ogmp.tasks.dive import platform_bin_grid
 
 Array = NDArray[np.float64]
 
@@ -259,6 +260,10 @@ class TaskConfig:
     # hence the first reference, is then one of a few hundred, and each env keeps the references it has
     # queried from the true start by variant: a reset on a variant seen before costs no oracle query
     platform_height_step: float = 0.0
+    # dive, training env only: relative weights of K equal bins of ``platform_heights`` (low to high) a
+    # training episode's height is drawn from (uniform within its bin, on the grid where
+    # ``platform_height_step`` > 0; None: the whole range uniform, the paper's); the test env keeps them uniform
+    platform_height_weights: tuple[float, ...] | None = None
     # the mode command's code of a flip's direction: "index" (one number, the documented encoding: front,
     # back, left, right spread over [-1, 1]) or "vector" (that slot 0, and two more columns holding the
     # direction's heading-frame vector (dx, dy), zero in other modes: the turn a flip needs, about
@@ -420,6 +425,24 @@ class TaskConfig:
                 f"{heights}; choose a coarser step"
             )
         object.__setattr__(self, "platform_height_step", float(step))
+        if self.platform_height_weights is not None:
+            given = self.platform_height_weights
+            weights = tuple(given) if isinstance(given, list | tuple) else ()
+            if (not weights or not all(_finite_real(w) and w >= 0 for w in weights) or sum(weights) <= 0
+                    or self.task != "dive"):  # fmt: skip
+                raise ValueError(
+                    "platform_height_weights: expected one or more finite non-negative weights (equal bins of "
+                    f"platform_heights, low to high) with a positive sum, for dive (task {self.task!r}), got "
+                    f"{self.platform_height_weights!r}"
+                )
+            weights = tuple(float(w) for w in weights)
+            for k, w in enumerate(weights):
+                if w > 0 and step > 0 and not len(platform_bin_grid(heights, step, len(weights), k)):
+                    raise ValueError(
+                        f"platform_height_weights: bin {k} of {len(weights)} over platform_heights {heights} holds "
+                        f"no height of the grid step {step!r} m; give it weight 0, fewer bins or a finer step"
+                    )
+            object.__setattr__(self, "platform_height_weights", weights)
         if self.direction_code not in DIRECTION_CODES:
             raise ValueError(f"direction_code: expected one of {DIRECTION_CODES}, got {self.direction_code!r}")
         if self.direction_code == "vector" and (self.task != "dive" or self.encoder is not None):

@@ -16,7 +16,20 @@ from ogmp.tasks.geometry import platform_boxes
 
 Array = NDArray[np.float64]
 
-__all__ = ["DiveTask", "Platform", "PlatformTerrainBatch"]
+__all__ = ["DiveTask", "Platform", "PlatformTerrainBatch", "platform_bin_grid"]
+
+
+def platform_bin_grid(heights: tuple[float, float], step: float, bins: int, k: int) -> NDArray[np.int64]:
+    """Indices ``i`` of the grid heights ``low + step · i`` (``step`` > 0 [m], up to ``high``) that lie in bin
+    ``k`` of ``bins`` equal bins of ``heights = (low, high)`` [m]: ``[lo_k, hi_k)``, the last bin closed
+    (to 1e-9 m, as the grid's own end is)."""
+    low, high = heights
+    last = math.floor((high - low) / step + 1e-9)
+    lo_k = (high - low) * k / bins
+    hi_k = (high - low) * (k + 1) / bins
+    first = math.ceil(lo_k / step - 1e-9)
+    end = last if k == bins - 1 else min(last, math.ceil(hi_k / step - 1e-9) - 1)
+    return np.arange(first, end + 1, dtype=np.int64)
 
 
 class Platform:
@@ -72,6 +85,7 @@ class DiveTask(Task):
             "platform_heights": (1.0, 1.75),
             "flip_direction_weights": None,
             "platform_height_step": 0.0,
+            "platform_height_weights": None,
         }
 
     def check_options(self, options: Mapping[str, Any]) -> None:
@@ -92,7 +106,16 @@ class DiveTask(Task):
     def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Platform:
         low, high = config.platform_heights
         step = config.platform_height_step
-        if step > 0 and "height" not in options:  # on the grid low, low + step, ... <= high (to 1e-9)
+        weights = config.platform_height_weights
+        if weights is not None and "height" not in options:  # a bin by its weight, then a height within it
+            k = int(rng.choice(len(weights), p=np.asarray(weights) / sum(weights)))
+            if step > 0:
+                grid = platform_bin_grid((low, high), step, len(weights), k)
+                height = round(low + step * int(grid[rng.integers(len(grid))]), 9)
+            else:
+                span = (high - low) / len(weights)
+                height = float(rng.uniform(low + span * k, low + span * (k + 1)))
+        elif step > 0 and "height" not in options:  # on the grid low, low + step, ... <= high (to 1e-9)
             height = round(low + step * int(rng.integers(math.floor((high - low) / step + 1e-9) + 1)), 9)
         else:  # (the uniform draw is made even beside an option, as it always was: the streams stay the same)
             height = float(options.get("height", rng.uniform(low, high)))
