@@ -19,6 +19,13 @@ a tie goes to the newer checkpoint). The last stage is scored the same way: its 
 atomically after each step; run the same command again to resume: finished stages and scores are kept, an
 interrupted stage continues from its ``last.pt`` (``ogmp-train --resume``: the stage's budget counts its
 wall clock over the resumes). ``--dry-run`` prints the stage commands and trains nothing.
+
+``--own-states K ...`` (dive): before stage K trains, the checkpoint chosen in stage K - 1 flies
+``--own-states-episodes`` test flips from the true start (directions in turn, heights uniform, drawn with
+seed ``--own-states-seed`` + K) and every state at control steps ``--own-states-steps LOW HIGH`` before a
+fall is recorded (``ogmp.train.open_loop.record_states``) to ``RUN/stage<K>_states.npz``; stage K's RSI
+starts are those states (``--rsi-states``): the landings that the policy's own flights lead to, which the
+reference's samples only approximate. The recording (path, checkpoint, count, seconds) goes to the record.
 """
 
 from __future__ import annotations
@@ -99,6 +106,20 @@ def _parser() -> argparse.ArgumentParser:
         "--stage-flags", action="append", default=[], metavar="K=FLAGS",
         help="ogmp-train flags for stage K alone, after the common ones, as one quoted string (repeatable)",
     )  # fmt: skip
+    parser.add_argument(
+        "--own-states", type=positive_int, nargs="+", default=[], metavar="K",
+        help="dive: stages whose RSI starts are the states of the previous stage's chosen policy's own test "
+        "flights, recorded before the stage trains (--rsi-states)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--own-states-steps", type=int, nargs=2, default=[12, 45], metavar=("LOW", "HIGH"),
+        help="--own-states: the control steps LOW <= t < HIGH of each flight recorded (default 12 45: the flight "
+        "after the take-off, the touchdown and the catch)",
+    )  # fmt: skip
+    parser.add_argument("--own-states-episodes", type=positive_int, default=256, help="--own-states: flights flown")
+    parser.add_argument(
+        "--own-states-seed", type=int, default=100, help="--own-states: stage K's flights are drawn with this + K"
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the stage commands; train nothing")
     return parser
 
@@ -130,11 +151,37 @@ def _stage_flags(parser: argparse.ArgumentParser, args: argparse.Namespace) -> d
     return out
 
 
-def _settings(args: argparse.Namespace, flags: list[str], metric: str, stage_flags: dict[int, list[str]]) -> dict:
+def _own_states(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[int]:
+    """``--own-states`` as sorted stage numbers, refused by name for stage 1 (no policy before it), a stage
+    the budgets do not have, or a stage given twice; ``--own-states-steps`` refused unless 0 <= LOW < HIGH."""
+    stages = list(args.own_states)
+    for k in stages:
+        if not 2 <= k <= len(args.budgets):
+            parser.error(
+                f"--own-states: expected stages in 2..{len(args.budgets)} (stage 1 has no policy before it to fly "
+                f"the flights), got {k}"
+            )
+    if len(set(stages)) != len(stages):
+        parser.error(f"--own-states: a stage given twice in {stages}")
+    low, high = args.own_states_steps
+    if not 0 <= low < high:
+        parser.error(f"--own-states-steps: expected control steps 0 <= LOW < HIGH, got {low} {high}")
+    return sorted(stages)
+
+
+def _own_settings(args: argparse.Namespace, own: list[int]) -> dict:
+    return {"stages": own, "steps": list(args.own_states_steps), "episodes": args.own_states_episodes,
+            "seed": args.own_states_seed}  # fmt: skip
+
+
+def _settings(
+    args: argparse.Namespace, flags: list[str], metric: str, stage_flags: dict[int, list[str]], own: list[int]
+) -> dict:
     return {
         "preset": args.preset, "flags": flags, "seed": args.seed, "budgets": list(args.budgets),
         "choose_seeds": list(args.choose_seeds), "choose_last": args.choose_last, "episodes": args.episodes,
         "metric": metric, "stage_flags": {str(k): v for k, v in sorted(stage_flags.items())},
+        "own_states": _own_settings(args, own),
     }  # fmt: skip
 
 
@@ -146,11 +193,12 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(own)
     _check_owned(parser, flags, "after --")
     stage_flags = _stage_flags(parser, args)
+    own = _own_states(parser, args)
 
     from ogmp.cli.train import build_parser, config_from_args
 
     train_parser = build_parser()
-    for k in [1, *sorted(k for k in stage_flags if k > 1)]:
+    for k in [1, *sorted({k for k in [*stage_flags, *own] if k > 1})]:
         # every flag checked by ogmp-train's own parser and configuration before anything trains; a later
         # stage's own flags as if they were stage 1's (its --init-from is not chosen yet)
         argv_k = stage_argv(1, args.preset, flags, args.seed, args.budgets[k - 1], args.run_dir / f"stage{k}",
@@ -162,29 +210,64 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"the ogmp-train flags {where} are refused (ogmp-train's message above)")
         if k == 1:
             task = cfg_k.task
+        if k in own and (task != "dive" or cfg_k.rsi_fraction <= 0 or cfg_k.rsi_states is not None):
+            why = (f"recorded flights are a dive's; task is {task!r}" if task != "dive"
+                   else "its RSI fraction is 0 (give --rsi)" if cfg_k.rsi_fraction <= 0
+                   else "its flags give --rsi-states already")  # fmt: skip
+            parser.error(f"--own-states: stage {k} cannot start from its policy's own states: {why}")
     from ogmp.train.choose import DEFAULT_METRIC
 
     metric = args.metric or DEFAULT_METRIC.get(task, "return_mean")
     if args.dry_run:
         for k, budget in enumerate(args.budgets, start=1):
             command = stage_argv(k, args.preset, flags, args.seed, budget, args.run_dir / f"stage{k}",
-                                 CHOSEN.format(k=k - 1), stage_flags.get(k))  # fmt: skip
+                                 CHOSEN.format(k=k - 1), _extra(args, k, stage_flags, own))  # fmt: skip
             print("ogmp-train " + shlex.join(command))
         return
     from ogmp.train import RunSetupError
 
     try:
-        _run(args, flags, metric, stage_flags)
+        _run(args, flags, metric, stage_flags, own)
     except (RunSetupError, ValueError) as err:  # a missing checkpoint, a metric the summary lacks: named
         parser.error(str(err))
 
 
-def _run(args: argparse.Namespace, flags: list[str], metric: str, stage_flags: dict[int, list[str]]) -> None:
+def _states_path(args: argparse.Namespace, k: int) -> pathlib.Path:
+    return args.run_dir / f"stage{k}_states.npz"
+
+
+def _extra(args: argparse.Namespace, k: int, stage_flags: dict[int, list[str]], own: list[int]) -> list[str]:
+    """Stage ``k``'s own ogmp-train flags: its ``--stage-flags``, then its recorded states' ``--rsi-states``."""
+    return [*stage_flags.get(k, []), *(["--rsi-states", str(_states_path(args, k))] if k in own else [])]
+
+
+def _record_own_states(args: argparse.Namespace, k: int, chosen: str) -> dict:
+    """Fly the ``chosen`` checkpoint's test flips and write their states for stage ``k``: what was recorded."""
+    import time
+
+    from ogmp.train import load_policy
+    from ogmp.train.open_loop import record_states, save_states
+    from ogmp.train.rollout import policy_controller
+
+    started = time.monotonic()
+    path = pathlib.Path(chosen)
+    policy, _, cfg = load_policy(path.parent, checkpoint=path.name, num_envs=1)
+    seed = args.own_states_seed + k
+    states = record_states(cfg.task_config(), args.own_states_episodes, tuple(args.own_states_steps), seed=seed,
+                           controller=policy_controller(policy))  # fmt: skip
+    save_states(_states_path(args, k), states)
+    return {"path": str(_states_path(args, k)), "checkpoint": chosen, "seed": seed, "states": len(states["step"]),
+            "seconds": round(time.monotonic() - started, 1)}  # fmt: skip
+
+
+def _run(
+    args: argparse.Namespace, flags: list[str], metric: str, stage_flags: dict[int, list[str]], own: list[int]
+) -> None:
     from ogmp.cli.train import main as train_main
     from ogmp.train.choose import best_checkpoint, recent_checkpoints, score_checkpoint
 
     record_path = args.run_dir / "lineage.json"
-    settings = _settings(args, flags, metric, stage_flags)
+    settings = _settings(args, flags, metric, stage_flags, own)
     if record_path.is_file():
         try:
             record = json.loads(record_path.read_text())
@@ -202,6 +285,13 @@ def _run(args: argparse.Namespace, flags: list[str], metric: str, stage_flags: d
                     {k: v for k, v in (recorded or {}).items() if int(k) in started},
                     {k: v for k, v in value.items() if int(k) in started},
                 )  # a stage not started yet may get flags of its own
+            if key == "own_states":  # a record from before the field: no stage started from its own states
+                started = set(range(1, len(record["stages"]) + 1))
+                recorded = recorded or {**value, "stages": []}
+                if set(recorded["stages"]) & started == set(value["stages"]) & started and (
+                    not set(value["stages"]) & started or {**recorded, "stages": []} == {**value, "stages": []}
+                ):
+                    continue  # the started stages alike; a stage not started yet may start from its own states
             if recorded != value:
                 raise ValueError(
                     f"--run-dir: {str(args.run_dir)!r} holds a lineage with {key} {recorded!r}, not {value!r}; "
@@ -220,11 +310,17 @@ def _run(args: argparse.Namespace, flags: list[str], metric: str, stage_flags: d
         if len(record["stages"]) < k:
             record["stages"].append({"run_dir": str(stage_dir), "trained": False, "scores": {}, "chosen": None})
         stage = record["stages"][k - 1]
-        command = stage_argv(k, args.preset, flags, args.seed, budget, stage_dir, chosen, stage_flags.get(k))
+        command = stage_argv(k, args.preset, flags, args.seed, budget, stage_dir, chosen,
+                             _extra(args, k, stage_flags, own))  # fmt: skip
         stage["command"] = "ogmp-train " + shlex.join(command)
         write_json(record_path, record)
         if not stage["trained"]:
             resume = (stage_dir / "last.pt").is_file()  # an interrupted stage goes on where it stopped
+            if k in own and not resume:  # its start's own flights, recorded now (again, if interrupted before)
+                assert chosen is not None  # stage k >= 2
+                print(f"== stage {k}: recording the own flights of {chosen}", flush=True)
+                stage["own_states"] = _record_own_states(args, k, chosen)
+                write_json(record_path, record)
             print(f"== stage {k}: {'resuming' if resume else 'training'} {stage_dir} ({budget:g} s)", flush=True)
             if resume:
                 train_main(["--run-dir", str(stage_dir), "--resume", "--time-budget", f"{budget:g}"])

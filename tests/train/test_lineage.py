@@ -83,6 +83,21 @@ def test_a_stages_own_flags_go_to_that_stage_alone_after_the_common_ones(tmp_pat
         (["--budgets", "60", "--run-dir", "R", "--", "--run-dir=elsewhere"], "--run-dir: set by the lineage"),
         (["--budgets", "0", "--run-dir", "R"], "--budgets"),
         (["--budgets", "60", "--run-dir", "R", "--", "--oracle", "nope"], "ogmp-train flags after -- are refused"),
+        (["--budgets", "60", "60", "--run-dir", "R", "--own-states", "1"], "stage 1 has no policy before it"),
+        (["--budgets", "60", "60", "--run-dir", "R", "--own-states", "3"], "expected stages in 2..2"),
+        (["--budgets", "60", "60", "--run-dir", "R", "--own-states", "2", "2"], "a stage given twice"),
+        (
+            ["--budgets", "60", "60", "--run-dir", "R", "--own-states", "2", "--own-states-steps", "5", "5"],
+            "expected control steps 0 <= LOW < HIGH",
+        ),
+        (
+            ["--budgets", "60", "60", "--run-dir", "R", "--own-states", "2", "--", "--task", "dive"],
+            "stage 2 cannot start from its policy's own states: its RSI fraction is 0",
+        ),
+        (
+            ["--budgets", "60", "60", "--run-dir", "R", "--own-states", "2", "--", "--task", "parkour", "--rsi", "0.5"],
+            "recorded flights are a dive's; task is 'parkour'",
+        ),
     ],
 )
 def test_bad_lineage_lines_are_refused_by_name(argv, fragment, capsys):
@@ -170,3 +185,45 @@ def test_a_folder_of_stages_without_its_record_or_with_a_broken_one_is_refused_b
         lineage_main(argv)
     assert "is not a lineage record" in capsys.readouterr().err
     assert not any((tmp_path / "stage1").iterdir())  # nothing trained
+
+
+def test_a_stage_of_own_states_starts_from_the_chosen_policys_recorded_flights(tmp_path, capsys):
+    import numpy as np
+
+    from ogmp.train import load_policy
+    from ogmp.train.open_loop import record_states
+    from ogmp.train.rollout import policy_controller
+
+    run = tmp_path / "lineage"
+    argv = ["--budgets", "600", "600", "--run-dir", str(run), "--choose-seeds", "1", "--choose-last", "2",
+            "--episodes", "2", "--num-envs", "2", "--metric", "return_mean", "--own-states", "2",
+            "--own-states-episodes", "4", "--own-states-steps", "2", "6", "--", *TINY, "--rsi", "0.5"]  # fmt: skip
+    cut = argv.index("--")
+    lineage_main([*argv[:cut], "--dry-run", *argv[cut:]])
+    first, second = (shlex.split(line)[1:] for line in capsys.readouterr().out.strip().splitlines())
+    assert "--rsi-states" not in first and second[second.index("--rsi-states") + 1] == str(run / "stage2_states.npz")
+    lineage_main(argv)
+    record = json.loads((run / "lineage.json").read_text())
+    chosen = run / "stage1" / record["stages"][0]["chosen"]
+    own = record["stages"][1]["own_states"]
+    assert pathlib.Path(own["checkpoint"]) == chosen and own["seed"] == 102
+    assert record["settings"]["own_states"] == {"stages": [2], "steps": [2, 6], "episodes": 4, "seed": 100}
+    # stage 2 trained from its copy of exactly the states of the chosen policy's own flights, recorded here again
+    config = json.loads((run / "stage2" / "config.json").read_text())
+    assert config["rsi_fraction"] == 0.5 and pathlib.Path(config["rsi_states"]).name == "rsi_states.npz"
+    policy, _, cfg = load_policy(run / "stage1", checkpoint=chosen.name, num_envs=1)
+    again = record_states(cfg.task_config(), 4, (2, 6), seed=102, controller=policy_controller(policy))
+    with np.load(run / "stage2" / "rsi_states.npz") as used:
+        assert own["states"] == len(again["step"]) == len(used["step"]) > 0
+        for key in ("step", "qpos", "qvel", "height"):
+            np.testing.assert_allclose(used[key], again[key], rtol=0, atol=1e-12, err_msg=key)
+    # the same command again records and trains nothing
+    stamp = (run / "stage2_states.npz").stat().st_mtime_ns
+    capsys.readouterr()
+    lineage_main(argv)
+    assert "recording" not in capsys.readouterr().out
+    assert (run / "stage2_states.npz").stat().st_mtime_ns == stamp
+    # other recording settings for a stage that started from its own states are refused by name
+    with pytest.raises(SystemExit):
+        lineage_main([*argv[:cut], "--own-states-seed", "7", *argv[cut:]])
+    assert "holds a lineage with own_states" in capsys.readouterr().err
