@@ -272,9 +272,8 @@ def main() -> None:
                 initial=None if args.initial is None else OpenLoopPrior.load(args.initial),
             )  # fmt: skip
         elif args.refine is not None:
-            prior, results = refine_prior(
-                config, OpenLoopPrior.load(args.refine), args.heights, search, progress=progress
-            )
+            prior, results = refine_prior(config, OpenLoopPrior.load(args.refine), args.heights, search,
+                                          directions=args.directions, progress=progress)  # fmt: skip
         else:
             prior, results = build_prior(
                 config,

@@ -4,7 +4,8 @@
         --out states.npz
     ogmp-train ... --init-from RUN/last.pt --rsi 0.8 --rsi-states states.npz ...
 
-The policy flies its test flips from the true start (directions in turn, platform heights uniform over the
+The policy flies its test flips from the true start (directions in turn, or in proportion to
+``--direction-weights FRONT BACK LEFT RIGHT``; platform heights uniform over the
 run's range, drawn with ``--seed``) and every state at control steps ``LOW <= t < HIGH`` before a fall is
 kept (``ogmp.train.open_loop.record_states`` with the policy as its controller). A dive's touchdown comes at
 steps 29-35 (1.0-1.75 m), so ``--steps 25 45`` covers the last flight steps and the catch: the states the
@@ -22,9 +23,7 @@ import time
 
 import numpy as np
 
-from ogmp.train import load_policy
-from ogmp.train.open_loop import record_states, save_states
-from ogmp.train.rollout import policy_controller
+from ogmp.train.open_loop import record_policy_states, save_states
 
 
 def main() -> None:
@@ -34,17 +33,24 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=128)
     parser.add_argument("--steps", type=int, nargs=2, default=[25, 45], metavar=("LOW", "HIGH"))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--direction-weights",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("FRONT", "BACK", "LEFT", "RIGHT"),
+        help="episodes per direction in proportion to these (default: the directions in turn)",
+    )
     parser.add_argument("--out", required=True, help="the .npz to write")
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
     started = time.monotonic()
-    policy, _, cfg = load_policy(args.run_dir, checkpoint=args.checkpoint, num_envs=1)
-    if cfg.task != "dive":
-        parser.error(f"run_dir: a dive run is needed, {args.run_dir!r} trained {cfg.task!r}")
-    states = record_states(
-        cfg.task_config(), args.episodes, tuple(args.steps), seed=args.seed, controller=policy_controller(policy)
-    )
+    try:
+        states = record_policy_states(args.run_dir, args.checkpoint, args.episodes, tuple(args.steps), seed=args.seed,
+                                      direction_weights=args.direction_weights)  # fmt: skip
+    except ValueError as err:
+        parser.error(str(err))
     path = save_states(args.out, states)
     per_step = np.bincount(states["step"] - args.steps[0], minlength=args.steps[1] - args.steps[0])
     print(f"{len(states['step'])} states of {args.episodes} episodes written to {path} "

@@ -39,6 +39,7 @@ import json
 import pathlib
 import shlex
 import sys
+from typing import Any
 
 from ogmp.cli.argtypes import positive_float, positive_int
 from ogmp.cli.presets import PRESETS
@@ -174,6 +175,20 @@ def _own_settings(args: argparse.Namespace, own: list[int]) -> dict:
             "seed": args.own_states_seed}  # fmt: skip
 
 
+#: the settings that apply stage by stage: a resume may change them for the stages not started yet
+_STAGEWISE = ("stage_flags", "own_states")
+
+
+def _stage_setting(key: str, value: Any, k: int) -> Any:
+    """What the lineage setting ``key`` (its recorded ``value``; ``None`` in a record from before the field)
+    asks of stage ``k``: its own flags, or the own-states recording it starts from (``None`` if none)."""
+    if key == "stage_flags":
+        return (value or {}).get(str(k))
+    if not value or k not in value["stages"]:  # own_states
+        return None
+    return {name: v for name, v in value.items() if name != "stages"}
+
+
 def _settings(
     args: argparse.Namespace, flags: list[str], metric: str, stage_flags: dict[int, list[str]], own: list[int]
 ) -> dict:
@@ -245,16 +260,13 @@ def _record_own_states(args: argparse.Namespace, k: int, chosen: str) -> dict:
     """Fly the ``chosen`` checkpoint's test flips and write their states for stage ``k``: what was recorded."""
     import time
 
-    from ogmp.train import load_policy
-    from ogmp.train.open_loop import record_states, save_states
-    from ogmp.train.rollout import policy_controller
+    from ogmp.train.open_loop import record_policy_states, save_states
 
     started = time.monotonic()
     path = pathlib.Path(chosen)
-    policy, _, cfg = load_policy(path.parent, checkpoint=path.name, num_envs=1)
     seed = args.own_states_seed + k
-    states = record_states(cfg.task_config(), args.own_states_episodes, tuple(args.own_states_steps), seed=seed,
-                           controller=policy_controller(policy))  # fmt: skip
+    states = record_policy_states(path.parent, path.name, args.own_states_episodes, tuple(args.own_states_steps),
+                                  seed=seed)  # fmt: skip
     save_states(_states_path(args, k), states)
     return {"path": str(_states_path(args, k)), "checkpoint": chosen, "seed": seed, "states": len(states["step"]),
             "seconds": round(time.monotonic() - started, 1)}  # fmt: skip
@@ -279,19 +291,14 @@ def _run(
             recorded = record["settings"].get(key)
             if key == "budgets" and recorded == value[: len(recorded)]:
                 continue  # the same stages, perhaps with more after them
-            if key == "stage_flags":  # a record from before the field: no stage had flags of its own
+            if key in _STAGEWISE:  # the started stages alike; a stage not started yet may change
                 started = range(1, len(record["stages"]) + 1)
                 recorded, value = (
-                    {k: v for k, v in (recorded or {}).items() if int(k) in started},
-                    {k: v for k, v in value.items() if int(k) in started},
-                )  # a stage not started yet may get flags of its own
-            if key == "own_states":  # a record from before the field: no stage started from its own states
-                started = set(range(1, len(record["stages"]) + 1))
-                recorded = recorded or {**value, "stages": []}
-                if set(recorded["stages"]) & started == set(value["stages"]) & started and (
-                    not set(value["stages"]) & started or {**recorded, "stages": []} == {**value, "stages": []}
-                ):
-                    continue  # the started stages alike; a stage not started yet may start from its own states
+                    {str(k): v for k in started if (v := _stage_setting(key, setting, k)) is not None}
+                    for setting in (recorded, value)
+                )  # what each started stage was asked
+                if recorded == value:
+                    continue
             if recorded != value:
                 raise ValueError(
                     f"--run-dir: {str(args.run_dir)!r} holds a lineage with {key} {recorded!r}, not {value!r}; "

@@ -107,16 +107,17 @@ class DiveTask(Task):
         low, high = config.platform_heights
         step = config.platform_height_step
         weights = config.platform_height_weights
-        if weights is not None and "height" not in options:  # a bin by its weight, then a height within it
-            k = int(rng.choice(len(weights), p=np.asarray(weights) / sum(weights)))
+        if "height" not in options and (weights is not None or step > 0):
+            # a bin by its weight (one bin without weights), then a height within it: on the grid low,
+            # low + step, ... <= high (to 1e-9) where a step is set, else uniform
+            bins = 1 if weights is None else len(weights)
+            k = 0 if weights is None else int(rng.choice(bins, p=np.asarray(weights) / sum(weights)))
             if step > 0:
-                grid = platform_bin_grid((low, high), step, len(weights), k)
+                grid = platform_bin_grid((low, high), step, bins, k)
                 height = round(low + step * int(grid[rng.integers(len(grid))]), 9)
             else:
-                span = (high - low) / len(weights)
+                span = (high - low) / bins
                 height = float(rng.uniform(low + span * k, low + span * (k + 1)))
-        elif step > 0 and "height" not in options:  # on the grid low, low + step, ... <= high (to 1e-9)
-            height = round(low + step * int(rng.integers(math.floor((high - low) / step + 1e-9) + 1)), 9)
         else:  # (the uniform draw is made even beside an option, as it always was: the streams stay the same)
             height = float(options.get("height", rng.uniform(low, high)))
         direction = options.get("direction")

@@ -65,7 +65,8 @@ from ogmp.io import write_atomic
 from ogmp.oracles import FLIP_DIRECTIONS
 from ogmp.oracles.terrain import APPROACH, LANDING_MARGIN
 from ogmp.tasks.parkour import case_track
-from ogmp.train.rollout import Controller
+from ogmp.train.rollout import Controller, policy_controller
+from ogmp.train.trainer import load_policy
 
 Array = NDArray[np.float64]
 
@@ -434,6 +435,7 @@ def refine_prior(
     search: PriorSearch | None = None,
     *,
     mirror_right: bool = True,
+    directions: Sequence[str] | None = None,
     progress: Callable[[str, float, SearchResult], None] | None = None,
 ) -> tuple[OpenLoopPrior, dict[tuple[str, float], SearchResult]]:
     """``prior`` on a denser height grid: every height of ``heights`` [m] that its grid lacks is searched,
@@ -442,8 +444,10 @@ def refine_prior(
     prior's own heights keep their knots, which a policy trained on it relies on. With ``mirror_right``
     (and the prior holding ``left``) the right flip's new knots are the left's mirrored. (Interpolated
     between grid heights 0.25 m apart, the shipped dive prior's take-off left with up to 0.93 N·m·s of
-    angular-momentum error, against 0.005-0.11 at its grid heights.) Returns the refined prior and each new
-    height's search result."""
+    angular-momentum error, against 0.005-0.11 at its grid heights.) ``directions`` (by default all the
+    prior's) are those searched; another direction's knots at a new height are its interpolation there, so
+    that it runs exactly as before (the right flip searched only through the left one when mirrored).
+    Returns the refined prior and each new height's search result."""
     search = search or PriorSearch()
     if search.knot_steps != prior.knot_steps or search.n_knots != prior.knots.shape[2]:
         raise ValueError(
@@ -453,8 +457,12 @@ def refine_prior(
     added = sorted({float(h) for h in heights if not np.any(np.isclose(prior.heights, h, atol=1e-9))})
     if any(not (math.isfinite(h) and h > 0) for h in added):
         raise ValueError(f"heights: expected positive platform heights [m], got {list(heights)!r}")
-    mirrored = mirror_right and "left" in prior.directions and "right" in prior.directions
-    searched = [d for d in prior.directions if not (mirrored and d == "right")]
+    wanted = list(prior.directions) if directions is None else [str(d) for d in directions]
+    unknown = sorted(set(wanted) - set(prior.directions))
+    if unknown or not wanted:
+        raise ValueError(f"directions: expected some of the prior's {list(prior.directions)}, got {wanted!r}")
+    mirrored = mirror_right and "left" in wanted and "right" in prior.directions
+    searched = [d for d in prior.directions if d in wanted and not (mirrored and d == "right")]
     results: dict[tuple[str, float], SearchResult] = {}
     for direction in searched:
         for h in added:
@@ -472,9 +480,11 @@ def refine_prior(
                 knots[a, b] = prior.knots[a, int(np.argmin(np.abs(prior.heights - h)))]
             elif direction in searched:
                 knots[a, b] = results[(direction, h)].knots
-            else:
+            elif mirrored and direction == "right":
                 assert mirror is not None
                 knots[a, b] = mirror.actions(results[("left", h)].knots)
+            else:  # not searched: as the env interpolated it
+                knots[a, b] = prior.knots_at(direction, h)
     return OpenLoopPrior(prior.directions, np.array(grid), prior.knot_steps, knots, prior.trigger), results
 
 
@@ -610,22 +620,28 @@ def record_states(
     *,
     seed: int = 0,
     controller: Callable[[NDArray[np.float32]], NDArray[Any]] | None = None,
+    direction_weights: Sequence[float] | None = None,
 ) -> dict[str, NDArray[Any]]:
     """States of the zero action (on ``config``'s action offset and prior), or of ``controller`` (the
     test env's observations ``(n_episodes, obs)`` in, actions ``(n_episodes, nu)`` out, e.g.
     :func:`ogmp.train.rollout.policy_controller` of a trained policy: the landings its own flights lead to),
-    from the true start in the test scene: ``n_episodes`` variants (the directions in turn, heights uniform
-    over ``config.platform_heights`` drawn with ``seed``), every state at control steps ``low <= t < high``
-    before a fall. Returns the arrays of ``TaskConfig.rsi_states``: ``height``, ``direction``, ``step``,
-    ``qpos``, ``qvel``, ``turn``."""
+    from the true start in the test scene: ``n_episodes`` variants (the directions in turn, or with
+    ``direction_weights`` (one non-negative weight per direction of ``FLIP_DIRECTIONS``) episodes in
+    proportion to them, :func:`direction_counts`; heights uniform over ``config.platform_heights`` drawn with
+    ``seed``), every state at control steps ``low <= t < high`` before a fall. Returns the arrays of
+    ``TaskConfig.rsi_states``: ``height``, ``direction``, ``step``, ``qpos``, ``qvel``, ``turn``."""
     low, high = steps
     if not (isinstance(n_episodes, int) and n_episodes >= 1):
         raise ValueError(f"n_episodes: must be a positive integer, got {n_episodes!r}")
     if not (0 <= low < high):
         raise ValueError(f"steps: expected (low, high) control steps with 0 <= low < high, got {steps!r}")
+    if direction_weights is None:
+        directions = [FLIP_DIRECTIONS[k % len(FLIP_DIRECTIONS)] for k in range(n_episodes)]
+    else:
+        counts = direction_counts(n_episodes, direction_weights)
+        directions = [name for name, count in zip(FLIP_DIRECTIONS, counts, strict=True) for _ in range(count)]
     core = TaskCore(config.as_test(), n_episodes)  # each world's height is given at its reset
     rng = np.random.default_rng(seed)
-    directions = [FLIP_DIRECTIONS[k % len(FLIP_DIRECTIONS)] for k in range(n_episodes)]
     heights = rng.uniform(*config.platform_heights, size=n_episodes)
     for i in range(n_episodes):
         core.reset_world(i, seed=0, options={"height": float(heights[i]), "direction": directions[i]})
@@ -651,6 +667,44 @@ def record_states(
     if not rows["step"]:
         raise ValueError(f"steps: every episode fell before step {low}; nothing recorded")
     return {k: np.array(v) for k, v in rows.items()}
+
+
+def direction_counts(n_episodes: int, weights: Sequence[float]) -> list[int]:
+    """``n_episodes`` shared among ``FLIP_DIRECTIONS`` in proportion to ``weights`` (one non-negative,
+    finite weight per direction, not all zero), by largest remainder (ties to the earlier direction): the
+    counts sum to ``n_episodes`` and each is within one of its exact share."""
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (len(FLIP_DIRECTIONS),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError(
+            f"direction_weights: expected {len(FLIP_DIRECTIONS)} non-negative finite weights "
+            f"({', '.join(FLIP_DIRECTIONS)}), not all zero, got {list(weights)!r}"
+        )
+    share = n_episodes * w / w.sum()
+    counts = np.floor(share).astype(int)
+    left = n_episodes - int(counts.sum())
+    order = sorted(range(len(w)), key=lambda d: (-(share[d] - counts[d]), d))
+    for d in order[:left]:
+        counts[d] += 1
+    return [int(c) for c in counts]
+
+
+def record_policy_states(
+    run_dir: str | os.PathLike,
+    checkpoint: str,
+    n_episodes: int,
+    steps: tuple[int, int],
+    *,
+    seed: int = 0,
+    direction_weights: Sequence[float] | None = None,
+) -> dict[str, NDArray[Any]]:
+    """:func:`record_states` with a trained dive policy (``run_dir``'s ``checkpoint``) as the controller,
+    in its run's own task configuration: the states its own test flights pass through. ``ValueError``
+    naming ``run_dir`` if the run trained another task."""
+    policy, _, cfg = load_policy(run_dir, checkpoint=checkpoint, num_envs=1)
+    if cfg.task != "dive":
+        raise ValueError(f"run_dir: a dive run is needed, {str(run_dir)!r} trained {cfg.task!r}")
+    return record_states(cfg.task_config(), n_episodes, steps, seed=seed, controller=policy_controller(policy),
+                         direction_weights=direction_weights)  # fmt: skip
 
 
 def save_states(path: str | os.PathLike, states: dict[str, NDArray[Any]]) -> pathlib.Path:

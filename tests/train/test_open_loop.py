@@ -465,6 +465,36 @@ def test_refining_a_prior_adds_searched_heights_and_keeps_its_own(prior_file):
         refine_prior(config, prior, [1.2], PriorSearch(knot_steps=3, span=6))
 
 
+def test_refining_some_directions_leaves_the_others_as_they_ran(prior_file):
+    """``refine_prior(directions=...)``: only those are searched; another direction's knots at a new height
+    are its old interpolation (the midpoint of its neighbours', computed here), so it runs as before; with
+    the left flip searched the right one is its mirror; a direction the prior lacks is refused by name."""
+    search = PriorSearch(samples=3, elites=1, iterations=2, knot_steps=5, span=5, rollout_steps=6, n_heights=1)
+    config = TaskConfig.dive(action_offset="reference")
+    nu = TaskCore(config.as_test(), 1).sim.nu
+    rng = np.random.default_rng(5)
+    prior = OpenLoopPrior(("back", "left", "right"), np.array([1.0, 1.4]), 5, 0.2 * rng.normal(size=(3, 2, 2, nu)))
+    midpoints = 0.5 * (prior.knots[:, 0] + prior.knots[:, 1])
+    seen: list[tuple[str, float]] = []
+    refined, results = refine_prior(
+        config, prior, [1.2], search, directions=["back"], progress=lambda d, h, r: seen.append((d, h))
+    )
+    assert seen == [("back", 1.2)] and set(results) == {("back", 1.2)}
+    np.testing.assert_array_equal(refined.knots[0, 1], results[("back", 1.2)].knots)
+    np.testing.assert_allclose(refined.knots[1:, 1], midpoints[1:], atol=1e-12)
+    np.testing.assert_array_equal(refined.knots[:, [0, 2]], prior.knots)
+    seen.clear()
+    refined, results = refine_prior(
+        config, prior, [1.2], search, directions=["left"], progress=lambda d, h, r: seen.append((d, h))
+    )
+    assert seen == [("left", 1.2)]
+    mirror = mirror_map(TaskCore(config.as_test(), 1))
+    np.testing.assert_array_equal(refined.knots[2, 1], mirror.actions(results[("left", 1.2)].knots))
+    np.testing.assert_allclose(refined.knots[0, 1], midpoints[0], atol=1e-12)
+    with pytest.raises(ValueError, match="directions"):
+        refine_prior(config, prior, [1.2], search, directions=["front"])
+
+
 @pytest.fixture(scope="module")
 def jump_prior_file(tmp_path_factory):
     nu = TaskCore(TaskConfig.parkour().as_test(), 1).sim.nu
@@ -638,3 +668,52 @@ def test_states_recorded_under_a_controller_are_its_rollouts(prior_file):
         np.testing.assert_array_equal(base[key], same[key])
     bent = record_states(config, 2, (5, 8), seed=1, controller=lambda obs: np.full((obs.shape[0], nu), 0.2))
     assert not np.allclose(bent["qpos"], base["qpos"])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(1, 400),
+    weights=st.lists(st.floats(0.0, 10.0), min_size=4, max_size=4).filter(lambda w: sum(w) > 0.01),
+)
+def test_direction_counts_share_the_episodes_in_proportion(n, weights):
+    """Largest remainder: the counts sum to ``n``, each is within one of its exact share, a zero weight
+    gets none, and a larger weight never gets fewer episodes than a smaller one."""
+    from ogmp.train.open_loop import direction_counts
+
+    counts = direction_counts(n, weights)
+    share = n * np.array(weights) / sum(weights)
+    assert sum(counts) == n
+    assert all(abs(c - s) < 1.0 for c, s in zip(counts, share, strict=True))
+    assert all(c == 0 for c, w in zip(counts, weights, strict=True) if w == 0)
+    for a in range(4):
+        for b in range(4):
+            if weights[a] > weights[b]:
+                assert counts[a] >= counts[b]
+
+
+def test_direction_counts_refuse_bad_weights_by_name():
+    from ogmp.train.open_loop import direction_counts
+
+    for bad in ([1, 1, 1], [0, 0, 0, 0], [1, -1, 1, 1], [1, float("nan"), 1, 1]):
+        with pytest.raises(ValueError, match="direction_weights"):
+            direction_counts(8, bad)
+
+
+def test_weighted_recordings_fly_each_direction_in_proportion(prior_file):
+    """``record_states(direction_weights=...)``: 3 : 1 : 0 : 0 of 8 episodes fly six front flips and two back
+    ones (every episode alive at the first recorded step), and each recorded state is the one the same
+    variant's zero-action episode passes through (an unweighted recording of the same heights)."""
+    from ogmp.train.open_loop import record_states
+
+    config = TaskConfig.dive(action_offset="reference", platform_heights=(1.2, 1.3))
+    low = 3
+    states = record_states(config, 8, (low, low + 2), seed=4, direction_weights=[3, 1, 0, 0])
+    first = states["step"] == low
+    assert sorted(states["direction"][first].tolist()) == ["back"] * 2 + ["front"] * 6
+    # independently: each front world's state at that step from its own reset and zero actions
+    core = TaskCore(config.as_test(), 1)
+    for j in np.flatnonzero(first & (states["direction"] == "front"))[:2]:
+        core.reset_world(0, seed=0, options={"height": float(states["height"][j]), "direction": "front"})
+        for _ in range(low):
+            core.step(np.zeros((1, core.sim.nu)))
+        np.testing.assert_allclose(states["qpos"][j], core.sim.state[0, core.sim.qpos_columns], atol=1e-9)
