@@ -6,6 +6,7 @@
     python examples/open_loop_prior.py --objective takeoff --run-dir RUN --span 12 --out out/takeoff.npz
     python examples/open_loop_prior.py --objective takeoff --run-dir RUN --span 12 --refine out/takeoff.npz \
         --heights 1.125 1.375 1.625 --out out/takeoff_dense.npz    # the grid made denser
+                                                                    # (--directions front: that one only)
 
 For every direction searched (a right flip is the left one mirrored) and every grid height, the cross-entropy
 search rolls candidates out in MuJoCo in the test scene (the config's oracle, ``--action-offset reference``

@@ -297,8 +297,6 @@ def _run(
                     {str(k): v for k in started if (v := _stage_setting(key, setting, k)) is not None}
                     for setting in (recorded, value)
                 )  # what each started stage was asked
-                if recorded == value:
-                    continue
             if recorded != value:
                 raise ValueError(
                     f"--run-dir: {str(args.run_dir)!r} holds a lineage with {key} {recorded!r}, not {value!r}; "
