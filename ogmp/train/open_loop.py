@@ -76,10 +76,12 @@ __all__ = [
     "SearchResult",
     "build_arrival_prior",
     "build_prior",
+    "direction_counts",
     "optimise_open_loop",
     "prior_from_episodes",
     "record_arrivals",
     "record_episode_states",
+    "record_policy_states",
     "record_states",
     "refine_prior",
     "rollout_scores",
@@ -673,6 +675,8 @@ def direction_counts(n_episodes: int, weights: Sequence[float]) -> list[int]:
     """``n_episodes`` shared among ``FLIP_DIRECTIONS`` in proportion to ``weights`` (one non-negative,
     finite weight per direction, not all zero), by largest remainder (ties to the earlier direction): the
     counts sum to ``n_episodes`` and each is within one of its exact share."""
+    if not (isinstance(n_episodes, int | np.integer) and not isinstance(n_episodes, bool) and n_episodes >= 0):
+        raise ValueError(f"n_episodes: must be a non-negative integer, got {n_episodes!r}")
     w = np.asarray(weights, dtype=float)
     if w.shape != (len(FLIP_DIRECTIONS),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
         raise ValueError(
