@@ -1,15 +1,21 @@
-"""Record a trained dive policy's own states around its landings, for RSI from them (``--rsi-states``).
+"""Record a trained policy's own states (a dive's around its landings, parkour's along its test tracks), for
+RSI from them (``--rsi-states``).
 
     python examples/record_policy_states.py RUN [--checkpoint last.pt] --episodes 128 --steps 25 45 \\
         --out states.npz
     ogmp-train ... --init-from RUN/last.pt --rsi 0.8 --rsi-states states.npz ...
 
-The policy flies its test flips from the true start (directions in turn, or in proportion to
+Dive: the policy flies its test flips from the true start (directions in turn, or in proportion to
 ``--direction-weights FRONT BACK LEFT RIGHT``; platform heights uniform over the
 run's range, drawn with ``--seed``) and every state at control steps ``LOW <= t < HIGH`` before a fall is
 kept (``ogmp.train.open_loop.record_states`` with the policy as its controller). A dive's touchdown comes at
 steps 29-35 (1.0-1.75 m), so ``--steps 25 45`` covers the last flight steps and the catch: the states the
 test's landings start from, which the reference's samples (``--rsi-window``) only approximate.
+
+Parkour: the policy runs ``--episodes`` test tracks (world ``i`` seeded ``--seed`` + i) and every
+``--stride``-th state at steps ``LOW <= t < HIGH`` before the episode ends is kept with its track
+(``record_track_states``): an RSI episode then re-plans from that state on that track, so that the hops
+after the first are practised from where the policy's own landings leave it.
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ def main() -> None:
         metavar=("FRONT", "BACK", "LEFT", "RIGHT"),
         help="episodes per direction in proportion to these (default: the directions in turn)",
     )
+    parser.add_argument("--stride", type=int, default=1, help="parkour: keep every STRIDE-th step (default 1)")
     parser.add_argument("--out", required=True, help="the .npz to write")
     args = parser.parse_args()
     if args.episodes < 1:
@@ -48,11 +55,11 @@ def main() -> None:
     started = time.monotonic()
     try:
         states = record_policy_states(args.run_dir, args.checkpoint, args.episodes, tuple(args.steps), seed=args.seed,
-                                      direction_weights=args.direction_weights)  # fmt: skip
+                                      direction_weights=args.direction_weights, stride=args.stride)  # fmt: skip
     except ValueError as err:
         parser.error(str(err))
     path = save_states(args.out, states)
-    per_step = np.bincount(states["step"] - args.steps[0], minlength=args.steps[1] - args.steps[0])
+    per_step = np.bincount((states["step"] - args.steps[0]) // args.stride)
     print(f"{len(states['step'])} states of {args.episodes} episodes written to {path} "
           f"({time.monotonic() - started:.1f} s); alive per step: {per_step.tolist()}")  # fmt: skip
 

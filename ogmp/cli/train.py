@@ -107,7 +107,8 @@ def build_parser(
     )  # fmt: skip
     parser.add_argument(
         "--rsi-states", default=None, metavar="FILE",
-        help="dive: RSI episodes start at recorded robot states (.npz of ogmp.train.open_loop.record_states)",
+        help="RSI episodes start at recorded robot states (.npz of examples/record_policy_states.py: a dive's "
+        "around its landings, parkour's on their tracks)",
     )  # fmt: skip
     parser.add_argument(
         "--alpha-fit",
@@ -342,6 +343,11 @@ def build_parser(
         "(the test env keeps the paper's 1 m/s)",
     )  # fmt: skip
     parser.add_argument(
+        "--lag-limit", type=positive_float, default=None, metavar="M",
+        help="parkour: a training episode also ends when the base is more than M metres behind its reference "
+        "along the track, within --transition-grace too (default: Eq. 12 alone)",
+    )  # fmt: skip
+    parser.add_argument(
         "--track", nargs="+", default=[], metavar="FIELD=VALUE", type=track_item,
         help="parkour curriculum: the training env's tracks drawn with these Track.random options, e.g. "
         "kinds=flat or kinds=flat,block block_height=0.1,0.2 (the test env keeps the paper's tracks)",
@@ -433,6 +439,7 @@ def config_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser):
         env_overrides={
             **dict(args.reward),
             **({} if args.pace_speeds is None else {"pace_speeds": tuple(args.pace_speeds)}),
+            **({} if args.lag_limit is None else {"lag_limit": args.lag_limit}),
             **({} if args.platform_height_step is None else {"platform_height_step": args.platform_height_step}),
             **(
                 {}

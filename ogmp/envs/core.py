@@ -216,13 +216,17 @@ class TaskConfig:
     ``transition_grace`` after the take-off a robot that never jumped would otherwise go on to a settle
     re-planned where it stands, and earn it).
 
-    ``rsi_states`` (dive, training env only): the path of recorded robot states (an ``.npz`` of
+    ``rsi_states`` (dive and parkour, training env only): the path of recorded robot states (an ``.npz`` of
     :func:`ogmp.train.open_loop.record_states`: per record the platform ``height`` and ``direction``, the
     control ``step`` since the true start, MuJoCo's ``qpos`` and ``qvel`` and the ``turn`` made so far). An
     RSI episode (``rsi_fraction``) then starts at a record drawn uniformly, on its variant: the whole robot
     in that state, the reference (and an ``action_prior``) continuing from that step, so that a landing is
     practised from the states a take-off actually produces rather than from the reference's (no reference
-    sample is drawn then, and ``rsi_reuse`` does not apply).
+    sample is drawn then, and ``rsi_reuse`` does not apply). Parkour (training env only): an ``.npz`` of
+    :func:`ogmp.train.open_loop.record_track_states` (per record the ``step``, ``qpos``, ``qvel`` and its
+    track, :func:`ogmp.tasks.parkour.track_record`); an RSI episode then starts in that state on that
+    track and re-plans from it, as the test env does there: the hops after the first are practised from
+    where the policy's own landings leave it.
     """
 
     task: str = "dive"
@@ -303,6 +307,11 @@ class TaskConfig:
     stance_air_penalty: float = 0.0
     # episode end (Eq. 12) in training: a reward below this, or ‖x − x_ref‖_W > ρ
     min_reward: float = 0.5
+    # parkour, training env only: an episode also ends when the base is more than this [m] behind its
+    # reference sample along the track (x), within transition_grace too (None, the paper's: Eq. 12 alone;
+    # with a grace window over a hop's take-off and touchdown a robot that stands before a block is never
+    # more than ρ off for long enough to end, and learns to stand)
+    lag_limit: float | None = None
     # a dive has landed when the trunk is tilted less than this [deg] on the ground below the platform
     landed_tilt: float = 30.0
     # a landed dive is a flip when the base turned 2π ± this [rad] about the commanded axis over the episode
@@ -395,6 +404,11 @@ class TaskConfig:
             raise ValueError(f"encoder: no mode encoder file (ogmp-encoder's encoder.pt) at {self.encoder!r}")
         if self.robot_file is not None and not pathlib.Path(self.robot_file).is_file():
             raise ValueError(f"robot_file: no MJCF file at {self.robot_file!r}")
+        lag = self.lag_limit
+        if lag is not None and not (isinstance(lag, int | float) and not isinstance(lag, bool) and 0 < lag < math.inf):
+            raise ValueError(f"lag_limit: expected a positive finite distance [m] or None, got {lag!r}")
+        if lag is not None and self.task != "parkour":
+            raise ValueError(f"lag_limit: a parkour option (the lag along its track), got task {self.task!r}")
         if not math.isfinite(self.min_reward):
             raise ValueError(f"min_reward: must be finite, got {self.min_reward!r}")
         heights = _number_pair(self.platform_heights)
@@ -479,8 +493,8 @@ class TaskConfig:
         if self.action_offset not in ACTION_OFFSETS:
             raise ValueError(f"action_offset: expected one of {ACTION_OFFSETS}, got {self.action_offset!r}")
         if self.rsi_states is not None:
-            if self.task != "dive":
-                raise ValueError(f"rsi_states: recorded states are a dive's; task is {self.task!r}")
+            if not get_task(self.task).record_keys:
+                raise ValueError(f"rsi_states: the {self.task} task takes no recorded states")
             if not pathlib.Path(self.rsi_states).is_file():
                 raise ValueError(f"rsi_states: no file of recorded states at {self.rsi_states!r}")
         if not isinstance(self.end_on_platform, bool) or (self.end_on_platform and self.task != "dive"):
@@ -531,11 +545,12 @@ def _check_track_options(name: str, options: dict[str, Any]) -> None:
         raise ValueError(f"{name}: these track options draw no track ({err}): {options!r}") from err
 
 
-def _load_states(path: str, sim: BatchedSim) -> dict[str, Any]:
-    """The recorded states of ``TaskConfig.rsi_states``; ``ValueError`` naming the file if malformed."""
+def _load_states(path: str, sim: BatchedSim, variant_keys: tuple[str, ...]) -> dict[str, Any]:
+    """The recorded states of ``TaskConfig.rsi_states`` (``step``, ``qpos``, ``qvel`` and the task's
+    ``variant_keys``, :attr:`~ogmp.tasks.Task.record_keys`); ``ValueError`` naming the file if malformed."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            states = {key: data[key] for key in ("height", "direction", "step", "qpos", "qvel", "turn")}
+            states = {key: data[key] for key in ("step", "qpos", "qvel", *variant_keys)}
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"rsi_states: cannot read recorded states from {path!r}: {exc}") from exc
     n = len(states["step"])
@@ -644,7 +659,9 @@ class TaskCore:
                 f"action_prior: the prior has {self.prior.n_actions} joint targets, the robot {self.sim.nu}"
             )
         span = 0 if self.prior is None else self.prior.span
-        self._rsi_records = None if config.rsi_states is None else _load_states(config.rsi_states, self.sim)
+        self._rsi_records = None
+        if config.rsi_states is not None:
+            self._rsi_records = _load_states(config.rsi_states, self.sim, self.task.record_keys)
         self._prior_actions = np.zeros((N, span + 1, self.sim.nu))
         self._prior_origin = np.zeros(N, dtype=np.int64)
         self._prior_active = np.zeros(N, dtype=bool)  # the world runs a prior sequence (a variant it holds)
@@ -678,11 +695,10 @@ class TaskCore:
         if record is None and self._rsi_records is not None and not cfg.test and not options:
             if world.rng.random() < cfg.rsi_fraction:
                 record = int(world.rng.integers(len(self._rsi_records["step"])))
-        if record is not None:  # on its variant
+        if record is not None:  # on its variant (and, where the task re-plans from it, in its state)
             assert self._rsi_records is not None
             record = int(record)
-            options = {"height": float(self._rsi_records["height"][record]),
-                       "direction": str(self._rsi_records["direction"][record])}  # fmt: skip
+            options = self.task.record_options(self._rsi_records, record)
         # with rsi_reuse, an unconstrained reset (no option given) flips the RSI coin before the draw
         # (recorded states, if any, replace the reference's samples: no reuse then)
         rsi_first = cfg.rsi_reuse > 0 and not cfg.test and cfg.rsi_fraction > 0 and not options
@@ -737,7 +753,8 @@ class TaskCore:
             scale = options.get("momentum_scale")
             self._start_on_reference(i, int(j), None if scale is None else float(scale))
         elif record is not None:
-            self._start_on_record(i, record)
+            if "qpos" not in options:  # else the record's state is the start, its reference queried there
+                self._start_on_record(i, record)
         else:
             if not rsi_first:  # the coin after the draw (rsi_reuse 0)
                 rsi_now = self._rsi_records is None and not cfg.test and cfg.rsi_fraction > 0 and "qpos" not in options
@@ -1297,7 +1314,8 @@ class TaskCore:
 
     def terminated(self, rewards: Array, terms: dict[str, Array]) -> NDArray[np.bool_]:
         """Eq. 12 in training: reward < ``min_reward`` or ‖x − x_ref‖_W > ρ (within ``transition_grace`` of a
-        planned contact change, a fall only), and a fall at any time (with the paper's bounds a fall breaks
+        planned contact change, a fall only), a lag behind the reference over ``lag_limit`` (parkour, if set)
+        and a fall at any time (with the paper's bounds a fall breaks
         Eq. 12 anyway; with them relaxed, ``min_reward`` −100 and ρ 100, training ends at falls as the test
         does); in the test environment a fall only."""
         fall = terms["fall_clearance"] < self.config.fall_height
@@ -1305,6 +1323,10 @@ class TaskCore:
             return fall
         tracking = rewards - terms["upright"] if "upright" in terms else rewards  # Eq. 12 sees Eq. 11's reward
         eq12 = fall | (tracking < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
+        if self.config.lag_limit is not None:  # behind the reference along the track, grace or not
+            ref_x = self._ref_position[self._rows, self._ref_samples(self._rows), 0]
+            fall = fall | (ref_x - self.sim.state[:, self.sim.qpos_columns][:, 0] > self.config.lag_limit)
+            eq12 = eq12 | fall
         if self.config.transition_grace == (0, 0):
             return eq12
         grace = self._ref_grace[self._rows, self._ref_samples(self._rows)]

@@ -96,6 +96,9 @@ class Task(ABC):
     observations: ClassVar[tuple[str, ...]]
     max_boxes: ClassVar[int]
     reset_options: ClassVar[tuple[str, ...]] = ()
+    #: the arrays a file of recorded states (``TaskConfig.rsi_states``) holds for each record's variant,
+    #: beside ``step``, ``qpos`` and ``qvel`` (empty: the task takes no recorded states)
+    record_keys: ClassVar[tuple[str, ...]] = ()
 
     def config_defaults(self) -> dict[str, Any]:
         """The task's training-environment settings (``TaskConfig`` fields)."""
@@ -118,6 +121,13 @@ class Task(ABC):
     @abstractmethod
     def draw_variant(self, rng: np.random.Generator, config: Any, options: Mapping[str, Any]) -> Any:
         """The episode's task variant: from ``options`` where given, else drawn from ``rng``."""
+
+    def record_options(self, records: Mapping[str, Any], k: int) -> dict[str, Any]:
+        """The reset options that start an episode at record ``k`` of ``records`` (the arrays of
+        :attr:`record_keys`, ``step``, ``qpos``, ``qvel``): its variant, and the robot's state where the
+        task re-plans from it (then the env queries the oracle from that state instead of continuing the
+        first reference from the record's step). ``ValueError`` for a task that takes no records."""
+        raise ValueError(f"rsi_states: the {self.name} task takes no recorded states")
 
     @abstractmethod
     def scene_boxes(self, variant: Any, config: Any) -> tuple[Array, float]:

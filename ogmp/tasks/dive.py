@@ -76,6 +76,12 @@ class DiveTask(Task):
     observations: ClassVar[tuple[str, ...]] = ("clock", "mode")
     max_boxes: ClassVar[int] = 2
     reset_options: ClassVar[tuple[str, ...]] = ("height", "direction")
+    record_keys: ClassVar[tuple[str, ...]] = ("height", "direction", "turn")
+
+    def record_options(self, records: Mapping[str, Any], k: int) -> dict[str, Any]:
+        """Record ``k``'s platform (its ``height`` [m] and ``direction``); the env puts the robot in the
+        record's state and continues the flip's first reference from the record's ``step``."""
+        return {"height": float(records["height"][k]), "direction": str(records["direction"][k])}
 
     def test_overrides(self) -> dict[str, Any]:
         """The test env's platforms are the paper's, U[1.0, 1.75] m, and its directions uniform, whatever

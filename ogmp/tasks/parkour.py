@@ -16,7 +16,7 @@ from ogmp.tasks.geometry import track_boxes
 
 Array = NDArray[np.float64]
 
-__all__ = ["ParkourTask", "TrackTerrainBatch", "case_track", "pit_surface"]
+__all__ = ["ParkourTask", "TrackTerrainBatch", "case_track", "pit_surface", "record_track", "track_record"]
 
 
 def pit_surface(variant: Track) -> NDArray[np.float64]:
@@ -75,6 +75,33 @@ class TrackTerrainBatch(TerrainBatch):
         return np.where(inside, np.take_along_axis(values[worlds], np.maximum(element, 0), 1), 0.0)
 
 
+def track_record(tracks: list[Track]) -> dict[str, NDArray[Any]]:
+    """``tracks`` as the arrays of a file of recorded states (:attr:`ParkourTask.record_keys`): each
+    track's ``track_x0 (R,)`` [m] and its elements' ``track_kinds (R, K)`` (``""`` past its last),
+    ``track_lengths (R, K)`` and ``track_heights (R, K)`` [m] (0 past its last), K its longest."""
+    k = max((len(t.elements) for t in tracks), default=0)
+    kinds = np.full((len(tracks), k), "", dtype="<U5")
+    lengths, heights = np.zeros((len(tracks), k)), np.zeros((len(tracks), k))
+    for r, track in enumerate(tracks):
+        n = len(track.elements)
+        kinds[r, :n] = [e.kind for e in track.elements]
+        lengths[r, :n] = [e.length for e in track.elements]
+        heights[r, :n] = [e.height for e in track.elements]
+    x0 = np.array([t.x0 for t in tracks], dtype=float)
+    return {"track_x0": x0, "track_kinds": kinds, "track_lengths": lengths, "track_heights": heights}
+
+
+def record_track(records: Mapping[str, Any], k: int) -> Track:
+    """Record ``k``'s track from :func:`track_record`'s arrays (the inverse: the same elements and x0)."""
+    kinds = [str(kind) for kind in records["track_kinds"][k]]
+    n = kinds.index("") if "" in kinds else len(kinds)
+    elements = tuple(
+        TrackElement(kinds[e], float(records["track_lengths"][k][e]), float(records["track_heights"][k][e]))
+        for e in range(n)
+    )
+    return Track(elements, x0=float(records["track_x0"][k]))
+
+
 def case_track(
     robot: Any, mode: str, params: Mapping[str, Any], landing_margin: float = LANDING_MARGIN
 ) -> Track | None:
@@ -106,6 +133,13 @@ class ParkourTask(Task):
     observations: ClassVar[tuple[str, ...]] = ("clock", "mode", "heightmap")
     max_boxes: ClassVar[int] = 64
     reset_options: ClassVar[tuple[str, ...]] = ("track",)
+    record_keys: ClassVar[tuple[str, ...]] = ("track_x0", "track_kinds", "track_lengths", "track_heights")
+
+    def record_options(self, records: Mapping[str, Any], k: int) -> dict[str, Any]:
+        """Record ``k``'s track (:func:`track_record`'s arrays) and the robot's state in it: the env
+        re-plans from that state on that track, as the test env would where the record was taken."""
+        return {"track": record_track(records, k), "qpos": np.array(records["qpos"][k], dtype=float),
+                "qvel": np.array(records["qvel"][k], dtype=float)}  # fmt: skip
 
     def check_options(self, options: Mapping[str, Any]) -> None:
         if "track" in options and options["track"] is not None and not isinstance(options["track"], Track):

@@ -64,7 +64,7 @@ from ogmp.envs.symmetry import mirror_map
 from ogmp.io import write_atomic
 from ogmp.oracles import FLIP_DIRECTIONS
 from ogmp.oracles.terrain import APPROACH, LANDING_MARGIN
-from ogmp.tasks.parkour import case_track
+from ogmp.tasks.parkour import case_track, track_record
 from ogmp.train.rollout import Controller, policy_controller
 from ogmp.train.trainer import load_policy
 
@@ -83,6 +83,7 @@ __all__ = [
     "record_episode_states",
     "record_policy_states",
     "record_states",
+    "record_track_states",
     "refine_prior",
     "rollout_scores",
     "save_states",
@@ -671,6 +672,56 @@ def record_states(
     return {k: np.array(v) for k, v in rows.items()}
 
 
+def record_track_states(
+    config: TaskConfig,
+    n_episodes: int,
+    steps: tuple[int, int],
+    *,
+    stride: int = 1,
+    seed: int = 0,
+    controller: Callable[[NDArray[np.float32]], NDArray[Any]] | None = None,
+) -> dict[str, NDArray[Any]]:
+    """Parkour's :func:`record_states`: the states of the zero action (on ``config``'s action offset and
+    prior) or of ``controller`` on ``n_episodes`` test tracks (world ``i`` seeded ``seed + i``), every
+    ``stride``-th control step ``low <= t < high`` before the episode ends (a fall, or its track's end).
+    Returns the arrays of ``TaskConfig.rsi_states`` for parkour: ``step``, ``qpos``, ``qvel`` and each
+    state's track (:func:`ogmp.tasks.parkour.track_record`); an RSI episode started at one re-plans from
+    that state on that track, as the test env does there."""
+    low, high = steps
+    if config.task != "parkour":
+        raise ValueError(f"config.task: track states are recorded on parkour tracks, got {config.task!r}")
+    if not (isinstance(n_episodes, int) and not isinstance(n_episodes, bool) and n_episodes >= 1):
+        raise ValueError(f"n_episodes: must be a positive integer, got {n_episodes!r}")
+    if not (0 <= low < high):
+        raise ValueError(f"steps: expected (low, high) control steps with 0 <= low < high, got {steps!r}")
+    if not (isinstance(stride, int) and not isinstance(stride, bool) and stride >= 1):
+        raise ValueError(f"stride: must be a positive integer of control steps, got {stride!r}")
+    core = TaskCore(config.as_test(), n_episodes)
+    for i in range(n_episodes):
+        core.reset_world(i, seed=seed + i)
+    rows: dict[str, list[Any]] = {k: [] for k in ("step", "qpos", "qvel")}
+    tracks: list[Any] = []
+    alive = np.ones(n_episodes, dtype=bool)
+    if controller is not None and hasattr(controller, "reset"):
+        controller.reset(None)  # a recurrent policy's memory
+    observations = core.observations()
+    for t in range(min(high, core.config.episode_steps)):
+        if t >= low and (t - low) % stride == 0:
+            for i in np.flatnonzero(alive):
+                rows["step"].append(t)
+                rows["qpos"].append(core.sim.state[i, core.sim.qpos_columns].copy())
+                rows["qvel"].append(core.sim.state[i, core.sim.qvel_columns].copy())
+                tracks.append(core.worlds[i].variant)
+        actions = np.zeros((n_episodes, core.sim.nu)) if controller is None else controller(observations)
+        observations, _, terminated, truncated, _ = core.step(actions)
+        alive &= ~(terminated | truncated)
+        if not alive.any():
+            break
+    if not rows["step"]:
+        raise ValueError(f"steps: every episode ended before step {low}; nothing recorded")
+    return {**{k: np.array(v) for k, v in rows.items()}, **track_record(tracks)}
+
+
 def direction_counts(n_episodes: int, weights: Sequence[float]) -> list[int]:
     """``n_episodes`` shared among ``FLIP_DIRECTIONS`` in proportion to ``weights`` (one non-negative,
     finite weight per direction, not all zero), by largest remainder (ties to the earlier direction): the
@@ -700,13 +751,20 @@ def record_policy_states(
     *,
     seed: int = 0,
     direction_weights: Sequence[float] | None = None,
+    stride: int = 1,
 ) -> dict[str, NDArray[Any]]:
-    """:func:`record_states` with a trained dive policy (``run_dir``'s ``checkpoint``) as the controller,
-    in its run's own task configuration: the states its own test flights pass through. ``ValueError``
-    naming ``run_dir`` if the run trained another task."""
+    """:func:`record_states` (dive) or :func:`record_track_states` (parkour, every ``stride``-th step)
+    with a trained policy (``run_dir``'s ``checkpoint``) as the controller, in its run's own task
+    configuration: the states its own test episodes pass through. ``ValueError`` naming the argument for
+    a task that records none or ``direction_weights`` beside a parkour run."""
     policy, _, cfg = load_policy(run_dir, checkpoint=checkpoint, num_envs=1)
+    if cfg.task == "parkour":
+        if direction_weights is not None:
+            raise ValueError("direction_weights: a dive's (flip directions); this run trained parkour")
+        return record_track_states(cfg.task_config(), n_episodes, steps, stride=stride, seed=seed,
+                                   controller=policy_controller(policy))  # fmt: skip
     if cfg.task != "dive":
-        raise ValueError(f"run_dir: a dive run is needed, {str(run_dir)!r} trained {cfg.task!r}")
+        raise ValueError(f"run_dir: a dive or parkour run is needed, {str(run_dir)!r} trained {cfg.task!r}")
     return record_states(cfg.task_config(), n_episodes, steps, seed=seed, controller=policy_controller(policy),
                          direction_weights=direction_weights)  # fmt: skip
 

@@ -67,3 +67,37 @@ def test_bad_curriculum_options_are_named(overrides, field):
         TaskConfig.parkour(**overrides)
     with pytest.raises(ValueError, match=field.split("_")[0]):
         TaskConfig.dive(**{field: overrides[field]})
+
+
+def test_the_lag_limit_ends_a_training_episode_that_stands_behind_its_reference():
+    """With Eq. 12 relaxed (ρ and the reward bound out of reach, a grace window over everything) a robot
+    that stands still on a flat track while its pace reference moves on is never ended; with
+    ``lag_limit`` it ends at the first step its base is more than that behind the reference sample (x),
+    computed here from the step's own info. The test env and the dive refuse or ignore it as documented."""
+    relaxed = dict(rho=100.0, min_reward=-100.0, transition_grace=(500, 500), pace_speeds=(1.0, 1.0),
+                   training_track_options={"kinds": ("flat",)})  # fmt: skip
+    ended_at = {}
+    for limit in (None, 0.15):
+        core = TaskCore(TaskConfig.parkour(lag_limit=limit, **relaxed), 1, nthread=0)
+        core.reset_world(0, seed=2)
+        stand = core.nominal_q[7:][None, :]  # joint targets at the nominal pose: the robot stands
+        for t in range(40):
+            _, _, terminated, _, info = core.step(stand)
+            lag = info["ref_position"][0, 0] - core.sim.state[0, core.sim.qpos_columns][0]
+            fell = info["fall_clearance"][0] < core.config.fall_height
+            assert terminated[0] == (fell or (limit is not None and lag > limit)), (limit, t, lag)
+            if terminated[0]:
+                ended_at[limit] = (t, lag)
+                break
+    assert None not in ended_at  # it stood for 40 steps: Eq. 12 relaxed never ends it
+    assert ended_at[0.15][1] > 0.15
+    test = TaskCore(TaskConfig.parkour(lag_limit=0.15, **relaxed).as_test(), 1, nthread=0)
+    test.reset_world(0, seed=2)
+    for _ in range(20):  # the test env ends at falls only
+        _, _, terminated, _, _ = test.step(test.nominal_q[7:][None, :])
+        assert not terminated[0]
+    for bad in (0.0, -1.0, float("inf"), True):
+        with pytest.raises(ValueError, match="lag_limit"):
+            TaskConfig.parkour(lag_limit=bad)
+    with pytest.raises(ValueError, match="lag_limit"):
+        TaskConfig.dive(lag_limit=0.3)

@@ -717,3 +717,59 @@ def test_weighted_recordings_fly_each_direction_in_proportion(prior_file):
         for _ in range(low):
             core.step(np.zeros((1, core.sim.nu)))
         np.testing.assert_allclose(states["qpos"][j], core.sim.state[0, core.sim.qpos_columns], atol=1e-9)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), length=st.floats(1.0, 10.0), x0=st.floats(-1.0, 1.0))
+def test_a_track_record_gives_back_its_tracks(seed, length, x0):
+    """``track_record`` then ``record_track`` is the identity on tracks of different lengths and origins."""
+    from ogmp.oracles import Track
+    from ogmp.tasks.parkour import record_track, track_record
+
+    rng = np.random.default_rng(seed)
+    tracks = [Track(Track.random(rng, length * (k + 1) / 3).elements, x0=x0 + k) for k in range(3)]
+    records = track_record(tracks)
+    assert [record_track(records, k) for k in range(3)] == tracks
+
+
+def test_track_states_start_parkour_rsi_episodes_where_they_were_recorded(tmp_path):
+    """States recorded on parkour test tracks (zero action, every 4th step) restart training episodes in
+    exactly the recorded MuJoCo state on the recorded track, the oracle re-planning from there: the same
+    reference as a test-env world reset by hand in that state on that track (not the true start's
+    reference continued). Each record's track is the test env's track of its world's seed. Bad inputs
+    are named."""
+    from ogmp.tasks.parkour import record_track
+    from ogmp.train.open_loop import record_track_states, save_states
+
+    config = TaskConfig.parkour(action_offset="reference")
+    states = record_track_states(config, 3, (4, 20), stride=4, seed=5)
+    assert set(states["step"]) <= {4, 8, 12, 16} and 4 in states["step"]
+    drawn = TaskCore(config.as_test(), 1)
+    tracks = []
+    for i in range(3):
+        drawn.reset_world(0, seed=5 + i)
+        tracks.append(drawn.worlds[0].variant)
+    assert all(record_track(states, r) in tracks for r in range(len(states["step"])))
+    path = save_states(tmp_path / "track_states.npz", states)
+    core = TaskCore(replace(config, rsi_states=str(path), rsi_fraction=1.0), 1)
+    by_hand = TaskCore(config.as_test(), 1)
+    for seed in range(4):
+        core.reset_world(0, seed=seed)
+        q = core.sim.state[0, core.sim.qpos_columns]
+        match = [r for r in range(len(states["step"])) if np.array_equal(states["qpos"][r], q)]
+        assert len(match) >= 1
+        r = match[0]
+        np.testing.assert_array_equal(core.sim.state[0, core.sim.qvel_columns], states["qvel"][r])
+        assert core.worlds[0].variant == record_track(states, r) and core.ref_starts[0] == 0
+        by_hand.reset_world(0, seed=0, options={"track": record_track(states, r), "qpos": states["qpos"][r],
+                                                "qvel": states["qvel"][r]})  # fmt: skip
+        np.testing.assert_allclose(core.worlds[0].ref.position, by_hand.worlds[0].ref.position, atol=1e-12)
+        assert core.worlds[0].ref.mode.mode == by_hand.worlds[0].ref.mode.mode
+    with pytest.raises(ValueError, match="rsi_states"):  # a parkour file is no dive's
+        TaskCore(TaskConfig.dive(rsi_states=str(path), rsi_fraction=1.0), 1)
+    with pytest.raises(ValueError, match=r"config\.task"):
+        record_track_states(TaskConfig.dive(), 1, (0, 5))
+    with pytest.raises(ValueError, match="stride"):
+        record_track_states(config, 1, (0, 5), stride=0)
+    with pytest.raises(ValueError, match="steps"):
+        record_track_states(config, 1, (5, 5))
