@@ -765,6 +765,8 @@ def record_policy_states(
                                    controller=policy_controller(policy))  # fmt: skip
     if cfg.task != "dive":
         raise ValueError(f"run_dir: a dive or parkour run is needed, {str(run_dir)!r} trained {cfg.task!r}")
+    if stride != 1:
+        raise ValueError(f"stride: parkour's (a dive records every step of its window), got {stride!r}")
     return record_states(cfg.task_config(), n_episodes, steps, seed=seed, controller=policy_controller(policy),
                          direction_weights=direction_weights)  # fmt: skip
 

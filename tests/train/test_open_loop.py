@@ -773,3 +773,21 @@ def test_track_states_start_parkour_rsi_episodes_where_they_were_recorded(tmp_pa
         record_track_states(config, 1, (0, 5), stride=0)
     with pytest.raises(ValueError, match="steps"):
         record_track_states(config, 1, (5, 5))
+
+
+def test_a_parkour_policys_own_states_are_recorded_with_their_tracks():
+    """``record_policy_states`` on the shipped parkour policy records its test-track states every
+    ``stride`` steps, each with its track; a dive's direction weights and a stride for a dive are refused."""
+    from ogmp.policies import policies_root
+    from ogmp.tasks.parkour import record_track
+    from ogmp.train.open_loop import record_policy_states
+
+    parkour, dive = policies_root() / "parkour", policies_root() / "dive"
+    states = record_policy_states(parkour, "last.pt", 2, (0, 7), stride=3, seed=4)
+    assert sorted(set(states["step"])) == [0, 3, 6] and len(states["step"]) == 6
+    assert record_track(states, 0) != record_track(states, 1)  # two worlds, two test tracks
+    assert states["qpos"][0][0] < states["qpos"][4][0]  # the policy moves along its track
+    with pytest.raises(ValueError, match="direction_weights"):
+        record_policy_states(parkour, "last.pt", 2, (0, 7), direction_weights=(1, 1, 1, 1))
+    with pytest.raises(ValueError, match="stride"):
+        record_policy_states(dive, "last.pt", 2, (0, 7), stride=2)
