@@ -1322,14 +1322,15 @@ class TaskCore:
         if self.config.test:
             return fall
         tracking = rewards - terms["upright"] if "upright" in terms else rewards  # Eq. 12 sees Eq. 11's reward
+        j = self._ref_samples(self._rows)
         always = fall  # what ends an episode inside a grace window too
         if self.config.lag_limit is not None:  # behind the reference along the track
-            ref_x = self._ref_position[self._rows, self._ref_samples(self._rows), 0]
+            ref_x = self._ref_position[self._rows, j, 0]
             always = always | (ref_x - self.sim.state[:, self.sim.qpos_columns][:, 0] > self.config.lag_limit)
         eq12 = always | (tracking < self.config.min_reward) | (terms["weighted_error"] > self.config.rho)
         if self.config.transition_grace == (0, 0):
             return eq12
-        grace = self._ref_grace[self._rows, self._ref_samples(self._rows)]
+        grace = self._ref_grace[self._rows, j]
         return np.where(grace, always, eq12)
 
     def base_height(self) -> Array:

@@ -49,7 +49,7 @@ from __future__ import annotations
 import math
 import os
 import pathlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any
@@ -530,17 +530,9 @@ def record_arrivals(
     unknown = sorted(set(modes) - set(MODE_SIZE_PARAMS))
     if unknown:
         raise ValueError(f"modes: arrivals are of the hop modes {sorted(MODE_SIZE_PARAMS)}, got {unknown}")
-    core = TaskCore(config.as_test(), n_episodes)
-    for i in range(n_episodes):
-        core.reset_world(i, seed=seed + i)
-    reset = getattr(controller, "reset", None)
-    if reset is not None:
-        reset(None)
     arrivals: list[Arrival] = []
     seen: list[Any] = [None] * n_episodes
-    alive = np.ones(n_episodes, dtype=bool)
-
-    def scan() -> None:
+    for _, core, alive in _test_track_steps(config, controller, n_episodes, seed):
         for i in np.flatnonzero(alive):
             ref = core.worlds[i].ref
             if ref is seen[i]:
@@ -553,16 +545,30 @@ def record_arrivals(
                     mode, float(ref.mode.params[MODE_SIZE_PARAMS[mode]]), core.worlds[i].variant,
                     state[core.sim.qpos_columns].copy(), state[core.sim.qvel_columns].copy(), int(core.steps[i]),
                 ))  # fmt: skip
+    return arrivals
 
-    scan()
-    obs = core.observations()
-    for _ in range(core.config.episode_steps):
-        obs, _, terminated, truncated, _ = core.step(controller(obs))
+
+def _test_track_steps(
+    config: TaskConfig, controller: Controller | None, n_episodes: int, seed: int
+) -> Iterator[tuple[int, TaskCore, NDArray[np.bool_]]]:
+    """``controller`` (None: the zero action) on ``n_episodes`` parkour test tracks, world ``i`` seeded
+    ``seed + i``: yields ``(t, core, alive)`` before each control step ``t`` while an episode is running
+    (``alive`` the worlds whose episode has not ended), then steps every world."""
+    core = TaskCore(config.as_test(), n_episodes)
+    for i in range(n_episodes):
+        core.reset_world(i, seed=seed + i)
+    reset = getattr(controller, "reset", None)
+    if reset is not None:
+        reset(None)  # a recurrent policy's memory
+    alive = np.ones(n_episodes, dtype=bool)
+    observations = core.observations()
+    for t in range(core.config.episode_steps):
+        yield t, core, alive
+        actions = np.zeros((n_episodes, core.sim.nu)) if controller is None else controller(observations)
+        observations, _, terminated, truncated, _ = core.step(actions)
         alive &= ~(terminated | truncated)
         if not alive.any():
-            break
-        scan()
-    return arrivals
+            return
 
 
 def build_arrival_prior(
@@ -696,27 +702,17 @@ def record_track_states(
         raise ValueError(f"steps: expected (low, high) control steps with 0 <= low < high, got {steps!r}")
     if not (isinstance(stride, int) and not isinstance(stride, bool) and stride >= 1):
         raise ValueError(f"stride: must be a positive integer of control steps, got {stride!r}")
-    core = TaskCore(config.as_test(), n_episodes)
-    for i in range(n_episodes):
-        core.reset_world(i, seed=seed + i)
     rows: dict[str, list[Any]] = {k: [] for k in ("step", "qpos", "qvel")}
     tracks: list[Any] = []
-    alive = np.ones(n_episodes, dtype=bool)
-    if controller is not None and hasattr(controller, "reset"):
-        controller.reset(None)  # a recurrent policy's memory
-    observations = core.observations()
-    for t in range(min(high, core.config.episode_steps)):
+    for t, core, alive in _test_track_steps(config, controller, n_episodes, seed):
+        if t >= high:
+            break
         if t >= low and (t - low) % stride == 0:
             for i in np.flatnonzero(alive):
                 rows["step"].append(t)
                 rows["qpos"].append(core.sim.state[i, core.sim.qpos_columns].copy())
                 rows["qvel"].append(core.sim.state[i, core.sim.qvel_columns].copy())
                 tracks.append(core.worlds[i].variant)
-        actions = np.zeros((n_episodes, core.sim.nu)) if controller is None else controller(observations)
-        observations, _, terminated, truncated, _ = core.step(actions)
-        alive &= ~(terminated | truncated)
-        if not alive.any():
-            break
     if not rows["step"]:
         raise ValueError(f"steps: every episode ended before step {low}; nothing recorded")
     return {**{k: np.array(v) for k, v in rows.items()}, **track_record(tracks)}
